@@ -1,0 +1,363 @@
+"""Adapters that give FMUs and Python objects the component interface.
+
+- :class:`FMUComponent`: any FMI 2.0 or FMI 3.0 co-simulation FMU through FMPy.
+- :func:`load_python_component`: a ``module:Class`` from a scenario, built with its
+  parameters as keyword arguments.
+
+Both expose the attributes of :class:`orchestrator.component.Component`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib
+import math
+import shutil
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .errors import ComponentError, ScenarioError
+
+__all__ = ["FMUComponent", "load_python_component", "read_fmu_description"]
+
+BUILTIN_FMUS = ("wmr", "unicycle")
+
+
+def resolve_fmu(target: str, base_dir: Path) -> Path:
+    """Path of the FMU a scenario names: a built-in name (built on demand) or a file path."""
+    if target.lower() in BUILTIN_FMUS and not target.lower().endswith(".fmu"):
+        from fmus.build import ensure_fmu
+
+        return Path(ensure_fmu(target.lower()))
+    path = Path(target).expanduser()
+    if not path.is_absolute():
+        candidates = [base_dir / path, Path.cwd() / path]
+        path = next((c for c in candidates if c.exists()), candidates[0])
+    return path
+
+
+def read_fmu_description(path: Path):
+    """Read an FMU's model description with FMPy; raise ValueError when it is no FMU."""
+    import zipfile
+
+    from fmpy import read_model_description
+
+    if not path.is_file():
+        raise ValueError(f"no such FMU file {str(path)!r}")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{str(path)!r} is not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as z:
+        if "modelDescription.xml" not in z.namelist():
+            raise ValueError(f"{str(path)!r} is not an FMU (no modelDescription.xml inside)")
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception as exc:  # FMPy raises bare Exceptions for broken descriptions
+        raise ValueError(f"{str(path)!r}: cannot read modelDescription.xml ({exc})") from None
+
+
+class FMUComponent:
+    """An FMI 2.0/3.0 co-simulation FMU as a co-simulation component.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    name : str
+        Instance name (the component's name in the scenario).
+    parameters : mapping of str to float, int, bool or str
+        Start values applied after instantiation, before initialisation mode is entered
+        (the only place FMI 2.0 allows setting fixed parameters), by our variable names.
+    mapping : mapping of str to str
+        Our variable name -> the FMU's variable name, for FMUs that use other names.
+    source : str
+        The scenario file, for error messages.
+
+    Raises
+    ------
+    ScenarioError
+        When the file is not a usable co-simulation FMU or a parameter name is unknown.
+    """
+
+    sampled = False
+
+    def __init__(self, path: Path, name: str, parameters: Mapping[str, Any] | None = None,
+                 mapping: Mapping[str, str] | None = None, source: str = "<scenario>") -> None:
+        from fmpy import platform
+
+        key = f"components.{name}.fmu"
+        try:
+            md = read_fmu_description(path)
+        except ValueError as exc:
+            raise ScenarioError(source, key, str(exc)) from None
+        if md.coSimulation is None:
+            raise ScenarioError(source, key, f"{path.name} has no co-simulation interface "
+                                "(model exchange only); expected an FMI co-simulation FMU")
+        self._check_binary(path, md, source, key)
+        self.path = path
+        self.name = name
+        self.source = source
+        self.description = md
+        self.fmi_version = md.fmiVersion
+        self.map = dict(mapping or {})
+        self.reverse_map = {v: k for k, v in self.map.items()}
+        self.variables = {v.name: v for v in md.modelVariables}
+        for ours, theirs in self.map.items():
+            if theirs not in self.variables:
+                raise ScenarioError(source, f"components.{name}.map.{ours}",
+                                    f"the FMU {path.name} has no variable {theirs!r}")
+        self._unzipdir: str | None = None
+        self._fmu = None
+        self._platform = platform
+        self.inputs = tuple(self._ours(v.name) for v in md.modelVariables
+                            if v.causality == "input" and v.type in ("Real", "Float64"))
+        self.outputs = tuple(self._ours(v.name) for v in md.modelVariables
+                             if v.causality == "output" and v.type in ("Real", "Float64"))
+        self.parameter_names = tuple(self._ours(v.name) for v in md.modelVariables
+                                     if v.causality in ("parameter", "input")
+                                     and v.variability != "constant")
+        self.parameters = dict(parameters or {})
+        for pname, value in self.parameters.items():
+            pkey = f"components.{name}.parameters.{pname}"
+            var = self.variables.get(self.map.get(pname, pname))
+            if var is None or var.causality not in ("parameter", "input", "calculatedParameter"):
+                raise ScenarioError(source, pkey, f"the FMU {path.name} has no parameter "
+                                    f"{pname!r}; expected one of {sorted(self.parameter_names)}")
+            if var.variability == "constant" or var.causality == "calculatedParameter":
+                raise ScenarioError(source, pkey, f"{pname!r} is {var.causality}/"
+                                    f"{var.variability} in {path.name} and cannot be set")
+            if isinstance(value, (dict, list)):
+                raise ScenarioError(source, pkey, f"expected a scalar value, got {value!r}")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ScenarioError(source, pkey, f"expected a finite number, got {value!r}")
+        self.log: list[str] = []
+        self._in_vrs: list[int] = []
+        self._out_vrs: list[int] = []
+        self.time = 0.0
+
+    @staticmethod
+    def _check_binary(path: Path, md, source: str, key: str) -> None:
+        import zipfile
+
+        from fmpy import platform, sharedLibraryExtension
+
+        lib = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+        if lib not in names:
+            found = sorted({n.split("/")[1] for n in names
+                            if n.startswith("binaries/") and n.count("/") >= 2})
+            raise ScenarioError(source, key, f"{path.name} has no binary for this platform "
+                                f"(expected {lib}; it has binaries for "
+                                f"{found or 'no platform'})")
+
+    def _ours(self, fmu_name: str) -> str:
+        return self.reverse_map.get(fmu_name, fmu_name)
+
+    def _vr(self, ours: str) -> int:
+        return self.variables[self.map.get(ours, ours)].valueReference
+
+    # -- lifecycle -------------------------------------------------------------------
+    def initialize(self, t0: float, step: float) -> None:
+        """Extract, instantiate, apply parameters and initialise the FMU at ``t0`` (s)."""
+        from fmpy import extract
+
+        md = self.description
+        cs = md.coSimulation
+        binary = Path(self.path)
+        self._unzipdir = tempfile.mkdtemp(prefix=f"wmr-cosim-{self.name}-")
+        extract(str(binary), self._unzipdir)
+        kwargs = dict(guid=md.guid, unzipDirectory=self._unzipdir,
+                      modelIdentifier=cs.modelIdentifier, instanceName=self.name)
+        try:
+            if self.fmi_version.startswith("3"):
+                from fmpy.fmi3 import FMU3Slave
+
+                self._fmu = FMU3Slave(**kwargs)
+                self._fmu.instantiate(logMessage=self._log3)
+            else:
+                from fmpy import calloc, free
+                from fmpy.fmi2 import (
+                    FMU2Slave,
+                    fmi2CallbackAllocateMemoryTYPE,
+                    fmi2CallbackFreeMemoryTYPE,
+                    fmi2CallbackFunctions,
+                    fmi2CallbackLoggerTYPE,
+                )
+                from fmpy.logging import addLoggerProxy
+
+                self._fmu = FMU2Slave(**kwargs)
+                cb = fmi2CallbackFunctions()
+                cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                addLoggerProxy(ctypes.byref(cb))
+                self._callbacks = cb  # keep alive as long as the instance
+                self._fmu.instantiate(callbacks=cb, loggingOn=True)
+                self._fmu.setupExperiment(startTime=t0)
+            self._apply_parameters()
+            self._fmu.enterInitializationMode()
+            self._fmu.exitInitializationMode()
+        except Exception as exc:
+            raise ComponentError(self.name, t0, self._explain("initialisation", exc)) from None
+        self.time = t0
+        self._in_vrs = [self._vr(n) for n in self.inputs]
+        self._out_vrs = [self._vr(n) for n in self.outputs]
+        self._prepare_buffers()
+
+    def _apply_parameters(self) -> None:
+        for pname, value in self.parameters.items():
+            var = self.variables[self.map.get(pname, pname)]
+            vr = [var.valueReference]
+            t = var.type
+            if t in ("Real", "Float64", "Float32"):
+                if self.fmi_version.startswith("3"):
+                    self._fmu.setFloat64(vr, [float(value)])
+                else:
+                    self._fmu.setReal(vr, [float(value)])
+            elif t in ("Integer", "Int32", "Int64", "Enumeration"):
+                if self.fmi_version.startswith("3"):
+                    self._fmu.setInt32(vr, [int(value)])
+                else:
+                    self._fmu.setInteger(vr, [int(value)])
+            elif t == "Boolean":
+                self._fmu.setBoolean(vr, [bool(value)])
+            elif t == "String":
+                self._fmu.setString(vr, [str(value)])
+
+    def _prepare_buffers(self) -> None:
+        # Pre-built ctypes arrays: building them per call costs more than the FMU step.
+        n_in, n_out = len(self._in_vrs), len(self._out_vrs)
+        self._in_vr_arr = (ctypes.c_uint * n_in)(*self._in_vrs)
+        self._in_val_arr = (ctypes.c_double * n_in)()
+        self._out_vr_arr = (ctypes.c_uint * n_out)(*self._out_vrs)
+        self._out_val_arr = (ctypes.c_double * n_out)()
+        self._in_index = {n: i for i, n in enumerate(self.inputs)}
+        f = self._fmu
+        if self.fmi_version.startswith("3"):
+            comp = f.component
+            self._set = lambda: f.fmi3SetFloat64(comp, self._in_vr_arr, n_in,
+                                                 self._in_val_arr, n_in)
+            self._get = lambda: f.fmi3GetFloat64(comp, self._out_vr_arr, n_out,
+                                                 self._out_val_arr, n_out)
+        else:
+            comp = f.component
+            self._set = lambda: f.fmi2SetReal(comp, self._in_vr_arr, n_in, self._in_val_arr)
+            self._get = lambda: f.fmi2GetReal(comp, self._out_vr_arr, n_out, self._out_val_arr)
+
+    def set_inputs(self, values: Mapping[str, float]) -> None:
+        """Set real inputs by our names (SI units)."""
+        arr, index = self._in_val_arr, self._in_index
+        for n, v in values.items():
+            arr[index[n]] = v
+        if self._in_vrs:
+            try:
+                self._set()
+            except Exception as exc:
+                raise ComponentError(self.name, self.time, self._explain("set inputs", exc)) \
+                    from None
+
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate the FMU from ``t`` to ``t + h`` (s)."""
+        try:
+            if self.fmi_version.startswith("3"):
+                self._fmu.doStep(t, h)
+            else:
+                self._fmu.fmi2DoStep(self._fmu.component, t, h, 1)
+        except Exception as exc:
+            raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
+        self.time = t + h
+
+    def get_outputs(self) -> dict[str, float]:
+        """Current real outputs by our names."""
+        if self._out_vrs:
+            try:
+                self._get()
+            except Exception as exc:
+                raise ComponentError(self.name, self.time, self._explain("get outputs", exc)) \
+                    from None
+        return dict(zip(self.outputs, self._out_val_arr))
+
+    def get_state(self):
+        """Save the FMU state (FMI get-FMU-state); ``None`` if the FMU cannot."""
+        cs = self.description.coSimulation
+        if not getattr(cs, "canGetAndSetFMUstate", False):
+            return None
+        return self._fmu.getFMUState()
+
+    def set_state(self, state, time: float) -> None:
+        """Restore a state saved by :meth:`get_state` taken at ``time`` (s)."""
+        self._fmu.setFMUState(state)
+        self.time = time
+
+    def free_state(self, state) -> None:
+        """Release a saved FMU state."""
+        self._fmu.freeFMUState(state)
+
+    def terminate(self) -> None:
+        """Terminate and free the instance and remove the extracted files."""
+        if self._fmu is not None:
+            try:
+                self._fmu.terminate()
+            except Exception:  # an FMU in error state may refuse; freeing is what matters
+                pass
+            try:
+                self._fmu.freeInstance()
+            except Exception:
+                pass
+            self._fmu = None
+        if self._unzipdir:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+    # -- logging ---------------------------------------------------------------------
+    def _log2(self, env, instance, status, category, message):
+        self.log.append(_decode(message))
+
+    def _log3(self, env, status, category, message):
+        self.log.append(_decode(message))
+
+    def _explain(self, what: str, exc: Exception) -> str:
+        detail = f"; the FMU said: {self.log[-1]}" if self.log else ""
+        return f"{what} failed ({exc}){detail}"
+
+
+def _decode(message) -> str:
+    if isinstance(message, bytes):
+        return message.decode("utf-8", "replace")
+    return str(message)
+
+
+def load_python_component(type_path: str, parameters: Mapping[str, Any], name: str,
+                          source: str = "<scenario>"):
+    """Import ``module:Class`` and build it with ``parameters`` as keyword arguments.
+
+    Raises
+    ------
+    ScenarioError
+        When the module or class cannot be found, the object lacks the component
+        interface, or its constructor refuses the parameters.
+    """
+    key = f"components.{name}.type"
+    module_name, _, attr = type_path.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ScenarioError(source, key, f"cannot import module {module_name!r} ({exc})") \
+            from None
+    cls = getattr(module, attr, None)
+    if cls is None:
+        raise ScenarioError(source, key, f"module {module_name!r} has no {attr!r}")
+    try:
+        obj = cls(**dict(parameters))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ScenarioError(source, f"components.{name}.parameters", str(exc)) from None
+    missing = [a for a in ("inputs", "outputs", "initialize", "set_inputs", "do_step",
+                           "get_outputs") if not hasattr(obj, a)]
+    if missing:
+        raise ScenarioError(source, key, f"{type_path} lacks the component interface "
+                            f"(missing {missing}); see orchestrator.component")
+    if not hasattr(obj, "sampled"):
+        obj.sampled = True
+    return obj

@@ -1,0 +1,44 @@
+"""Exceptions of the orchestrator, each carrying what a user needs to fix the cause."""
+
+from __future__ import annotations
+
+
+class ScenarioError(ValueError):
+    """A scenario (or a ``--set`` override) that cannot run.
+
+    Parameters
+    ----------
+    source : str
+        The scenario file (or ``"--set"``) the problem is in.
+    key : str
+        The dotted TOML path of the offending value, e.g. ``components.plant.step``.
+    message : str
+        What is wrong and what is expected.
+    """
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = str(source)
+        self.key = key
+        self.message = message
+        where = f"{self.source}: {key}" if key else self.source
+        super().__init__(f"{where}: {message}")
+
+
+class ComponentError(RuntimeError):
+    """A component failed during a run (its step raised, an FMU call failed, a NaN appeared).
+
+    Parameters
+    ----------
+    component : str
+        Name of the component in the scenario.
+    time : float
+        Simulation time (s) at which the failure happened.
+    message : str
+        What happened.
+    """
+
+    def __init__(self, component: str, time: float, message: str) -> None:
+        self.component = component
+        self.time = time
+        self.message = message
+        super().__init__(f"component {component!r} failed at t = {time:.6g} s: {message}")

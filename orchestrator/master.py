@@ -1,0 +1,256 @@
+"""The fixed-step, multi-rate master algorithm.
+
+Time is kept as an integer tick count ``n``; the time of tick ``n`` is
+``start_time + n * base_step``, computed afresh each tick so that it never drifts
+(3000 ticks of 0.02 s end at exactly 60.0). A component with step ``H = k * base_step``
+steps at the ticks that are multiples of ``k``; between its steps its inputs and
+outputs are held (zero-order hold).
+
+Order of exchange at tick ``n`` (time ``t``)
+-------------------------------------------
+1. *Sampled* components (controllers, references, disturbances) due at ``t`` run in the
+   scenario's order. Each reads its inputs, then computes outputs that hold over
+   ``[t, t + H)``. With ``gauss-seidel`` (default) it reads the newest values: the plant
+   outputs *at* ``t`` and the outputs that earlier sampled components produced at ``t``.
+   With ``jacobi`` every component reads the values as they were when the tick began.
+2. The row of time ``t`` is recorded: every output as it stands at ``t``.
+3. *Continuous* components (FMUs, plants) due at ``t`` read their inputs (the sampled
+   outputs of step 1, both algorithms) and integrate from ``t`` to ``t + H``.
+4. The clock advances. A continuous component's new outputs (time ``t + H``) are
+   published when the clock reaches ``t + H``, so nobody sees a value from the future.
+
+So a controller sampling at ``t = k * 0.1`` sees the plant state at exactly that time,
+and the voltage it computes drives the plant over ``[t, t + 0.1)`` with no extra delay.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .errors import ComponentError
+from .recorder import Recorder
+from .system import System
+
+__all__ = ["Master"]
+
+
+class Master:
+    """Steps a :class:`~orchestrator.system.System`.
+
+    Parameters
+    ----------
+    system : System
+    recorder : Recorder, optional
+        Default: an in-memory recorder of every signal.
+    """
+
+    def __init__(self, system: System, recorder: Recorder | None = None) -> None:
+        self.system = system
+        sc = system.scenario
+        self.scenario = sc
+        self.recorder = recorder if recorder is not None else Recorder(system.signals)
+        self.values: list[float] = [0.0] * len(system.signals)
+        self.n = 0
+        self.events: list[dict[str, Any]] = []
+        self.error: BaseException | None = None
+        self.initialized = False
+        self.finished = False
+        self.wall_time = 0.0
+        names = list(system.components)
+        self._entries = []
+        for cname in names:
+            comp = system.components[cname]
+            spec = sc.components[cname]
+            out_idx = [system.index[f"{cname}.{v}"] for v in system.outputs[cname]]
+            srcs = system.sources[cname]
+            self._entries.append(_Entry(cname, comp, spec.ticks, spec.ticks * sc.base_step,
+                                        bool(getattr(comp, "sampled", False)), out_idx,
+                                        [n for n, _ in srcs], [i for _, i in srcs]))
+        self._sampled = [e for e in self._entries if e.sampled]
+        self._continuous = [e for e in self._entries if not e.sampled]
+        self._pending: dict[int, list[_Entry]] = {}
+        self._recorded_final = False
+
+    # -- clock -----------------------------------------------------------------------
+    def time_of(self, n: int) -> float:
+        """Time (s) of tick ``n``.
+
+        Computed as ``start + span * n / N`` rather than ``n * base_step``: with decimal
+        steps this rounds once instead of accumulating, and tick ``N`` is the stop time
+        exactly (140 ticks of 0.01 s end at 1.4, not 1.4000000000000001).
+        """
+        sc = self.scenario
+        return sc.start_time + (sc.stop_time - sc.start_time) * n / sc.n_ticks
+
+    @property
+    def time(self) -> float:
+        """Current simulation time (s)."""
+        return self.time_of(self.n)
+
+    @property
+    def n_ticks(self) -> int:
+        """Number of base steps of the whole run."""
+        return self.scenario.n_ticks
+
+    # -- lifecycle -------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Initialise every component at the start time and publish initial outputs."""
+        if self.initialized:
+            return
+        t0 = self.time_of(0)
+        for e in self._entries:
+            try:
+                e.comp.initialize(t0, e.step)
+                self._publish(e, t0)
+            except ComponentError:
+                raise
+            except Exception as exc:
+                raise ComponentError(e.name, t0, f"initialisation failed: {exc}") from exc
+        self.initialized = True
+
+    def _publish(self, e: _Entry, t: float) -> None:
+        outs = e.comp.get_outputs()
+        values = self.values
+        for var, idx in zip(e.comp.outputs, e.out_idx):
+            v = outs[var]
+            if not math.isfinite(v):
+                raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
+            values[idx] = v
+
+    def _feed(self, e: _Entry, values: list[float]) -> None:
+        if e.in_names:
+            e.comp.set_inputs(dict(zip(e.in_names, [values[i] for i in e.in_idx])))
+
+    def step(self) -> None:
+        """Advance one base step (see the module docstring for the order of exchange)."""
+        if not self.initialized:
+            self.initialize()
+        if self.n >= self.n_ticks:
+            raise RuntimeError(f"the run is over: t = {self.time} s is the stop time")
+        self._tick(final=False)
+
+    def _tick(self, final: bool) -> None:
+        n = self.n
+        t = self.time_of(n)
+        snapshot = self.values if self.scenario.algorithm == "gauss-seidel" else list(self.values)
+        current = None
+        try:
+            for e in self._sampled:
+                if n % e.ticks == 0:
+                    current = e
+                    self._feed(e, snapshot)
+                    e.comp.do_step(t, e.step)
+                    self._publish(e, t)
+            current = None
+            self.recorder.record(t, self.values)
+            if final:
+                return
+            for e in self._continuous:
+                if n % e.ticks == 0:
+                    current = e
+                    self._feed(e, self.values)
+                    e.comp.do_step(t, e.step)
+                    self._pending.setdefault(n + e.ticks, []).append(e)
+            current = None
+            self.n = n + 1
+            t_next = self.time_of(self.n)
+            for e in self._pending.pop(self.n, ()):
+                current = e
+                self._publish(e, t_next)
+        except ComponentError:
+            raise
+        except Exception as exc:
+            name = current.name if current is not None else "master"
+            raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+
+    def run_until(self, t_end: float, progress: Callable[[float], None] | None = None) -> None:
+        """Step until the clock reaches ``t_end`` (s), rounded to the nearest tick."""
+        n_end = min(self.n_ticks, round((t_end - self.scenario.start_time)
+                                        / self.scenario.base_step))
+        if not self.initialized:
+            self.initialize()
+        start = _time.perf_counter()
+        try:
+            while self.n < n_end:
+                self._tick(final=False)
+                if progress is not None and self.n % 50 == 0:
+                    progress(self.time)
+        finally:
+            self.wall_time += _time.perf_counter() - start
+
+    def run(self, progress: Callable[[float], None] | None = None) -> bool:
+        """Run to the stop time; return True on success.
+
+        A component failure does not raise: it stops the run, becomes an event
+        (``kind = "error"``) and ``self.error``; what was recorded so far is kept.
+        """
+        try:
+            self.run_until(self.scenario.stop_time, progress)
+            self.finish()
+        except ComponentError as exc:
+            self.error = exc
+            self.events.append({"time": exc.time, "component": exc.component,
+                                "kind": "error", "message": exc.message})
+        except KeyboardInterrupt as exc:
+            self.error = exc
+            self.events.append({"time": self.time, "component": "master",
+                                "kind": "interrupted", "message": "interrupted by the user"})
+        finally:
+            self.close()
+        return self.error is None
+
+    def finish(self) -> None:
+        """Run the sampled components at the stop time and record the last row."""
+        if self.n == self.n_ticks and not self._recorded_final:
+            self._tick(final=True)
+            self._recorded_final = True
+        self.finished = True
+
+    def close(self) -> None:
+        """Flush the recorder and terminate every component."""
+        self.recorder.close()
+        self.system.terminate()
+
+    # -- reading -------------------------------------------------------------------
+    def get(self, signal: str) -> float:
+        """Current value of ``component.variable``."""
+        try:
+            return self.values[self.system.index[signal]]
+        except KeyError:
+            raise KeyError(f"no signal {signal!r}; expected one of {self.system.signals}") \
+                from None
+
+    def all_events(self) -> list[dict[str, Any]]:
+        """Events of the master and of every component that keeps an ``events`` list."""
+        events = []
+        for e in self._entries:
+            for ev in getattr(e.comp, "events", ()) or ():
+                ev = dict(ev)
+                ev.setdefault("component", e.name)
+                events.append(ev)
+        events.extend(self.events)
+        return sorted(events, key=lambda ev: float(ev.get("time", 0.0)))
+
+    def step_times(self, component: str) -> np.ndarray:
+        """Wall seconds of each ``do_step`` of a component that records ``step_times``."""
+        comp = self.system.components.get(component)
+        return np.asarray(getattr(comp, "step_times", []) or [], dtype=float)
+
+
+class _Entry:
+    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx")
+
+    def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx):
+        self.name = name
+        self.comp = comp
+        self.ticks = ticks
+        self.step = step
+        self.sampled = sampled
+        self.out_idx = out_idx
+        self.in_names = in_names
+        self.in_idx = in_idx

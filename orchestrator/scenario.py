@@ -1,0 +1,416 @@
+"""Scenario files: TOML parsing, ``--set`` overrides and the schema check.
+
+A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
+
+    name = "paper_case1"              # optional, default: the file name without .toml
+    description = "..."               # optional
+
+    [simulation]
+    stop_time = 60.0                  # s, > start_time, a multiple of base_step
+    base_step = 0.02                  # s, > 0: the master's tick and the CSV's time step
+    start_time = 0.0                  # s, optional
+    algorithm = "gauss-seidel"        # or "jacobi"; see orchestrator.master
+    settle_time = 10.0                # s, optional: metrics use t >= settle_time
+    order = ["reference", "controller", "plant"]   # optional exchange order
+
+    [metrics]                         # optional: which components the metrics read
+    plant = "plant"
+    reference = "reference"
+    controller = "controller"
+
+    [components.plant]
+    fmu = "wmr"                       # a built-in FMU name or a path to any .fmu
+    step = 0.02                       # s, an integer multiple of base_step
+    parameters = { m_c = 36.0 }       # set in initialisation mode
+    map = { x = "pos_x" }             # optional: our name = the FMU's variable name
+    record = ["x", "y"]               # optional: outputs to record (default: all)
+
+    [components.controller]
+    type = "components.nmpc:NMPCController"   # "module:Class" of a Python component
+    step = 0.1
+    parameters = { Np = 5 }           # passed as keyword arguments
+
+    connections = [["plant.x", "controller.x"], ...]   # [from output, to input]
+    # (top-level keys stand before the first [table]; or write, anywhere,
+    #  [[connections]]
+    #  from = "plant.x"
+    #  to = "controller.x")
+
+This module checks everything that can be checked without loading components; the
+variables themselves are checked when the components are built (``orchestrator.build``),
+still before the first step. Every problem raises :class:`ScenarioError` naming the
+file, the dotted key and what is expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+__all__ = ["ComponentSpec", "Scenario", "apply_overrides", "load_scenario", "parse_scenario"]
+
+TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics"}
+SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order"}
+COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record"}
+METRIC_KEYS = {"plant", "reference", "controller"}
+ALGORITHMS = ("gauss-seidel", "jacobi")
+# Steps must be integer multiples of the base step up to this relative slack, because
+# decimal step sizes such as 0.1 / 0.02 are not exact in binary floating point.
+TICK_TOLERANCE = 1e-9
+
+
+@dataclass
+class ComponentSpec:
+    """One ``[components.NAME]`` table after the schema check.
+
+    Attributes
+    ----------
+    name : str
+    kind : str
+        ``"fmu"`` or ``"python"``.
+    target : str
+        The FMU name or path (``fmu``), or the ``module:Class`` path (``type``).
+    step : float
+        Communication step (s).
+    ticks : int
+        ``step`` in base steps (>= 1).
+    parameters : dict
+    map : dict[str, str]
+        Our variable name -> the component's own name.
+    record : list[str] or None
+        Outputs to record, None for all.
+    """
+
+    name: str
+    kind: str
+    target: str
+    step: float
+    ticks: int
+    parameters: dict[str, Any] = field(default_factory=dict)
+    map: dict[str, str] = field(default_factory=dict)
+    record: list[str] | None = None
+
+
+@dataclass
+class Scenario:
+    """A checked scenario.
+
+    Attributes
+    ----------
+    name : str
+    source : str
+        The file it came from (for messages and for resolving relative FMU paths).
+    start_time, stop_time, base_step : float
+        Seconds.
+    n_ticks : int
+        Number of base steps from start to stop.
+    algorithm : str
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    settle_time : float
+        Metrics use samples with ``t >= settle_time`` (s).
+    order : list[str]
+        Exchange order of the components.
+    components : dict[str, ComponentSpec]
+    connections : list[tuple[str, str, str, str]]
+        ``(from_component, from_variable, to_component, to_variable)``.
+    metrics : dict[str, str]
+        Roles ``plant``, ``reference``, ``controller`` -> component names.
+    data : dict
+        The raw TOML data after overrides, for writing next to the results.
+    """
+
+    name: str
+    source: str
+    start_time: float
+    stop_time: float
+    base_step: float
+    n_ticks: int
+    algorithm: str
+    settle_time: float
+    order: list[str]
+    components: dict[str, ComponentSpec]
+    connections: list[tuple[str, str, str, str]]
+    metrics: dict[str, str]
+    data: dict[str, Any]
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder that relative paths in the scenario are resolved against."""
+        p = Path(self.source)
+        return p.parent if p.suffix else Path.cwd()
+
+
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Read, override and check a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+    overrides : list of str, optional
+        ``"dotted.key=value"`` strings as given to ``--set``; a value is read as TOML
+        (``40``, ``true``, ``[1, 2]``, ``"text"``) and otherwise taken as a bare string.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        On any problem, naming the file, the key and what is expected.
+    """
+    path = Path(path)
+    source = str(path)
+    if not path.exists():
+        raise ScenarioError(source, "", "no such scenario file")
+    if not path.is_file():
+        raise ScenarioError(source, "", "is not a file; expected a TOML scenario file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(source, "", f"cannot be read as UTF-8 text ({exc})") from None
+    if not text.strip():
+        raise ScenarioError(source, "", "is empty; expected a TOML scenario with "
+                            "[simulation] and [components.*] tables")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "", f"is not valid TOML ({exc})") from None
+    data = apply_overrides(data, overrides or [])
+    data.setdefault("name", path.stem)
+    return parse_scenario(data, source)
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with ``KEY=VALUE`` overrides applied by dotted path.
+
+    Missing intermediate tables are created (the schema check then refuses keys that do
+    not belong). Raises :class:`ScenarioError` with source ``--set`` when an override is
+    malformed or its path runs through a value that is not a table.
+    """
+    data = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ScenarioError("--set", item, "expected KEY=VALUE, e.g. simulation.stop_time=20")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        parts = key.split(".")
+        if not key or any(not p.strip() for p in parts):
+            raise ScenarioError("--set", key or item,
+                                "expected a dotted key such as components.plant.step")
+        value = _parse_value(raw.strip())
+        node: Any = data
+        for i, part in enumerate(parts[:-1]):
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, dict):
+                raise ScenarioError("--set", key, f"{'.'.join(parts[: i + 1])} is a "
+                                    f"{type(nxt).__name__}, not a table; cannot set {key}")
+            node = nxt
+        node[parts[-1]] = value
+    return data
+
+
+def _parse_value(raw: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def _number(source: str, key: str, value: Any, *, positive: bool = False,
+            nonnegative: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(source, key, f"expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ScenarioError(source, key, f"expected a number > 0, got {value!r}")
+    if nonnegative and value < 0:
+        raise ScenarioError(source, key, f"expected a number >= 0, got {value!r}")
+    return value
+
+
+def _table(source: str, key: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ScenarioError(source, key, f"expected a table, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _unknown(source: str, prefix: str, table: dict[str, Any], allowed: set[str]) -> None:
+    for k in table:
+        if k not in allowed:
+            hint = ""
+            if prefix and k in TOP_KEYS:
+                hint = (f" ({k!r} is a top-level key: in TOML it must stand before the first "
+                        f"[table], or be written as [[{k}]] tables)")
+            raise ScenarioError(source, f"{prefix}{k}",
+                                f"unknown key; expected one of {sorted(allowed)}{hint}")
+
+
+def ticks_of(step: float, base_step: float) -> int | None:
+    """``step / base_step`` as an integer, or None when it is not an integer multiple."""
+    ratio = step / base_step
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > TICK_TOLERANCE * max(1.0, ratio):
+        return None
+    return n
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Check scenario data (as parsed from TOML) and return a :class:`Scenario`."""
+    _table(source, "", data)
+    _unknown(source, "", data, TOP_KEYS)
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise ScenarioError(source, "name", f"expected a non-empty string, got {name!r}")
+    if "description" in data and not isinstance(data["description"], str):
+        raise ScenarioError(source, "description", "expected a string")
+
+    if "simulation" not in data:
+        raise ScenarioError(source, "simulation", "missing table; expected [simulation] with "
+                            "stop_time and base_step")
+    sim = _table(source, "simulation", data["simulation"])
+    _unknown(source, "simulation.", sim, SIMULATION_KEYS)
+    for req in ("stop_time", "base_step"):
+        if req not in sim:
+            raise ScenarioError(source, f"simulation.{req}", "missing; expected a number of seconds")
+    base = _number(source, "simulation.base_step", sim["base_step"], positive=True)
+    start = _number(source, "simulation.start_time", sim.get("start_time", 0.0), nonnegative=True)
+    stop = _number(source, "simulation.stop_time", sim["stop_time"], positive=True)
+    if stop <= start:
+        raise ScenarioError(source, "simulation.stop_time",
+                            f"expected a time > start_time ({start}), got {stop}")
+    n_ticks = ticks_of(stop - start, base)
+    if n_ticks is None:
+        raise ScenarioError(source, "simulation.stop_time", f"stop_time - start_time = "
+                            f"{stop - start} s is not a whole number of base steps ({base} s)")
+    algorithm = sim.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(source, "simulation.algorithm",
+                            f"expected one of {list(ALGORITHMS)}, got {algorithm!r}")
+    settle = _number(source, "simulation.settle_time", sim.get("settle_time", 0.0),
+                     nonnegative=True)
+
+    if "components" not in data:
+        raise ScenarioError(source, "components", "missing; expected [components.NAME] tables")
+    comps_raw = _table(source, "components", data["components"])
+    if not comps_raw:
+        raise ScenarioError(source, "components", "no components; expected at least one")
+    components: dict[str, ComponentSpec] = {}
+    for cname, craw in comps_raw.items():
+        prefix = f"components.{cname}"
+        if not cname.isidentifier():
+            raise ScenarioError(source, prefix, "component names must be identifiers "
+                                "(letters, digits, underscores)")
+        components[cname] = _component(source, prefix, cname, _table(source, prefix, craw), base)
+
+    order = sim.get("order", list(components))
+    if not isinstance(order, list) or sorted(map(str, order)) != sorted(components):
+        raise ScenarioError(source, "simulation.order", f"expected a list naming every "
+                            f"component once, i.e. a permutation of {list(components)}, got {order!r}")
+
+    connections = _connections(source, data.get("connections", []), components)
+
+    metrics_raw = _table(source, "metrics", data.get("metrics", {}))
+    _unknown(source, "metrics.", metrics_raw, METRIC_KEYS)
+    metrics = {role: role for role in METRIC_KEYS}
+    for role, cname in metrics_raw.items():
+        if cname not in components:
+            raise ScenarioError(source, f"metrics.{role}", f"names no component; expected one "
+                                f"of {list(components)}, got {cname!r}")
+        metrics[role] = cname
+
+    return Scenario(
+        name=name, source=source, start_time=start, stop_time=stop, base_step=base,
+        n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
+        components=components, connections=connections, metrics=metrics, data=data,
+    )
+
+
+def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
+               base: float) -> ComponentSpec:
+    _unknown(source, f"{prefix}.", raw, COMPONENT_KEYS)
+    has_fmu, has_type = "fmu" in raw, "type" in raw
+    if has_fmu == has_type:
+        raise ScenarioError(source, prefix, "expected exactly one of 'fmu' (an FMU name or "
+                            "path) or 'type' (a Python component as \"module:Class\")")
+    kind = "fmu" if has_fmu else "python"
+    target = raw["fmu"] if has_fmu else raw["type"]
+    key = f"{prefix}.{kind if has_fmu else 'type'}"
+    if not isinstance(target, str) or not target.strip():
+        raise ScenarioError(source, key, f"expected a non-empty string, got {target!r}")
+    if kind == "python" and (target.count(":") != 1 or not all(target.split(":"))):
+        raise ScenarioError(source, key, f"expected \"module:Class\", got {target!r}")
+    if "step" not in raw:
+        raise ScenarioError(source, f"{prefix}.step", "missing; expected the component's "
+                            "communication step in seconds")
+    step = _number(source, f"{prefix}.step", raw["step"], positive=True)
+    ticks = ticks_of(step, base)
+    if ticks is None:
+        raise ScenarioError(source, f"{prefix}.step", f"{step} s is not an integer multiple "
+                            f"of simulation.base_step ({base} s)")
+    params = _table(source, f"{prefix}.parameters", raw.get("parameters", {}))
+    mapping = _table(source, f"{prefix}.map", raw.get("map", {}))
+    for k, v in mapping.items():
+        if not isinstance(v, str) or not v:
+            raise ScenarioError(source, f"{prefix}.map.{k}", "expected the component's own "
+                                f"variable name as a string, got {v!r}")
+    record = raw.get("record")
+    if record is not None and (not isinstance(record, list)
+                               or not all(isinstance(r, str) for r in record)):
+        raise ScenarioError(source, f"{prefix}.record", "expected a list of output names")
+    return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
+                         parameters=dict(params), map=dict(mapping), record=record)
+
+
+def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]
+                 ) -> list[tuple[str, str, str, str]]:
+    if not isinstance(raw, list):
+        raise ScenarioError(source, "connections", "expected a list of "
+                            "[\"component.output\", \"component.input\"] pairs")
+    result = []
+    seen_inputs: dict[str, int] = {}
+    for i, pair in enumerate(raw):
+        key = f"connections[{i}]"
+        if isinstance(pair, dict):
+            extra = set(pair) - {"from", "to"}
+            if extra or not {"from", "to"} <= set(pair):
+                raise ScenarioError(source, key, "a [[connections]] table takes exactly the "
+                                    f"keys 'from' and 'to', got {sorted(pair)}")
+            pair = [pair["from"], pair["to"]]
+        if (not isinstance(pair, list) or len(pair) != 2
+                or not all(isinstance(p, str) for p in pair)):
+            raise ScenarioError(source, key, f"expected [\"component.output\", "
+                                f"\"component.input\"], got {pair!r}")
+        ends = []
+        for end in pair:
+            cname, dot, var = end.partition(".")
+            if not dot or not var:
+                raise ScenarioError(source, key, f"{end!r} is not \"component.variable\"")
+            if cname not in components:
+                raise ScenarioError(source, key, f"{end!r} names no component; expected one "
+                                    f"of {list(components)}")
+            ends.append((cname, var))
+        if pair[1] in seen_inputs:
+            raise ScenarioError(source, key, f"input {pair[1]!r} is already connected by "
+                                f"connections[{seen_inputs[pair[1]]}]; an input takes one source")
+        if ends[0][0] == ends[1][0]:
+            raise ScenarioError(source, key, "connects a component to itself")
+        seen_inputs[pair[1]] = i
+        result.append((ends[0][0], ends[0][1], ends[1][0], ends[1][1]))
+    return result

@@ -1,0 +1,232 @@
+"""The Python API: load a scenario, step it, read signals, get results.
+
+Example
+-------
+>>> from orchestrator import Simulation
+>>> sim = Simulation.from_file("scenarios/paper_case1.toml",
+...                            overrides=["simulation.stop_time=2"])  # doctest: +SKIP
+>>> sim.run_until(1.0)                                                # doctest: +SKIP
+>>> sim.get("plant.x")                                                # doctest: +SKIP
+>>> res = sim.run()                                                   # doctest: +SKIP
+>>> res["plant.x"].shape, res.metrics["mse_position"]                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .master import Master
+from .metrics import compute_metrics
+from .recorder import Recorder
+from .scenario import Scenario, load_scenario
+from .system import build_system
+
+__all__ = ["Results", "Simulation", "run_scenario"]
+
+
+@dataclass
+class Results:
+    """What a run produced.
+
+    Attributes
+    ----------
+    time : ndarray, shape (n,)
+        Seconds, one row per base step.
+    signals : dict of str to ndarray, shape (n,)
+        ``component.variable`` -> values.
+    metrics : dict
+        As written to ``metrics.json``.
+    error : str or None
+        The failure that stopped the run early, if any.
+    out_dir : Path or None
+    """
+
+    time: np.ndarray
+    signals: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    error: str | None = None
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+    def __getitem__(self, signal: str) -> np.ndarray:
+        try:
+            return self.signals[signal]
+        except KeyError:
+            raise KeyError(f"no signal {signal!r}; recorded: {sorted(self.signals)}") from None
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached its stop time."""
+        return self.error is None
+
+
+class Simulation:
+    """A scenario made ready to run: components built, wiring checked.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : Path, optional
+        Where ``signals.csv`` is streamed during the run and where :meth:`run` writes
+        ``metrics.json`` and the plots. None keeps everything in memory.
+    keep_in_memory : bool
+        Keep the rows in memory too (default True; the CLI turns it off so that long
+        runs keep memory flat, and reads the CSV back at the end).
+    plots : bool
+        Write PNG plots at the end of :meth:`run` (only with ``out_dir``).
+    """
+
+    def __init__(self, scenario: Scenario, out_dir: Path | str | None = None,
+                 keep_in_memory: bool = True, plots: bool = True) -> None:
+        self.scenario = scenario
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.plots = plots
+        self.system = build_system(scenario)
+        csv_path = self.out_dir / "signals.csv" if self.out_dir is not None else None
+        keep = keep_in_memory or csv_path is None
+        self.recorder = Recorder(self.system.signals, csv_path, keep=keep)
+        self.master = Master(self.system, self.recorder)
+        self._results: Results | None = None
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides: list[str] | None = None,
+                  **kwargs: Any) -> Simulation:
+        """Load, check and build a scenario file (see :func:`orchestrator.load_scenario`)."""
+        return cls(load_scenario(path, overrides), **kwargs)
+
+    # -- stepping ------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Current simulation time (s)."""
+        return self.master.time
+
+    def initialize(self) -> None:
+        """Initialise the components (done by the first step if not called)."""
+        self.master.initialize()
+
+    def step(self) -> float:
+        """Advance one base step; return the new time (s)."""
+        self.master.step()
+        return self.master.time
+
+    def run_until(self, t: float) -> float:
+        """Advance to time ``t`` (s), at most the stop time; return the new time."""
+        self.master.run_until(t)
+        return self.master.time
+
+    def get(self, signal: str) -> float:
+        """Current value of ``component.variable``."""
+        return self.master.get(signal)
+
+    @property
+    def signals(self) -> list[str]:
+        """Names of all recorded signals."""
+        return list(self.system.signals)
+
+    # -- running to the end ----------------------------------------------------------
+    def run(self, progress: bool | None = None) -> Results:
+        """Run to the stop time (or until a component fails) and collect the results.
+
+        Parameters
+        ----------
+        progress : bool, optional
+            Show a progress line on stderr; default: only when stderr is a terminal.
+        """
+        show = sys.stderr.isatty() if progress is None else progress
+        reporter = _Progress(self.scenario) if show else None
+        self.master.run(reporter)
+        if reporter is not None:
+            reporter.done()
+        return self.results()
+
+    def results(self) -> Results:
+        """The results so far (after :meth:`run`, the whole run); writes the files once."""
+        if self._results is not None:
+            return self._results
+        m = self.master
+        if not m.finished and m.error is None:
+            m.close()
+        time, signals = self.recorder.arrays()
+        sc = self.scenario
+        roles = sc.metrics
+        ctrl = sc.components.get(roles["controller"])
+        metrics = compute_metrics(
+            time, signals, plant=roles["plant"], reference=roles["reference"],
+            controller=roles["controller"], controller_step=ctrl.step if ctrl else None,
+            settle_time=sc.settle_time, start_time=sc.start_time, wall_time_s=m.wall_time,
+            step_times_s=m.step_times(roles["controller"]), events=m.all_events())
+        metrics["scenario"] = sc.name
+        metrics["stop_time"] = sc.stop_time
+        metrics["end_time"] = float(time[-1]) if len(time) else sc.start_time
+        metrics["completed"] = m.error is None and m.finished
+        metrics["error"] = str(m.error) if m.error is not None else None
+        res = Results(time=time, signals=signals, metrics=metrics,
+                      error=metrics["error"], out_dir=self.out_dir)
+        if self.out_dir is not None:
+            res.files = self._write(res)
+        self._results = res
+        return res
+
+    def _write(self, res: Results) -> list[Path]:
+        out = self.out_dir
+        out.mkdir(parents=True, exist_ok=True)
+        files = [out / "signals.csv"]
+        (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
+        files.append(out / "metrics.json")
+        if self.plots and len(res.time) > 1:
+            from .plots import plot_run
+
+            roles = self.scenario.metrics
+            files += plot_run(res.time, res.signals, out, plant=roles["plant"],
+                              reference=roles["reference"], controller=roles["controller"],
+                              title=self.scenario.name)
+        return files
+
+
+def run_scenario(path: str | Path, out_dir: str | Path | None = None,
+                 overrides: list[str] | None = None, progress: bool | None = None,
+                 keep_in_memory: bool = False, plots: bool = True) -> Results:
+    """Load, run and write one scenario; the function behind ``wmr-cosim run``.
+
+    ``out_dir`` defaults to ``results/<scenario name>``.
+    """
+    scenario = load_scenario(path, overrides)
+    out = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
+    sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots)
+    return sim.run(progress)
+
+
+class _Progress:
+    """A one-line progress display on stderr, shown once a run takes over a second."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.start = _time.perf_counter()
+        self.t0 = scenario.start_time
+        self.span = scenario.stop_time - scenario.start_time
+        self.shown = False
+        self.last = 0.0
+
+    def __call__(self, t: float) -> None:
+        now = _time.perf_counter()
+        if now - self.start < 1.0 or now - self.last < 0.2:
+            return
+        self.last = now
+        frac = (t - self.t0) / self.span
+        bar = "#" * int(30 * frac)
+        rate = (t - self.t0) / (now - self.start)
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.2f} s  "
+                         f"({rate:6.1f}x real time)")
+        sys.stderr.flush()
+        self.shown = True
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()

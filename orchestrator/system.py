@@ -1,0 +1,130 @@
+"""Build the components a scenario names and check how they are connected.
+
+This is the second half of the scenario check: it needs the components themselves
+(an FMU's model description, a Python component's ``inputs`` and ``outputs``), and it
+still runs before the first step, so every problem is a :class:`ScenarioError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from .adapters import FMUComponent, load_python_component, resolve_fmu
+from .errors import ScenarioError
+from .scenario import Scenario
+
+__all__ = ["System", "build_system"]
+
+
+@dataclass
+class System:
+    """Components and their resolved connections.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    components : dict of str to component
+        In exchange order.
+    signals : list of str
+        Every published output as ``component.variable``: the bus, and the recorded
+        columns.
+    index : dict of str to int
+        Position of each signal on the bus.
+    sources : dict of str to list of (str, int)
+        For each component, its connected inputs as ``(input name, bus index)``.
+    """
+
+    scenario: Scenario
+    components: dict[str, Any]
+    signals: list[str] = field(default_factory=list)
+    index: dict[str, int] = field(default_factory=dict)
+    sources: dict[str, list[tuple[str, int]]] = field(default_factory=dict)
+    outputs: dict[str, list[str]] = field(default_factory=dict)
+
+    def terminate(self) -> None:
+        """Terminate every component, ignoring failures of the ones already broken."""
+        for comp in self.components.values():
+            try:
+                comp.terminate()
+            except Exception:  # terminate must not hide the error that stopped the run
+                pass
+
+
+def build_system(scenario: Scenario) -> System:
+    """Instantiate the scenario's components (not yet initialised) and check the wiring.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown variables, connections between wrong causalities, unconnected inputs of
+        Python components, bad parameters, files that are not FMUs.
+    """
+    src = scenario.source
+    built: dict[str, Any] = {}
+    try:
+        for cname in scenario.order:
+            spec = scenario.components[cname]
+            if spec.kind == "fmu":
+                path = resolve_fmu(spec.target, scenario.base_dir)
+                built[cname] = FMUComponent(path, cname, spec.parameters, spec.map, src)
+            else:
+                if spec.map:
+                    raise ScenarioError(src, f"components.{cname}.map",
+                                        "map is for FMUs; a Python component uses its own names")
+                built[cname] = load_python_component(spec.target, spec.parameters, cname, src)
+        system = System(scenario=scenario, components=built)
+        _wire(system)
+    except BaseException:
+        for comp in built.values():
+            try:
+                comp.terminate()
+            except Exception:
+                pass
+        raise
+    return system
+
+
+def _wire(system: System) -> None:
+    sc = system.scenario
+    src = sc.source
+    for cname, comp in system.components.items():
+        outs = list(comp.outputs)
+        record = sc.components[cname].record
+        if record is not None:
+            for i, r in enumerate(record):
+                if r not in outs:
+                    raise ScenarioError(src, f"components.{cname}.record[{i}]",
+                                        f"{cname} has no output {r!r}; expected one of {outs}")
+        system.outputs[cname] = outs
+        for var in outs:
+            system.index[f"{cname}.{var}"] = len(system.signals)
+            system.signals.append(f"{cname}.{var}")
+        system.sources[cname] = []
+    for i, (fc, fv, tc, tv) in enumerate(sc.connections):
+        key = f"connections[{i}]"
+        fcomp, tcomp = system.components[fc], system.components[tc]
+        if fv not in fcomp.outputs:
+            extra = ""
+            if fv in getattr(fcomp, "inputs", ()):
+                extra = f" ({fv!r} is an input of {fc}, a connection goes output -> input)"
+            raise ScenarioError(src, key, f"{fc} has no output {fv!r}{extra}; "
+                                f"expected one of {list(fcomp.outputs)}")
+        if tv not in tcomp.inputs:
+            extra = ""
+            if tv in tcomp.outputs:
+                extra = f" ({tv!r} is an output of {tc}, a connection goes output -> input)"
+            raise ScenarioError(src, key, f"{tc} has no input {tv!r}{extra}; "
+                                f"expected one of {list(tcomp.inputs)}")
+        system.sources[tc].append((tv, system.index[f"{fc}.{fv}"]))
+    for cname, comp in system.components.items():
+        if isinstance(comp, FMUComponent) or not getattr(comp, "sampled", True):
+            continue  # plant inputs have start values; leaving one open is allowed
+        connected = {name for name, _ in system.sources[cname]}
+        optional = set(getattr(comp, "optional_inputs", ()))
+        missing = [n for n in comp.inputs if n not in connected and n not in optional]
+        if missing:
+            raise ScenarioError(src, "connections", f"input(s) {missing} of component "
+                                f"{cname!r} are not connected; expected a connection "
+                                f"[\"<component>.<output>\", \"{cname}.{missing[0]}\"] "
+                                f"for each")

@@ -1,0 +1,80 @@
+"""Components used only by the orchestrator tests: probes and deliberate faults."""
+
+from __future__ import annotations
+
+import math
+
+
+class Probe:
+    """A sampled component that logs the inputs it sees and echoes ``x`` scaled.
+
+    Outputs ``u_r = gain * x`` and ``u_l = -gain * x`` so that it can drive a plant.
+    """
+
+    sampled = True
+    outputs = ("u_r", "u_l")
+
+    def __init__(self, gain: float = 1.0, inputs: list[str] | None = None,
+                 fail_at: float | None = None, nan_at: float | None = None) -> None:
+        self.inputs = tuple(inputs or ["x"])
+        self.gain = gain
+        self.fail_at = fail_at
+        self.nan_at = nan_at
+        self.seen: list[tuple[float, dict]] = []
+        self._in: dict = {}
+        self._out = {"u_r": 0.0, "u_l": 0.0}
+        self.events: list[dict] = []
+        self.step_times: list[float] = []
+        self.terminated = False
+
+    def initialize(self, t0, step):
+        self._in = {n: 0.0 for n in self.inputs}
+
+    def set_inputs(self, values):
+        self._in.update(values)
+
+    def do_step(self, t, h):
+        if self.fail_at is not None and t >= self.fail_at - 1e-12:
+            raise RuntimeError(f"probe asked to fail at t={self.fail_at}")
+        self.seen.append((t, dict(self._in)))
+        x = self._in.get("x", 0.0)
+        u = math.nan if (self.nan_at is not None and t >= self.nan_at - 1e-12) else self.gain * x
+        self._out = {"u_r": u, "u_l": -u}
+        self.step_times.append(1e-4)
+
+    def get_outputs(self):
+        return dict(self._out)
+
+    def terminate(self):
+        self.terminated = True
+
+
+class Counter:
+    """A continuous component whose output ``n`` counts its steps and ``t`` is its time."""
+
+    sampled = False
+    inputs = ("u",)
+    outputs = ("n", "t")
+
+    def __init__(self):
+        self.n = 0
+        self.t = 0.0
+        self.u_seen: list[float] = []
+        self._u = 0.0
+
+    def initialize(self, t0, step):
+        self.t = t0
+
+    def set_inputs(self, values):
+        self._u = values.get("u", self._u)
+
+    def do_step(self, t, h):
+        self.u_seen.append(self._u)
+        self.n += 1
+        self.t = t + h
+
+    def get_outputs(self):
+        return {"n": float(self.n), "t": self.t}
+
+    def terminate(self):
+        pass

@@ -1,0 +1,245 @@
+"""The master algorithm, the Python API, recording and results, with in-process plants."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import Simulation, load_scenario, run_scenario
+from orchestrator.recorder import read_signals_csv
+
+sys.path.insert(0, str(Path(__file__).parent / "support"))
+
+OPEN_LOOP = """
+name = "open"
+connections = [["driver.u_r", "plant.u_r"], ["driver.u_l", "plant.u_l"]]
+
+[simulation]
+stop_time = {stop}
+base_step = 0.02
+
+[components.driver]
+type = "components.sources:Schedule"
+step = {driver_step}
+parameters = {{ times = [0.0, 0.5, 1.3], u_r = [3.0, -4.0, 12.0], u_l = [3.0, 5.0, 0.0] }}
+
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+parameters = {{ h_max = 0.005 }}
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_time_grid_is_exact_and_voltages_change_only_on_controller_grid(tmp_path):
+    path = write(tmp_path, OPEN_LOOP.format(stop=60.0, driver_step=0.1))
+    sim = Simulation.from_file(path, overrides=["components.plant.parameters.h_max=0.02"])
+    res = sim.run(progress=False)
+    assert res.ok
+    t = res.time
+    assert len(t) == 3001
+    assert t[-1] == 60.0
+    assert np.all(np.abs(np.diff(t) - 0.02) < 1e-12)
+    u = res["driver.u_r"]
+    changes = t[1:][np.diff(u) != 0]
+    k = changes / 0.1
+    assert np.allclose(k, np.round(k), atol=1e-9)
+
+
+def test_rate_ratio_1_to_7_and_zero_order_hold(tmp_path):
+    text = """
+connections = [["plant.x", "probe.x"], ["probe.u_r", "counter.u"]]
+[simulation]
+stop_time = 1.4
+base_step = 0.01
+[components.probe]
+type = "probe_components:Probe"
+step = 0.07
+[components.counter]
+type = "probe_components:Counter"
+step = 0.01
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.07
+parameters = { x0 = 2.0, h_max = 0.01 }
+"""
+    sim = Simulation.from_file(write(tmp_path, text))
+    res = sim.run(progress=False)
+    assert res.ok and res.time[-1] == 1.4 and len(res.time) == 141
+    probe = sim.system.components["probe"]
+    times = [round(t, 9) for t, _ in probe.seen]
+    assert times == [round(0.07 * k, 9) for k in range(21)]
+    # The plant (step 0.07) publishes only at its own step ends: its outputs are held
+    # in between, and the counter (0.01) ran 140 steps.
+    x = res["plant.x"]
+    for k in range(20):
+        block = x[7 * k: 7 * k + 7]
+        assert np.all(block == block[0])
+    assert res["counter.n"][-1] == 140
+
+
+def test_controller_sees_plant_at_its_sampling_time(tmp_path):
+    """Gauss-Seidel: the probe at t reads plant.x(t), and the plant uses u(t) at once."""
+    text = """
+connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"], ["probe.u_l", "plant.u_l"]]
+[simulation]
+stop_time = 1.0
+base_step = 0.02
+[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+parameters = { gain = 2.0 }
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+parameters = { x0 = 1.0, h_max = 0.005 }
+"""
+    sim = Simulation.from_file(write(tmp_path, text))
+    res = sim.run(progress=False)
+    probe = sim.system.components["probe"]
+    for t, seen in probe.seen:
+        i = int(round(t / 0.02))
+        assert res.time[i] == pytest.approx(t)
+        assert seen["x"] == res["plant.x"][i]          # the plant state at exactly t
+        assert res["probe.u_r"][i] == 2.0 * seen["x"]   # recorded in the same row
+    # u computed at t = 0 from x(0) = 1 (u_r = 2, u_l = -2) turns the plant at once.
+    assert res["plant.omega"][0] == 0 and res["plant.omega"][1] > 0
+
+
+def test_jacobi_reads_values_from_tick_start(tmp_path):
+    text = """
+connections = [["driver.u_r", "probe.x"]]
+[simulation]
+stop_time = 0.4
+base_step = 0.1
+algorithm = "{alg}"
+[components.driver]
+type = "components.sources:Schedule"
+step = 0.1
+parameters = {{ times = [0.0, 0.2], u_r = [1.0, 5.0], u_l = [0.0, 0.0] }}
+[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+"""
+    seen = {}
+    for alg in ("gauss-seidel", "jacobi"):
+        sim = Simulation.from_file(write(tmp_path, text.format(alg=alg)))
+        sim.run(progress=False)
+        seen[alg] = [s["x"] for _, s in sim.system.components["probe"].seen]
+    assert seen["gauss-seidel"] == [1.0, 1.0, 5.0, 5.0, 5.0]
+    assert seen["jacobi"] == [1.0, 1.0, 1.0, 5.0, 5.0]
+
+
+def test_python_api_step_and_read(tmp_path):
+    sim = Simulation.from_file(write(tmp_path, OPEN_LOOP.format(stop=2.0, driver_step=0.1)))
+    sim.initialize()
+    assert sim.time == 0.0
+    assert sim.step() == pytest.approx(0.02)
+    assert sim.run_until(1.0) == 1.0
+    x_mid = sim.get("plant.x")
+    assert x_mid > 0
+    with pytest.raises(KeyError, match="no signal"):
+        sim.get("plant.nope")
+    res = sim.run(progress=False)
+    assert res.time[-1] == 2.0
+    assert res["plant.x"][50] == x_mid
+    assert set(sim.signals) >= {"plant.x", "driver.u_r"}
+
+
+def test_results_files_and_csv_round_trip(tmp_path):
+    path = write(tmp_path, OPEN_LOOP.format(stop=1.0, driver_step=0.1))
+    out = tmp_path / "out"
+    res = run_scenario(path, out, progress=False)
+    assert res.ok
+    t, sig = read_signals_csv(out / "signals.csv")
+    header = (out / "signals.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "plant.x" in header and "driver.u_r" in header
+    assert np.array_equal(sig["plant.x"], res["plant.x"])  # bit-exact through the CSV
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("mse_position", "mse_velocity", "settle_time", "max_abs_u", "wall_time_s",
+                "controller_step_ms_median", "controller_step_ms_p99", "events"):
+        assert key in metrics
+    assert (out / "trajectory.png").stat().st_size > 1000
+
+
+def test_failure_mid_run_keeps_results(tmp_path):
+    text = """
+connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"], ["probe.u_l", "plant.u_l"]]
+[simulation]
+stop_time = 5.0
+base_step = 0.02
+[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+parameters = { gain = 1.0, fail_at = 2.0 }
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+parameters = { x0 = 1.0, h_max = 0.01 }
+"""
+    out = tmp_path / "out"
+    res = run_scenario(write(tmp_path, text), out, progress=False)
+    assert not res.ok
+    assert "probe" in res.error and "2" in res.error
+    t, sig = read_signals_csv(out / "signals.csv")
+    assert t[-1] == pytest.approx(1.98)  # every row before the failing tick
+    assert len(t) == 100
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False
+    ev = [e for e in m["events"] if e["kind"] == "error"]
+    assert ev and ev[0]["component"] == "probe" and ev[0]["time"] == pytest.approx(2.0)
+
+
+def test_nan_on_a_connection_stops_with_component_variable_and_time(tmp_path):
+    text = """
+connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"]]
+[simulation]
+stop_time = 3.0
+base_step = 0.02
+[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+parameters = { nan_at = 1.0 }
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+parameters = { h_max = 0.01 }
+"""
+    out = tmp_path / "out"
+    res = run_scenario(write(tmp_path, text), out, progress=False)
+    assert not res.ok
+    assert "'probe'" in res.error and "u_r" in res.error and "t = 1" in res.error
+    t, _ = read_signals_csv(out / "signals.csv")
+    assert t[-1] == pytest.approx(0.98)
+
+
+def test_components_are_terminated_after_failure(tmp_path):
+    text = OPEN_LOOP.format(stop=1.0, driver_step=0.1).replace(
+        "[components.plant]", """[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+parameters = { fail_at = 0.5 }
+
+[components.plant]""").replace(
+        'connections = [', 'connections = [["plant.x", "probe.x"], ')
+    sim = Simulation.from_file(write(tmp_path, text))
+    res = sim.run(progress=False)
+    assert not res.ok
+    assert sim.system.components["probe"].terminated
+
+
+def test_scenario_order_and_metrics_roles(tmp_path):
+    text = OPEN_LOOP.format(stop=1.0, driver_step=0.1).replace(
+        "base_step = 0.02", 'base_step = 0.02\norder = ["plant", "driver"]')
+    sc = load_scenario(write(tmp_path, text))
+    assert sc.order == ["plant", "driver"]
+    assert sc.n_ticks == 50
