@@ -1,0 +1,264 @@
+"""Build the project's FMUs into ``.fmu`` files.
+
+The plant FMU ``WMR`` is compiled from the C sources in ``fmus/wmr`` with the system C
+compiler and the FMI 2.0 headers shipped inside the installed ``fmpy`` package, then
+packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` and
+``sources/`` (so that it is also a source FMU).
+
+Other FMUs register a builder in :data:`BUILDERS`; ``unicycle`` is written in Python by
+``fmus.unicycle.build`` and imported only when it is built.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "ensure_fmu", "wmr_sources"]
+
+#: Folder of the C sources of ``WMR``; next to this file both in the repository and in an
+#: installed package (the sources are package data).
+WMR_DIR = Path(__file__).resolve().parent / "wmr"
+
+_WMR_C_FILES = ("fmu.c", "model.c")
+_WMR_H_FILES = ("model.h",)
+_PLATFORM = "linux64"
+
+_BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="WMR" description="FMI 2.0 co-simulation; compile
+    all files into one shared library named WMR with the FMI 2 headers on the include path">
+    <SourceFileSet language="C99">
+      <SourceFile name="fmu.c"/>
+      <SourceFile name="model.c"/>
+    </SourceFileSet>
+    <Library name="m"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built (missing compiler, compile error, missing builder)."""
+
+
+def default_out_dir() -> Path:
+    """The default output folder, ``build/fmus`` below the current working directory."""
+    return Path.cwd() / "build" / "fmus"
+
+
+def wmr_sources() -> list[Path]:
+    """The source files of ``WMR.fmu`` (C, headers, model description)."""
+    return [WMR_DIR / n for n in (*_WMR_C_FILES, *_WMR_H_FILES, "modelDescription.xml")]
+
+
+def _fmi2_include_dir() -> Path:
+    """The folder of ``fmi2Functions.h`` inside the installed fmpy package."""
+    try:
+        import fmpy
+    except ImportError as exc:  # pragma: no cover - fmpy is a hard dependency
+        raise BuildError("fmpy is not installed; it provides the FMI 2 headers") from exc
+    inc = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (inc / "fmi2Functions.h").is_file():
+        raise BuildError(f"the FMI 2 headers were not found in the fmpy package ({inc})")
+    return inc
+
+
+def _find_compiler() -> str:
+    """The C compiler: ``$CC`` if set, else ``cc`` or ``gcc`` from ``PATH``."""
+    env_cc = os.environ.get("CC")
+    if env_cc:
+        # CC may carry flags ("gcc -m64"); only the program itself must exist.
+        prog = env_cc.split()[0]
+        if shutil.which(prog) is None:
+            raise BuildError(f"the C compiler CC={env_cc!r} was not found on PATH")
+        return env_cc
+    for name in ("cc", "gcc"):
+        if shutil.which(name):
+            return name
+    raise BuildError(
+        "no C compiler found (tried $CC, cc, gcc); the WMR FMU is compiled from C. "
+        "Install one, e.g. `apt-get install gcc`, or set CC to your compiler."
+    )
+
+
+def _compile_wmr(so_path: Path) -> None:
+    cc = _find_compiler()
+    cmd = [
+        *cc.split(),
+        "-std=c99",
+        "-O2",
+        "-fPIC",
+        "-shared",
+        # Only the fmi2* entry points are exported; the model stays internal so that two
+        # FMUs with the same helper names cannot clash inside one process.
+        "-fvisibility=hidden",
+        "-I",
+        str(_fmi2_include_dir()),
+        "-I",
+        str(WMR_DIR),
+        *(str(WMR_DIR / f) for f in _WMR_C_FILES),
+        "-o",
+        str(so_path),
+        "-lm",
+    ]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as exc:
+        raise BuildError(f"could not run the C compiler {cc!r}: {exc}") from exc
+    if proc.returncode != 0:
+        raise BuildError(
+            "compiling WMR failed:\n  " + " ".join(cmd) + "\n" + proc.stderr + proc.stdout
+        )
+
+
+def build_wmr(out_dir: Path) -> Path:
+    """Compile the C plant FMU and pack ``WMR.fmu``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Folder to write ``WMR.fmu`` into (created if missing).
+
+    Returns
+    -------
+    Path
+        The written ``.fmu`` file.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / "WMR.fmu"
+    with tempfile.TemporaryDirectory(prefix="wmr-build-") as tmp:
+        so_path = Path(tmp) / "WMR.so"
+        _compile_wmr(so_path)
+        # Write next to the target and rename, so that a concurrent reader (another test
+        # process, the orchestrator) never sees a half-written zip.
+        fd, partial = tempfile.mkstemp(prefix=".WMR-", suffix=".fmu.part", dir=out_dir)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+                zf.write(WMR_DIR / "modelDescription.xml", "modelDescription.xml")
+                zf.write(so_path, f"binaries/{_PLATFORM}/WMR.so")
+                for name in (*_WMR_C_FILES, *_WMR_H_FILES):
+                    zf.write(WMR_DIR / name, f"sources/{name}")
+                zf.writestr("sources/buildDescription.xml", _BUILD_DESCRIPTION)
+            os.replace(partial, target)
+        except BaseException:
+            Path(partial).unlink(missing_ok=True)
+            raise
+    return target
+
+
+def _build_unicycle(out_dir: Path) -> Path:
+    try:
+        from fmus.unicycle.build import build
+    except ImportError as exc:
+        raise BuildError(
+            f"the unicycle FMU builder (fmus.unicycle.build) is not available: {exc}"
+        ) from exc
+    return Path(build(Path(out_dir)))
+
+
+#: Builders by FMU name: each takes the output folder and returns the written ``.fmu``.
+BUILDERS: dict[str, Callable[[Path], Path]] = {
+    "wmr": build_wmr,
+    "unicycle": _build_unicycle,
+}
+
+def _sources(name: str) -> list[Path]:
+    if name == "wmr":
+        return wmr_sources()
+    folder = Path(__file__).resolve().parent / name
+    return [p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+
+
+def build_fmu(name: str, out_dir: Path | None = None) -> Path:
+    """Build one FMU by its registry name.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`BUILDERS` (``"wmr"``, ``"unicycle"``), case-insensitive.
+    out_dir : Path, optional
+        Output folder; default ``build/fmus`` below the current working directory.
+
+    Returns
+    -------
+    Path
+        The written ``.fmu`` file.
+
+    Raises
+    ------
+    BuildError
+        Unknown name, missing compiler or builder, or a failed compilation.
+    """
+    key = name.lower()
+    if key not in BUILDERS:
+        raise BuildError(f"unknown FMU {name!r}; known FMUs: {', '.join(sorted(BUILDERS))}")
+    return BUILDERS[key](Path(out_dir) if out_dir is not None else default_out_dir())
+
+
+def build_all(out_dir: Path | None = None) -> list[Path]:
+    """Build every registered FMU; a builder whose module is missing is skipped.
+
+    Parameters
+    ----------
+    out_dir : Path, optional
+        Output folder; default ``build/fmus`` below the current working directory.
+
+    Returns
+    -------
+    list of Path
+        The written ``.fmu`` files.
+    """
+    out_dir = Path(out_dir) if out_dir is not None else default_out_dir()
+    built = []
+    for name in BUILDERS:
+        try:
+            built.append(build_fmu(name, out_dir))
+        except BuildError as exc:
+            if name == "wmr":
+                raise
+            print(f"skipping FMU {name!r}: {exc}", file=sys.stderr)
+    return built
+
+
+def ensure_fmu(name: str, out_dir: Path | None = None) -> Path:
+    """Return the path of a built FMU, rebuilding it only when a source is newer.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`BUILDERS`.
+    out_dir : Path, optional
+        Output folder; default ``build/fmus`` below the current working directory.
+
+    Returns
+    -------
+    Path
+        The up-to-date ``.fmu`` file.
+    """
+    key = name.lower()
+    out_dir = Path(out_dir) if out_dir is not None else default_out_dir()
+    if key not in BUILDERS:
+        raise BuildError(f"unknown FMU {name!r}; known FMUs: {', '.join(sorted(BUILDERS))}")
+    # Builders name their file after the model (WMR.fmu, Unicycle.fmu): match the stem.
+    existing = sorted(p for p in out_dir.glob("*.fmu") if p.stem.lower() == key)
+    if existing:
+        target = existing[0]
+        built = target.stat().st_mtime
+        sources = _sources(key) + [Path(__file__).resolve()]
+        if all(s.stat().st_mtime <= built for s in sources if s.exists()):
+            return target
+    return build_fmu(key, out_dir)
+
+
+if __name__ == "__main__":  # pragma: no cover - convenience entry point
+    for path in build_all(Path(sys.argv[1]) if len(sys.argv) > 1 else None):
+        print(path)

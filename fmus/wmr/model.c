@@ -1,0 +1,171 @@
+/* Equations of the wheeled mobile robot with DC motors; see model.h. */
+#include "model.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+void wmr_default_params(WmrParams *p) {
+    p->r = 0.15; p->b = 0.75; p->d = 0.3;
+    p->m_c = 36.0; p->m_w = 1.0;
+    p->I_c = 15.625; p->I_m = 0.0025;
+    p->K1 = 7.2; p->K2 = 2.592;
+    p->R_a = 1.0; p->L_a = 0.0;
+    p->F_v_lin = 0.0; p->F_c_lin = 0.0; p->F_v_ang = 0.0; p->F_c_ang = 0.0;
+    p->eps_sgn = 0.001;
+    p->x0 = 0.0; p->y0 = 0.0; p->theta0 = 0.0; p->v0 = 0.0; p->omega0 = 0.0;
+    p->h_max = 0.001;
+}
+
+const WmrParamInfo wmr_param_table[WMR_NPARAMS] = {
+    {"r", offsetof(WmrParams, r)},           {"b", offsetof(WmrParams, b)},
+    {"d", offsetof(WmrParams, d)},           {"m_c", offsetof(WmrParams, m_c)},
+    {"m_w", offsetof(WmrParams, m_w)},       {"I_c", offsetof(WmrParams, I_c)},
+    {"I_m", offsetof(WmrParams, I_m)},       {"K1", offsetof(WmrParams, K1)},
+    {"K2", offsetof(WmrParams, K2)},         {"R_a", offsetof(WmrParams, R_a)},
+    {"L_a", offsetof(WmrParams, L_a)},       {"F_v_lin", offsetof(WmrParams, F_v_lin)},
+    {"F_c_lin", offsetof(WmrParams, F_c_lin)}, {"F_v_ang", offsetof(WmrParams, F_v_ang)},
+    {"F_c_ang", offsetof(WmrParams, F_c_ang)}, {"eps_sgn", offsetof(WmrParams, eps_sgn)},
+    {"x0", offsetof(WmrParams, x0)},         {"y0", offsetof(WmrParams, y0)},
+    {"theta0", offsetof(WmrParams, theta0)}, {"v0", offsetof(WmrParams, v0)},
+    {"omega0", offsetof(WmrParams, omega0)}, {"h_max", offsetof(WmrParams, h_max)},
+};
+
+double *wmr_param_ptr(WmrParams *p, int k) {
+    return (double *)((char *)p + wmr_param_table[k].offset);
+}
+
+/* Parameters that must be > 0 (they divide or are physical sizes) and >= 0. */
+static const char *const positive[] = {"r", "b", "m_c", "m_w", "I_c", "R_a", "eps_sgn", "h_max"};
+static const char *const nonnegative[] = {"d", "I_m", "K1", "K2", "L_a",
+                                          "F_v_lin", "F_c_lin", "F_v_ang", "F_c_ang"};
+
+static int in_list(const char *name, const char *const *list, size_t n) {
+    for (size_t k = 0; k < n; k++)
+        if (strcmp(name, list[k]) == 0) return 1;
+    return 0;
+}
+
+int wmr_check_params(const WmrParams *p, char *msg, size_t msg_size) {
+    WmrParams copy = *p;
+    for (int k = 0; k < WMR_NPARAMS; k++) {
+        const char *name = wmr_param_table[k].name;
+        const double value = *wmr_param_ptr(&copy, k);
+        /* A NaN passes no comparison, so finiteness is checked first and separately. */
+        if (!isfinite(value)) {
+            snprintf(msg, msg_size, "parameter %s = %g is not finite", name, value);
+            return 0;
+        }
+        if (in_list(name, positive, sizeof positive / sizeof positive[0]) && !(value > 0)) {
+            snprintf(msg, msg_size, "parameter %s = %g must be > 0", name, value);
+            return 0;
+        }
+        if (in_list(name, nonnegative, sizeof nonnegative / sizeof nonnegative[0])
+            && !(value >= 0)) {
+            snprintf(msg, msg_size, "parameter %s = %g must be >= 0", name, value);
+            return 0;
+        }
+    }
+    if (msg_size > 0) msg[0] = '\0';
+    return 1;
+}
+
+void wmr_initial_state(const WmrParams *p, double s[WMR_NSTATES]) {
+    s[WMR_X] = p->x0;
+    s[WMR_Y] = p->y0;
+    s[WMR_THETA] = p->theta0;
+    s[WMR_V] = p->v0;
+    s[WMR_OMEGA] = p->omega0;
+    s[WMR_IR] = 0.0;
+    s[WMR_IL] = 0.0;
+}
+
+static double mass(const WmrParams *p) { return p->m_c + 2.0 * p->m_w; }
+
+static double inertia(const WmrParams *p) {
+    return p->I_c + 2.0 * p->I_m + p->m_c * p->d * p->d + 2.0 * p->m_w * p->b * p->b;
+}
+
+/* K2/K1 converts wheel speed to back-EMF; K1 == 0 means a motor with no torque. */
+static double emf_ratio(const WmrParams *p) { return p->K1 > 0 ? p->K2 / p->K1 : 0.0; }
+
+void wmr_derivatives(const WmrParams *p, const double s[WMR_NSTATES], const WmrInputs *u,
+                     double ds[WMR_NSTATES]) {
+    const double theta = s[WMR_THETA], v = s[WMR_V], w = s[WMR_OMEGA];
+    const double w_r = (v + p->b * w) / p->r;
+    const double w_l = (v - p->b * w) / p->r;
+    double tau_r, tau_l;
+    if (p->L_a > 0) {
+        tau_r = p->K1 * p->R_a * s[WMR_IR];
+        tau_l = p->K1 * p->R_a * s[WMR_IL];
+    } else {
+        tau_r = p->K1 * u->u_r - p->K2 * w_r;
+        tau_l = p->K1 * u->u_l - p->K2 * w_l;
+    }
+    const double fric_v = p->F_v_lin * v + p->F_c_lin * tanh(v / p->eps_sgn);
+    const double fric_w = p->F_v_ang * w + p->F_c_ang * tanh(w / p->eps_sgn);
+    /* Same operation order as components/robot_model.py so both agree to rounding. */
+    ds[WMR_X] = v * cos(theta);
+    ds[WMR_Y] = v * sin(theta);
+    ds[WMR_THETA] = w;
+    ds[WMR_V] = ((tau_r + tau_l) / p->r - p->m_c * p->d * w * w - fric_v - u->tau_d_v) / mass(p);
+    ds[WMR_OMEGA] = (p->b * (tau_r - tau_l) / p->r + p->m_c * p->d * w * v - fric_w - u->tau_d_w)
+                    / inertia(p);
+    if (p->L_a > 0) {
+        const double k = emf_ratio(p);
+        ds[WMR_IR] = (u->u_r - p->R_a * s[WMR_IR] - k * w_r) / p->L_a;
+        ds[WMR_IL] = (u->u_l - p->R_a * s[WMR_IL] - k * w_l) / p->L_a;
+    } else {
+        ds[WMR_IR] = 0.0;
+        ds[WMR_IL] = 0.0;
+    }
+}
+
+void wmr_rk4_step(const WmrParams *p, double s[WMR_NSTATES], const WmrInputs *u, double h) {
+    double k1[WMR_NSTATES], k2[WMR_NSTATES], k3[WMR_NSTATES], k4[WMR_NSTATES];
+    double tmp[WMR_NSTATES];
+    int j;
+    wmr_derivatives(p, s, u, k1);
+    for (j = 0; j < WMR_NSTATES; j++) tmp[j] = s[j] + 0.5 * h * k1[j];
+    wmr_derivatives(p, tmp, u, k2);
+    for (j = 0; j < WMR_NSTATES; j++) tmp[j] = s[j] + 0.5 * h * k2[j];
+    wmr_derivatives(p, tmp, u, k3);
+    for (j = 0; j < WMR_NSTATES; j++) tmp[j] = s[j] + h * k3[j];
+    wmr_derivatives(p, tmp, u, k4);
+    for (j = 0; j < WMR_NSTATES; j++)
+        s[j] = s[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+}
+
+long wmr_substeps(double T, double h_max) {
+    /* The 1e-9 slack keeps T = k*h_max (up to rounding) at k substeps, as the numpy
+     * reference does, instead of k+1. */
+    double n = ceil(T / h_max - 1e-9);
+    if (!(n >= 1.0)) return 1;
+    if (n > 1e12) return (long)1e12;
+    return (long)n;
+}
+
+void wmr_integrate(const WmrParams *p, double s[WMR_NSTATES], const WmrInputs *u, double T) {
+    const long n = wmr_substeps(T, p->h_max);
+    const double h = T / (double)n;
+    for (long k = 0; k < n; k++) wmr_rk4_step(p, s, u, h);
+}
+
+void wmr_outputs(const WmrParams *p, const double s[WMR_NSTATES], const WmrInputs *u,
+                 WmrOutputs *y) {
+    y->x = s[WMR_X];
+    y->y = s[WMR_Y];
+    y->theta = s[WMR_THETA];
+    y->v = s[WMR_V];
+    y->omega = s[WMR_OMEGA];
+    y->w_r = (s[WMR_V] + p->b * s[WMR_OMEGA]) / p->r;
+    y->w_l = (s[WMR_V] - p->b * s[WMR_OMEGA]) / p->r;
+    if (p->L_a > 0) {
+        y->i_r = s[WMR_IR];
+        y->i_l = s[WMR_IL];
+    } else {
+        const double k = emf_ratio(p);
+        y->i_r = (u->u_r - k * y->w_r) / p->R_a;
+        y->i_l = (u->u_l - k * y->w_l) / p->R_a;
+    }
+}
