@@ -15,11 +15,13 @@ class Probe:
     outputs = ("u_r", "u_l")
 
     def __init__(self, gain: float = 1.0, inputs: list[str] | None = None,
-                 fail_at: float | None = None, nan_at: float | None = None) -> None:
+                 fail_at: float | None = None, nan_at: float | None = None,
+                 huge_at: float | None = None) -> None:
         self.inputs = tuple(inputs or ["x"])
         self.gain = gain
         self.fail_at = fail_at
         self.nan_at = nan_at
+        self.huge_at = huge_at
         self.seen: list[tuple[float, dict]] = []
         self._in: dict = {}
         self._out = {"u_r": 0.0, "u_l": 0.0}
@@ -39,6 +41,8 @@ class Probe:
         self.seen.append((t, dict(self._in)))
         x = self._in.get("x", 0.0)
         u = math.nan if (self.nan_at is not None and t >= self.nan_at - 1e-12) else self.gain * x
+        if self.huge_at is not None and t >= self.huge_at - 1e-12:
+            u = 1e300  # finite, but drives an FMU's state to overflow
         self._out = {"u_r": u, "u_l": -u}
         self.step_times.append(1e-4)
 
