@@ -81,13 +81,16 @@ class RobotParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"robot parameter {f.name!r} must be a finite number, got {value!r}")
+                raise ValueError(f"robot parameter {f.name!r} must be a finite number, "
+                                 f"got {value!r}")
         for name in ("r", "b", "m_c", "m_w", "I_c", "R_a", "eps_sgn"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"robot parameter {name!r} must be > 0, got {getattr(self, name)!r}")
+                raise ValueError(f"robot parameter {name!r} must be > 0, "
+                                 f"got {getattr(self, name)!r}")
         for name in ("I_m", "L_a", "K1", "K2", "d"):
             if getattr(self, name) < 0:
-                raise ValueError(f"robot parameter {name!r} must be >= 0, got {getattr(self, name)!r}")
+                raise ValueError(f"robot parameter {name!r} must be >= 0, "
+                                 f"got {getattr(self, name)!r}")
 
     @classmethod
     def from_dict(cls, values: dict | None) -> RobotParameters:
@@ -126,7 +129,7 @@ class RobotParameters:
 
 
 def wheel_speeds(p: RobotParameters, v, omega):
-    """Wheel angular speeds of eq. (7), ``(w_r, w_l)`` in rad/s, from ``v`` (m/s), ``omega`` (rad/s)."""
+    """Wheel speeds of eq. (7), ``(w_r, w_l)`` (rad/s), from ``v`` (m/s) and ``omega`` (rad/s)."""
     return (v + p.b * omega) / p.r, (v - p.b * omega) / p.r
 
 

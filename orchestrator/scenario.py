@@ -288,9 +288,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     _unknown(source, "simulation.", sim, SIMULATION_KEYS)
     for req in ("stop_time", "base_step"):
         if req not in sim:
-            raise ScenarioError(source, f"simulation.{req}", "missing; expected a number of seconds")
+            raise ScenarioError(source, f"simulation.{req}",
+                                "missing; expected a number of seconds")
     base = _number(source, "simulation.base_step", sim["base_step"], positive=True)
-    start = _number(source, "simulation.start_time", sim.get("start_time", 0.0), nonnegative=True)
+    start = _number(source, "simulation.start_time", sim.get("start_time", 0.0),
+                    nonnegative=True)
     stop = _number(source, "simulation.stop_time", sim["stop_time"], positive=True)
     if stop <= start:
         raise ScenarioError(source, "simulation.stop_time",
@@ -321,8 +323,9 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
 
     order = sim.get("order", list(components))
     if not isinstance(order, list) or sorted(map(str, order)) != sorted(components):
-        raise ScenarioError(source, "simulation.order", f"expected a list naming every "
-                            f"component once, i.e. a permutation of {list(components)}, got {order!r}")
+        raise ScenarioError(source, "simulation.order", "expected a list naming every "
+                            f"component once, i.e. a permutation of {list(components)}, "
+                            f"got {order!r}")
 
     connections = _connections(source, data.get("connections", []), components)
 
