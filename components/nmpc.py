@@ -1,0 +1,425 @@
+"""Nonlinear model predictive controller of Sinaeefar & Farrokhi, section 2.2.
+
+At every sample ``k`` (time ``t``), with the measured state ``s_k`` and the decision
+variables ``z`` = the first ``Nc`` voltage pairs (V), the controller minimises cost (13)::
+
+    J(z) = sum_{j=1..Np} e_j' Q e_j + sum_{j=0..Nc-1} (u_j - u_ref_j)' R (u_j - u_ref_j)
+
+where ``e_j`` is the predicted pose at ``k + j`` minus the reference pose at ``t + j T``
+(heading error wrapped to ``(-pi, pi]``), ``u_ref_j`` the feed-forward voltages of the
+reference at ``t + j T`` computed with the controller's model, and after ``Nc`` moves the
+last voltage is held (move blocking), subject to bounds (14) ``u_min <= u <= u_max``.
+
+The minimisation is Gauss-Newton / SQP: the predictor's trajectory is linearised along
+the current plan, the quadratic model of ``J`` is minimised under the bounds as a QP
+(:mod:`components.qp`), and the step is accepted when it lowers the true nonlinear cost
+(otherwise halved a few times). It starts from the previous plan shifted by one sample
+and stops when the step is smaller than ``tolerance``.
+
+When the QP solver fails or reports a non-optimal status, the controller applies the
+best feasible plan it has (the shifted plan or the last accepted iterate, clipped to the
+bounds), records a ``solver_fallback`` event and carries on.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from components.predictors import PREDICTOR_KINDS, make_predictor
+from components.qp import QPSolver
+from components.references import feedforward_voltages, make_trajectory
+from components.robot_model import RobotParameters
+
+__all__ = ["NMPCController", "wrap_angle"]
+
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+
+
+def wrap_angle(a):
+    """Wrap angle(s) (rad) to ``(-pi, pi]``."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
+
+
+# -- parameter validation (shared with the baseline) ----------------------------------
+def _int(name: str, value, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    value = int(value)
+    if value < low or (high is not None and value > high):
+        rng = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{name} must be an integer {rng}, got {value}")
+    return value
+
+
+def _float(name: str, value, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+            or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonneg and value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return float(value)
+
+
+def _vector(name: str, value, n: int, nonneg: bool = False) -> np.ndarray:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * n
+    if not isinstance(value, (Sequence, np.ndarray)) or isinstance(value, str) \
+            or len(value) != n:
+        raise ValueError(f"{name} must be a list of {n} numbers, got {value!r}")
+    out = np.array([_float(f"{name}[{i}]", v, nonneg=nonneg) for i, v in enumerate(value)])
+    return out
+
+
+def _bounds(u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
+    lo = _vector("u_min", u_min, 2)
+    hi = _vector("u_max", u_max, 2)
+    if np.any(lo >= hi):
+        raise ValueError(f"u_min must be below u_max (V) for both wheels, "
+                         f"got u_min={lo.tolist()}, u_max={hi.tolist()}")
+    return lo, hi
+
+
+def _model(name: str, value) -> RobotParameters:
+    if isinstance(value, RobotParameters):
+        return value
+    if value is not None and not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be a table of robot parameters, got {value!r}")
+    try:
+        return RobotParameters.from_dict(value)
+    except ValueError as exc:
+        raise ValueError(f"{name}: {exc}") from None
+
+
+def _trajectory(value):
+    try:
+        return make_trajectory(value if value is not None else {"kind": "circle"})
+    except ValueError as exc:
+        raise ValueError(f"trajectory: {exc}") from None
+
+
+class NMPCController:
+    """NMPC co-simulation component (sampled at ``T``).
+
+    Inputs ``x``, ``y`` (m), ``theta`` (rad), ``v`` (m/s), ``omega`` (rad/s): the plant's
+    measured state; outputs ``u_r``, ``u_l`` (V), held over the sample.
+
+    Parameters
+    ----------
+    trajectory : dict
+        Reference spec for :func:`components.references.make_trajectory` (default: the
+        paper's circle).
+    model : dict
+        :class:`RobotParameters` fields of the controller's approximate model (defaults
+        for missing fields); it gives the feed-forward voltages and initialises the
+        fuzzy predictor.
+    predictor : str
+        ``"fuzzy"`` (adaptive), ``"fuzzy-fixed"`` or ``"oracle"`` (exact model with
+        ``oracle_model``); a predictor object is also accepted.
+    oracle_model : dict, optional
+        The true parameters for the oracle (default: ``model``).
+    oracle : dict, optional
+        Oracle options ``h_max``, ``jac_h_max`` (s), ``tau_d`` (``[N, N m]``).
+    Np, Nc : int
+        Prediction and control horizons, ``Np >= Nc >= 1`` (paper: 5 and 1).
+    Q : list of 3 float
+        Weights of the ``x``, ``y`` (1/m^2) and heading (1/rad^2) errors (paper: 50, 30, 1).
+    R : list of 2 float
+        Weights of the voltage deviations (1/V^2) (paper: 0.005, 0.005).
+    u_min, u_max : float or list of 2 float
+        Voltage bounds (V) (paper: -12, 12).
+    T : float
+        Sample time (s) (paper: 0.1); must equal the component's step.
+    solver : str
+        QP solver: any ``qpsolvers`` name (default ``"clarabel"``) or
+        ``"clarabel-persistent"`` (in-place updated Clarabel, much faster).
+    solver_options : dict, optional
+        Passed to the QP solver (e.g. ``{"max_iter": 50}``).
+    max_iterations : int
+        Largest number of Gauss-Newton iterations (QPs) per sample.
+    tolerance : float
+        Stop when the largest voltage step is below this (V).
+    line_search : bool
+        Check each step on the nonlinear cost and halve it when the cost rises.
+    feedforward : bool
+        Penalise ``u - u_ref`` (True, paper) or ``u`` itself (False).
+    alpha : float
+        Learning rate of the adaptive fuzzy predictor (paper: 0.92).
+    fuzzy : dict, optional
+        Further ``FuzzyPredictor`` options (``init``, ``seed``, ...).
+    """
+
+    inputs: tuple[str, ...] = STATE_NAMES
+    outputs: tuple[str, ...] = ("u_r", "u_l")
+    sampled = True
+    name = "controller"
+
+    def __init__(self, trajectory: dict | None = None, model: dict | None = None,
+                 predictor="fuzzy", oracle_model: dict | None = None,
+                 oracle: dict | None = None, Np: int = 5, Nc: int = 1,
+                 Q=(50.0, 30.0, 1.0), R=(0.005, 0.005), u_min=-12.0, u_max=12.0,
+                 T: float = 0.1, solver: str = "clarabel", solver_options: dict | None = None,
+                 max_iterations: int = 3, tolerance: float = 1e-3, line_search: bool = True,
+                 feedforward: bool = True, alpha: float = 0.92,
+                 fuzzy: dict | None = None) -> None:
+        self.trajectory = _trajectory(trajectory)
+        self.model = _model("model", model)
+        self.Np = _int("Np", Np, 1)
+        self.Nc = _int("Nc", Nc, 1, self.Np)
+        self.Q = _vector("Q", Q, 3, nonneg=True)
+        self.R = _vector("R", R, 2, nonneg=True)
+        self.u_min, self.u_max = _bounds(u_min, u_max)
+        self.T = _float("T", T, positive=True)
+        self.max_iterations = _int("max_iterations", max_iterations, 1)
+        self.tolerance = _float("tolerance", tolerance, positive=True)
+        if not isinstance(line_search, bool):
+            raise ValueError(f"line_search must be true or false, got {line_search!r}")
+        if not isinstance(feedforward, bool):
+            raise ValueError(f"feedforward must be true or false, got {feedforward!r}")
+        self.line_search = line_search
+        self.feedforward = feedforward
+        alpha = _float("alpha", alpha)
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+        if solver_options is not None and not isinstance(solver_options, Mapping):
+            raise ValueError(f"solver_options must be a table, got {solver_options!r}")
+        try:
+            self.qp = QPSolver(2 * self.Nc, solver, options=solver_options)
+        except ValueError as exc:
+            raise ValueError(f"solver: {exc}") from None
+        self.solver = self.qp.name
+
+        if isinstance(predictor, str):
+            if predictor not in PREDICTOR_KINDS:
+                raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)}, "
+                                 f"got {predictor!r}")
+            if predictor == "oracle":
+                if oracle is not None and not isinstance(oracle, Mapping):
+                    raise ValueError(f"oracle must be a table of options, got {oracle!r}")
+                true_model = (_model("oracle_model", oracle_model)
+                              if oracle_model is not None else self.model)
+                self.predictor = make_predictor("oracle", true_model, self.T,
+                                                **dict(oracle or {}))
+            else:
+                if fuzzy is not None and not isinstance(fuzzy, Mapping):
+                    raise ValueError(f"fuzzy must be a table of options, got {fuzzy!r}")
+                options = {"alpha": alpha, **dict(fuzzy or {})}
+                self.predictor = make_predictor(predictor, self.model, self.T, **options)
+        elif hasattr(predictor, "predict") and hasattr(predictor, "observe"):
+            self.predictor = predictor
+        else:
+            raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)} or an object "
+                             f"with observe() and predict(), got {predictor!r}")
+        self._rollout = getattr(self.predictor, "rollout", None)
+
+        Np_, Nc_ = self.Np, self.Nc
+        # Move blocking: u_seq (2 Np) = M z (2 Nc); moves after Nc repeat the last one.
+        M = np.zeros((2 * Np_, 2 * Nc_))
+        for i in range(Np_):
+            j = min(i, Nc_ - 1)
+            M[2 * i, 2 * j] = M[2 * i + 1, 2 * j + 1] = 1.0
+        self._M = M
+        self._block = np.minimum(np.arange(Np_), Nc_ - 1)
+        self._qw = np.tile(self.Q, Np_)
+        self._rw = np.tile(self.R, Nc_)
+        self._Rdiag = np.diag(self._rw)
+        self._lb = np.tile(self.u_min, Nc_)
+        self._ub = np.tile(self.u_max, Nc_)
+        self._t_pred = self.T * np.arange(1, Np_ + 1)
+        self._t_ctrl = self.T * np.arange(Nc_)
+
+        self.events: list[dict] = []
+        self.step_times: list[float] = []
+        self.iterations: list[int] = []
+        self._state = np.zeros(5)
+        self._plan = np.zeros(2 * Nc_)
+        self._u = np.zeros(2)
+        self._u_prev = np.zeros(2)
+        self._started = False
+
+    # -- component interface -------------------------------------------------------
+    def initialize(self, t0: float, step: float) -> None:
+        """Reset for a run from ``t0`` (s); ``step`` (s) must equal ``T``."""
+        if abs(float(step) - self.T) > 1e-9 * max(1.0, self.T):
+            raise ValueError(f"NMPCController: component step {step} s differs from its "
+                             f"sample time T = {self.T} s; set both to the same value")
+        self.events.clear()
+        self.step_times.clear()
+        self.iterations.clear()
+        self._plan = np.clip(self._uref(float(t0)), self._lb, self._ub)
+        self._u = self._plan[:2].copy()
+        self._u_prev = np.zeros(2)
+        self._started = False
+
+    def set_inputs(self, values: Mapping[str, float]) -> None:
+        """Set measured states by name (``x``, ``y``, ``theta``, ``v``, ``omega``)."""
+        for key, value in values.items():
+            try:
+                self._state[STATE_NAMES.index(key)] = value
+            except ValueError:
+                raise KeyError(f"NMPCController has no input {key!r}; "
+                               f"inputs are {list(STATE_NAMES)}") from None
+
+    def do_step(self, t: float, h: float) -> None:
+        """Compute the voltages for ``[t, t + h)`` from the state measured at ``t``."""
+        start = time.perf_counter()
+        state = self._state.copy()
+        self.predictor.observe(state, self._u_prev.copy())
+        if self._started:
+            self._plan = self._shifted(self._plan)
+        self._started = True
+        z, iters = self.solve(state, float(t), self._plan)
+        self._plan = z
+        self._u = z[:2].copy()
+        self._u_prev = self._u.copy()
+        self.iterations.append(iters)
+        self.step_times.append(time.perf_counter() - start)
+
+    def get_outputs(self) -> dict[str, float]:
+        """``u_r``, ``u_l`` (V) for the current sample."""
+        return {"u_r": float(self._u[0]), "u_l": float(self._u[1])}
+
+    def terminate(self) -> None:
+        """Nothing to release."""
+
+    # -- optimisation --------------------------------------------------------------
+    def _uref(self, t: float) -> np.ndarray:
+        if not self.feedforward:
+            return np.zeros(2 * self.Nc)
+        ref = self.trajectory.at(t + self._t_ctrl)
+        return feedforward_voltages(ref, self.model).ravel()
+
+    def _shifted(self, z: np.ndarray) -> np.ndarray:
+        return np.concatenate([z[2:], z[-2:]])
+
+    def _errors(self, traj: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:
+        e = traj[:, :3] - ref_pose
+        e[:, 2] = wrap_angle(e[:, 2])
+        return e.ravel()
+
+    def _cost(self, e: np.ndarray, z: np.ndarray, uref: np.ndarray) -> float:
+        du = z - uref
+        return float(self._qw @ (e * e) + self._rw @ (du * du))
+
+    def _useq(self, z: np.ndarray) -> np.ndarray:
+        return z.reshape(self.Nc, 2)[self._block]
+
+    def _predict_traj(self, state, z):
+        if self._rollout is not None:
+            return self._rollout(state, self._useq(z))
+        return self.predictor.predict(state, self._useq(z))[0]
+
+    def linearise(self, state, t: float, z) -> dict:
+        """The QP of one Gauss-Newton iteration about the plan ``z``.
+
+        Parameters
+        ----------
+        state : array_like, shape (5,)
+            Measured state at ``t``.
+        t : float
+            Sample time instant (s).
+        z : array_like, shape (2 Nc,)
+            Plan ``[u_r(k), u_l(k), ..., u_l(k+Nc-1)]`` (V) to linearise about.
+
+        Returns
+        -------
+        dict
+            ``P`` (2Nc, 2Nc) and ``q`` (2Nc,) of ``min 1/2 z'Pz + q'z``, bounds ``lb``,
+            ``ub``; and the pieces of the linearised cost
+            ``sum qw (e0 + G (z - z0))^2 + sum rw (z - uref)^2``: ``G`` (3Np, 2Nc),
+            ``e0`` (3Np,), ``z0``, ``uref``, ``qw``, ``rw``; ``traj`` (Np, 5) and ``cost``.
+        """
+        state = np.asarray(state, dtype=float)
+        z = np.asarray(z, dtype=float)
+        ref_pose = self.trajectory.pose(t + self._t_pred)
+        uref = self._uref(t)
+        traj, jac = self.predictor.predict(state, self._useq(z))
+        e0 = self._errors(traj, ref_pose)
+        P, q, G = self._qp_data(jac, e0, z, uref)
+        return {"P": P, "q": q, "lb": self._lb.copy(), "ub": self._ub.copy(), "G": G,
+                "e0": e0, "z0": z.copy(), "uref": uref, "qw": self._qw.copy(),
+                "rw": self._rw.copy(), "traj": traj, "cost": self._cost(e0, z, uref)}
+
+    def _qp_data(self, jac, e0, z, uref):
+        Np_ = self.Np
+        G = np.asarray(jac)[:, :3, :, :].reshape(3 * Np_, 2 * Np_) @ self._M
+        QG = self._qw[:, None] * G
+        P = 2.0 * (G.T @ QG + self._Rdiag)
+        q = 2.0 * (QG.T @ (e0 - G @ z) - self._rw * uref)
+        return P, q, G
+
+    def solve(self, state, t: float, z0) -> tuple[np.ndarray, int]:
+        """Run the Gauss-Newton iterations from the plan ``z0`` (V, shape (2 Nc,)).
+
+        Returns the new plan (within the bounds) and the number of QPs solved. Solver
+        failures end the iterations with the best plan so far and add an event.
+        """
+        lb, ub = self._lb, self._ub
+        z = np.clip(np.asarray(z0, dtype=float), lb, ub)
+        ref_pose = self.trajectory.pose(t + self._t_pred)
+        uref = self._uref(t)
+        traj, jac = self.predictor.predict(state, self._useq(z))
+        e = self._errors(traj, ref_pose)
+        if not np.all(np.isfinite(e)) or not np.all(np.isfinite(jac)):
+            self._event(t, "prediction_fallback",
+                        "predictor returned non-finite values; applied the shifted plan")
+            return z, 0
+        cost = self._cost(e, z, uref)
+        iters = 0
+        for it in range(self.max_iterations):
+            P, q, _ = self._qp_data(jac, e, z, uref)
+            res = self.qp.solve(P, q, lb, ub)
+            iters += 1
+            if not res.success:
+                self._event(t, "solver_fallback",
+                            f"QP solver {self.solver!r} failed at Gauss-Newton iteration "
+                            f"{it + 1} with status {res.status!r}; applied the best feasible "
+                            f"plan (shifted previous plan or last accepted iterate, clipped "
+                            f"to the bounds)")
+                break
+            z_new = np.clip(res.x, lb, ub)
+            dz = z_new - z
+            if float(np.max(np.abs(dz))) < self.tolerance:
+                z = z_new
+                break
+            last = it == self.max_iterations - 1
+            if not self.line_search:
+                z = z_new
+                if last:
+                    break
+                traj, jac = self.predictor.predict(state, self._useq(z))
+                e = self._errors(traj, ref_pose)
+                continue
+            # Damped Gauss-Newton: far from the reference the residuals are large, the
+            # Gauss-Newton Hessian misses their curvature and full steps can oscillate,
+            # so each step must lower the true cost, halving it up to three times. The
+            # Jacobian is only needed when another iteration follows.
+            accepted = False
+            for frac in (1.0, 0.5, 0.25, 0.125):
+                z_try = z_new if frac == 1.0 else z + frac * dz
+                if last:
+                    jac_try = None
+                    e_try = self._errors(self._predict_traj(state, z_try), ref_pose)
+                else:
+                    traj_try, jac_try = self.predictor.predict(state, self._useq(z_try))
+                    e_try = self._errors(traj_try, ref_pose)
+                c_try = self._cost(e_try, z_try, uref)
+                if c_try < cost or (frac == 1.0 and c_try == cost):
+                    z, e, cost, jac = z_try, e_try, c_try, jac_try
+                    accepted = True
+                    break
+            if not accepted or last:
+                break
+        return np.clip(z, lb, ub), iters
+
+    def _event(self, t: float, kind: str, message: str) -> None:
+        self.events.append({"time": float(t), "component": self.name, "kind": kind,
+                            "message": message})

@@ -1,0 +1,323 @@
+"""Multi-step predictors for the NMPC: the exact-model oracle and a factory.
+
+Every predictor offers the interface the NMPC uses (duck typed)::
+
+    observe(state, u_prev) -> None
+        state (5,) measured at sample k; u_prev (2,) the voltages applied over [k-1, k).
+        Adaptive predictors learn here.
+    predict(state, u_seq) -> (traj, jac)
+        state (5,) at k; u_seq (N, 2) voltages for samples k..k+N-1; traj (N, 5) the
+        predicted states at k+1..k+N and jac (N, 5, N, 2) = d traj[j] / d u_seq[i].
+
+and optionally ``rollout(state, u_seq) -> traj`` (the trajectory without the Jacobian),
+which the NMPC's line search uses when present.
+
+:class:`OraclePredictor` integrates the contract's equations (those of the plant FMU) with
+the plant's true parameters, so it is the ideal predictor a learned model is measured
+against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from components.robot_model import RobotParameters
+
+__all__ = ["OraclePredictor", "make_predictor", "PREDICTOR_KINDS"]
+
+PREDICTOR_KINDS = ("fuzzy", "fuzzy-fixed", "oracle")
+
+
+class OraclePredictor:
+    """Exact-model predictor: RK4 integration of eq. (10) with forward sensitivities.
+
+    Each sample interval of length ``T`` is integrated with fixed RK4 substeps no longer
+    than ``h_max`` (the scheme of the FMU, with a coarser step). The Jacobian comes from
+    forward sensitivities: the derivative of an RK4 map with substeps no longer than
+    ``jac_h_max`` is propagated exactly (forward mode, no finite differences). The
+    default ``jac_h_max = 0.05`` s (two substeps) costs a fifth of ``h_max = 0.01`` and is
+    accurate to about 1e-5 relative, which only affects how fast Gauss-Newton converges,
+    not where; pass ``jac_h_max = h_max`` for the exact derivative of the predicted map.
+    The pose does not enter the dynamics, which leaves only four tangent directions per
+    interval: initial ``v``, initial ``omega`` and the two voltages; the ``x``, ``y``
+    columns are unit vectors and the ``theta`` column is the rotated position increment
+    (exact for RK4, whose heading stages do not depend on the position).
+
+    The arithmetic is scalar Python on purpose: with five states, per-call overhead of
+    numpy ufuncs costs about ten times more than the floating point work.
+
+    Parameters
+    ----------
+    model : RobotParameters
+        The true parameters (the plant's). With ``L_a > 0`` the motor currents are not
+        measured, so the model is used with the algebraic currents of ``L_a = 0``.
+    T : float
+        Sample time (s), > 0.
+    h_max : float
+        Largest RK4 substep (s), > 0.
+    tau_d : array_like, shape (2,)
+        Known constant disturbance ``[tau_d_v (N), tau_d_w (N m)]``; may be reassigned
+        (attribute ``tau_d``) between calls.
+    jac_h_max : float
+        Largest RK4 substep of the sensitivity integration (s), > 0.
+    """
+
+    def __init__(self, model: RobotParameters | None = None, T: float = 0.1,
+                 h_max: float = 0.01, tau_d=(0.0, 0.0), jac_h_max: float = 0.05) -> None:
+        p = model if model is not None else RobotParameters()
+        if not isinstance(p, RobotParameters):
+            p = RobotParameters.from_dict(p)
+        if not (isinstance(T, (int, float)) and T > 0):
+            raise ValueError(f"OraclePredictor: T must be a number > 0 (s), got {T!r}")
+        if not (isinstance(h_max, (int, float)) and h_max > 0):
+            raise ValueError(f"OraclePredictor: h_max must be a number > 0 (s), got {h_max!r}")
+        self.model = p
+        self.T = float(T)
+        self.n_sub = max(1, math.ceil(self.T / float(h_max) - 1e-9))
+        self.h = self.T / self.n_sub
+        if not (isinstance(jac_h_max, (int, float)) and jac_h_max > 0):
+            raise ValueError(f"OraclePredictor: jac_h_max must be a number > 0 (s), "
+                             f"got {jac_h_max!r}")
+        self.n_jac = max(1, math.ceil(self.T / float(jac_h_max) - 1e-9))
+        self.h_jac = self.T / self.n_jac
+        self.tau_d = tuple(float(x) for x in tau_d)
+        m, inertia = p.mass, p.inertia
+        self._a1 = (2.0 * p.K2 / p.r**2 + p.F_v_lin) / m
+        self._a2 = p.m_c * p.d / m
+        self._b1 = (2.0 * p.b**2 * p.K2 / p.r**2 + p.F_v_ang) / inertia
+        self._b2 = p.m_c * p.d / inertia
+        self._fcv = p.F_c_lin / m
+        self._fcw = p.F_c_ang / inertia
+        self._eps = p.eps_sgn
+        self._gv = p.K1 / (p.r * m)
+        self._gw = p.K1 * p.b / (p.r * inertia)
+        self._m, self._I = m, inertia
+
+    # -- interface -----------------------------------------------------------------
+    def observe(self, state, u_prev) -> None:
+        """The oracle knows the model; nothing to learn."""
+
+    def rollout(self, state, u_seq) -> np.ndarray:
+        """Predicted states at ``k+1..k+N``, shape (N, 5), without the Jacobian."""
+        return self._run(state, u_seq, jacobian=False)[0]
+
+    def predict(self, state, u_seq) -> tuple[np.ndarray, np.ndarray]:
+        """Predict ``N`` samples ahead.
+
+        Parameters
+        ----------
+        state : array_like, shape (5,)
+            ``[x (m), y (m), theta (rad), v (m/s), omega (rad/s)]`` at sample k.
+        u_seq : array_like, shape (N, 2)
+            Voltages (V) held over samples k..k+N-1.
+
+        Returns
+        -------
+        traj : ndarray, shape (N, 5)
+            States at samples k+1..k+N.
+        jac : ndarray, shape (N, 5, N, 2)
+            ``jac[j, :, i, :] = d traj[j] / d u_seq[i]`` (zero for ``i > j``).
+        """
+        return self._run(state, u_seq, jacobian=True)
+
+    # -- implementation ------------------------------------------------------------
+    def _run(self, state, u_seq, jacobian: bool):
+        u_seq = np.asarray(u_seq, dtype=float)
+        if u_seq.ndim != 2 or u_seq.shape[1] != 2:
+            raise ValueError(f"u_seq must have shape (N, 2), got {u_seq.shape}")
+        n = u_seq.shape[0]
+        x, y, th, v, w = (float(c) for c in np.asarray(state, dtype=float)[:5])
+        traj = np.empty((n, 5))
+        jac = np.zeros((n, 5, n, 2)) if jacobian else None
+        jflat = jac.reshape(n, 5, 2 * n) if jacobian else None
+        tv_, tw_ = self.tau_d
+        for k, (ur, ul) in enumerate(u_seq.tolist()):
+            cu = self._gv * (ur + ul) - tv_ / self._m
+            cw = self._gw * (ur - ul) - tw_ / self._I
+            if jacobian:
+                _, _, _, _, _, tan = self._interval_tangent(th, v, w, cu, cw)
+                dx, dy, th1, v1, w1 = self._interval(th, v, w, cu, cw)
+                # Phi: d(state_{k+1}) / d(state_k); B: d(state_{k+1}) / d(u_k).
+                phi = np.eye(5)
+                phi[0, 2], phi[1, 2] = -dy, dx
+                phi[:, 3] = tan[0]
+                phi[:, 4] = tan[1]
+                gv, gw = self._gv, self._gw
+                tc, td = tan[2], tan[3]
+                jflat[k, :, 2 * k] = [gv * a + gw * b for a, b in zip(tc, td, strict=True)]
+                jflat[k, :, 2 * k + 1] = [gv * a - gw * b for a, b in zip(tc, td, strict=True)]
+                if k:
+                    jflat[k, :, :2 * k] = phi @ jflat[k - 1, :, :2 * k]
+            else:
+                dx, dy, th1, v1, w1 = self._interval(th, v, w, cu, cw)
+            x += dx
+            y += dy
+            th, v, w = th1, v1, w1
+            row = traj[k]
+            row[0], row[1], row[2], row[3], row[4] = x, y, th, v, w
+        return traj, jac
+
+    def _f(self, th, v, w, cu, cw):
+        fv = cu - self._a1 * v - self._a2 * w * w
+        fw = cw - self._b1 * w + self._b2 * w * v
+        if self._fcv:
+            fv -= self._fcv * math.tanh(v / self._eps)
+        if self._fcw:
+            fw -= self._fcw * math.tanh(w / self._eps)
+        return v * math.cos(th), v * math.sin(th), w, fv, fw
+
+    def _interval(self, th, v, w, cu, cw):
+        if self._fcv or self._fcw:
+            return self._interval_generic(th, v, w, cu, cw)
+        # Frictionless fast path with the derivative inlined: function calls are the
+        # largest cost of scalar Python here.
+        h = self.h
+        hh, h6 = 0.5 * h, h / 6.0
+        a1, a2, b1, b2 = self._a1, self._a2, self._b1, self._b2
+        cos, sin = math.cos, math.sin
+        dx = dy = 0.0
+        for _ in range(self.n_sub):
+            k1t, k1v = w, cu - a1 * v - a2 * w * w
+            k1w = cw - b1 * w + b2 * w * v
+            c1, s1 = v * cos(th), v * sin(th)
+            t2, v2, w2 = th + hh * k1t, v + hh * k1v, w + hh * k1w
+            k2v, k2w = cu - a1 * v2 - a2 * w2 * w2, cw - b1 * w2 + b2 * w2 * v2
+            c2, s2 = v2 * cos(t2), v2 * sin(t2)
+            t3, v3, w3 = th + hh * w2, v + hh * k2v, w + hh * k2w
+            k3v, k3w = cu - a1 * v3 - a2 * w3 * w3, cw - b1 * w3 + b2 * w3 * v3
+            c3, s3 = v3 * cos(t3), v3 * sin(t3)
+            t4, v4, w4 = th + h * w3, v + h * k3v, w + h * k3w
+            k4v, k4w = cu - a1 * v4 - a2 * w4 * w4, cw - b1 * w4 + b2 * w4 * v4
+            c4, s4 = v4 * cos(t4), v4 * sin(t4)
+            dx += h6 * (c1 + 2.0 * (c2 + c3) + c4)
+            dy += h6 * (s1 + 2.0 * (s2 + s3) + s4)
+            th += h6 * (k1t + 2.0 * (w2 + w3) + w4)
+            v += h6 * (k1v + 2.0 * (k2v + k3v) + k4v)
+            w += h6 * (k1w + 2.0 * (k2w + k3w) + k4w)
+        return dx, dy, th, v, w
+
+    def _interval_generic(self, th, v, w, cu, cw):
+        h = self.h
+        hh, h6 = 0.5 * h, h / 6.0
+        f = self._f
+        dx = dy = 0.0
+        for _ in range(self.n_sub):
+            a = f(th, v, w, cu, cw)
+            b = f(th + hh * a[2], v + hh * a[3], w + hh * a[4], cu, cw)
+            c = f(th + hh * b[2], v + hh * b[3], w + hh * b[4], cu, cw)
+            d = f(th + h * c[2], v + h * c[3], w + h * c[4], cu, cw)
+            dx += h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0])
+            dy += h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1])
+            th += h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])
+            v += h6 * (a[3] + 2.0 * (b[3] + c[3]) + d[3])
+            w += h6 * (a[4] + 2.0 * (b[4] + c[4]) + d[4])
+        return dx, dy, th, v, w
+
+    def _coeffs(self, th, v, w, cu, cw):
+        """Derivative at one stage and the Jacobian entries the tangents need."""
+        c, s = math.cos(th), math.sin(th)
+        a1, b1 = self._a1, self._b1
+        fv = cu - a1 * v - self._a2 * w * w
+        fw = cw - b1 * w + self._b2 * w * v
+        if self._fcv:
+            tnh = math.tanh(v / self._eps)
+            fv -= self._fcv * tnh
+            a1 = a1 + self._fcv / self._eps * (1.0 - tnh * tnh)
+        if self._fcw:
+            tnh = math.tanh(w / self._eps)
+            fw -= self._fcw * tnh
+            b1 = b1 + self._fcw / self._eps * (1.0 - tnh * tnh)
+        vc, vs = v * c, v * s
+        # d(fx, fy)/d(theta, v) and d(fv, fw)/d(v, w) at this stage.
+        jac = (c, s, vs, vc, -a1, -2.0 * self._a2 * w, self._b2 * w, self._b2 * v - b1)
+        return (vc, vs, w, fv, fw), jac
+
+    def _interval_tangent(self, th, v, w, cu, cw):
+        """One interval with coarse RK4 substeps, returning the pose increment, the end
+        velocities and four tangents ``[tx, ty, tth, tv, tw]`` (directions: initial v,
+        initial omega, cu, cw)."""
+        h = self.h_jac
+        hh, h6 = 0.5 * h, h / 6.0
+        co = self._coeffs
+        dx = dy = 0.0
+        tans = [[0.0, 0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0]]
+        forcing = ((0.0, 0.0), (0.0, 0.0), (1.0, 0.0), (0.0, 1.0))
+        for _ in range(self.n_jac):
+            a, ja = co(th, v, w, cu, cw)
+            b, jb = co(th + hh * a[2], v + hh * a[3], w + hh * a[4], cu, cw)
+            c, jc = co(th + hh * b[2], v + hh * b[3], w + hh * b[4], cu, cw)
+            d, jd = co(th + h * c[2], v + h * c[3], w + h * c[4], cu, cw)
+            dx += h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0])
+            dy += h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1])
+            th += h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])
+            v += h6 * (a[3] + 2.0 * (b[3] + c[3]) + d[3])
+            w += h6 * (a[4] + 2.0 * (b[4] + c[4]) + d[4])
+            # The tangent equations are linear in the tangent; x and y tangents never feed
+            # back, so only (tth, tv, tw) pass between stages.
+            for t, (fu, fw_) in zip(tans, forcing, strict=True):
+                tth0, tv0, tw0 = t[2], t[3], t[4]
+                sx = sy = sth = sv = sw = 0.0
+                tth, tv, tw = tth0, tv0, tw0
+                for wt, step, (c_, s_, vs, vc, jvv, jvw, jwv, jww) in (
+                        (1.0, hh, ja), (2.0, hh, jb), (2.0, h, jc), (1.0, 0.0, jd)):
+                    kx = tv * c_ - vs * tth
+                    ky = tv * s_ + vc * tth
+                    kv = fu + jvv * tv + jvw * tw
+                    kw = fw_ + jwv * tv + jww * tw
+                    sx += wt * kx
+                    sy += wt * ky
+                    sth += wt * tw
+                    sv += wt * kv
+                    sw += wt * kw
+                    tth, tv, tw = tth0 + step * tw, tv0 + step * kv, tw0 + step * kw
+                t[0] += h6 * sx
+                t[1] += h6 * sy
+                t[2] = tth0 + h6 * sth
+                t[3] = tv0 + h6 * sv
+                t[4] = tw0 + h6 * sw
+        return dx, dy, th, v, w, tans
+
+
+def make_predictor(kind, model: RobotParameters, T: float = 0.1, **options):
+    """Build a predictor by name.
+
+    Parameters
+    ----------
+    kind : str or predictor object
+        ``"fuzzy"`` (adaptive fuzzy model of the paper), ``"fuzzy-fixed"`` (the same
+        without adaptation) or ``"oracle"`` (exact model). An object that already has
+        ``observe`` and ``predict`` is returned as it is.
+    model : RobotParameters
+        For the fuzzy kinds: the approximate model that initialises the fuzzy systems.
+        For the oracle: the true parameters.
+    T : float
+        Sample time (s).
+    **options
+        ``fuzzy``/``fuzzy-fixed``: passed to ``FuzzyPredictor`` (``alpha``, ``init``,
+        ``seed``, ...). ``oracle``: ``h_max``, ``jac_h_max`` (s) and ``tau_d``
+        (``[N, N m]``).
+
+    Returns
+    -------
+    predictor
+    """
+    if hasattr(kind, "predict") and hasattr(kind, "observe"):
+        return kind
+    if kind == "oracle":
+        allowed = ["h_max", "jac_h_max", "tau_d"]
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise ValueError(f"predictor 'oracle': unknown option(s) {unknown}; "
+                             f"expected some of {allowed}")
+        return OraclePredictor(model, T=T, **options)
+    if kind in ("fuzzy", "fuzzy-fixed"):
+        # Imported here: the fuzzy model is optional for oracle/baseline runs.
+        from components.fuzzy import FuzzyPredictor
+
+        options = dict(options)
+        options.pop("adapt", None)
+        return FuzzyPredictor(model, T=T, adapt=(kind == "fuzzy"), **options)
+    raise ValueError(f"predictor: unknown kind {kind!r}; expected one of {list(PREDICTOR_KINDS)}")

@@ -1,0 +1,296 @@
+"""Small dense-ish quadratic programs for the NMPC.
+
+Problem::
+
+    minimise    1/2 z' P z + q' z
+    subject to  lb <= z <= ub,   G z <= h   (optional)
+
+with ``z`` of a fixed size ``n``. Two back ends:
+
+- any solver known to ``qpsolvers`` (default ``"clarabel"``): the problem is passed as
+  ``scipy.sparse`` CSC matrices to :func:`qpsolvers.solve_problem` on every call;
+- ``"clarabel-persistent"``: one :class:`clarabel.DefaultSolver` is built for the fixed
+  sparsity pattern (dense upper triangle of ``P``, ``[G; I; -I]``) and its data are
+  updated in place on every call, which skips the set-up and symbolic factorisation
+  (tens of microseconds instead of hundreds).
+
+Both report a :class:`QPResult` with a success flag and the solver's status instead of
+raising when the solver does not converge, so the caller can fall back.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["PERSISTENT", "QPResult", "QPSolver", "available_solvers", "solve_qp"]
+
+PERSISTENT = "clarabel-persistent"
+_PERSISTENT_ALIASES = {"clarabel-persistent", "clarabel_persistent", "clarabel-inplace"}
+# Clarabel treats bounds at or beyond this magnitude as absent.
+_INF = 1e20
+
+
+@dataclass
+class QPResult:
+    """Outcome of one QP solve.
+
+    Attributes
+    ----------
+    x : ndarray of shape (n,) or None
+        The solution, or whatever the solver returned when it did not succeed (``None``
+        when it returned nothing).
+    success : bool
+        True only when the solver reports an optimal solution.
+    status : str
+        The solver's status (``"Solved"``, ``"MaxIterations"``, an exception message...).
+    solver : str
+        Back end used.
+    solve_time : float
+        Wall time of the call (s).
+    info : dict
+        Extra solver output (objective, iterations, ...).
+    """
+
+    x: np.ndarray | None
+    success: bool
+    status: str
+    solver: str
+    solve_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+
+def available_solvers() -> list[str]:
+    """Names accepted by :class:`QPSolver`: the ``qpsolvers`` back ends plus the persistent one."""
+    import qpsolvers
+
+    return sorted(qpsolvers.available_solvers) + [PERSISTENT]
+
+
+def _check_solver(name: str) -> str:
+    if not isinstance(name, str):
+        raise ValueError(f"solver must be a string, one of {available_solvers()}, got {name!r}")
+    if name in _PERSISTENT_ALIASES:
+        return PERSISTENT
+    import qpsolvers
+
+    if name not in qpsolvers.available_solvers:
+        raise ValueError(f"solver: unknown or unavailable QP solver {name!r}; "
+                         f"expected one of {available_solvers()}")
+    return name
+
+
+def solve_qp(P, q, lb=None, ub=None, G=None, h=None, solver: str = "clarabel",
+             **options) -> QPResult:
+    """Solve one QP through ``qpsolvers`` (built afresh each call).
+
+    Parameters
+    ----------
+    P : array_like or sparse, shape (n, n)
+        Symmetric positive semi-definite Hessian.
+    q : array_like, shape (n,)
+    lb, ub : array_like, shape (n,), optional
+        Bounds on ``z`` (``+-inf`` allowed).
+    G : array_like or sparse, shape (m, n), optional
+    h : array_like, shape (m,), optional
+    solver : str
+        A ``qpsolvers`` solver name (``qpsolvers.available_solvers``).
+    **options
+        Passed to the solver (e.g. ``max_iter``, ``tol_feas`` for Clarabel).
+
+    Returns
+    -------
+    QPResult
+    """
+    start = time.perf_counter()
+    import qpsolvers
+
+    solver = _check_solver(solver)
+    if solver == PERSISTENT:
+        n = np.asarray(q).shape[0]
+        m = 0 if G is None else np.asarray(G.todense() if sp.issparse(G) else G).shape[0]
+        return PersistentClarabel(n, m, **options).solve(P, q, lb, ub, G, h)
+    P = sp.csc_matrix(P, dtype=float)
+    q = np.asarray(q, dtype=float)
+    Gs = None if G is None else sp.csc_matrix(G, dtype=float)
+    hs = None if h is None else np.asarray(h, dtype=float)
+    try:
+        problem = qpsolvers.Problem(P, q, Gs, hs, lb=None if lb is None else np.asarray(lb, float),
+                                    ub=None if ub is None else np.asarray(ub, float))
+        with warnings.catch_warnings():
+            # A failed solve is reported through QPResult; qpsolvers would also warn.
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver=solver, **options)
+    except Exception as exc:  # solvers raise many types; the caller decides what to do
+        return QPResult(None, False, f"{type(exc).__name__}: {exc}", solver,
+                        time.perf_counter() - start)
+    status = sol.extras.get("status") if isinstance(sol.extras, dict) else None
+    status = str(status) if status is not None else ("found" if sol.found else "not found")
+    x = None if sol.x is None else np.asarray(sol.x, dtype=float)
+    ok = bool(sol.found) and x is not None and bool(np.all(np.isfinite(x)))
+    return QPResult(x, ok, status, solver, time.perf_counter() - start,
+                    {"obj": sol.obj} if sol.obj is not None else {})
+
+
+class PersistentClarabel:
+    """A Clarabel solver kept alive for a fixed problem size, with in-place data updates.
+
+    The sparsity pattern is fixed once: the full upper triangle of ``P`` (so any dense
+    symmetric ``P`` fits; zeros are stored explicitly) and the constraint matrix
+    ``A = [G; I; -I]`` in the cone ``A z + s = b``, ``s >= 0`` with
+    ``b = [h; ub; -lb]``. ``G`` must keep the pattern it had on the first call (its
+    values may change; pass it dense or with the same structure).
+
+    Parameters
+    ----------
+    n : int
+        Number of variables.
+    m : int
+        Number of general inequality rows ``G z <= h`` (0 for bounds only).
+    **settings
+        Clarabel settings (``max_iter``, ``tol_gap_abs``, ...), set on
+        :class:`clarabel.DefaultSettings`.
+    """
+
+    def __init__(self, n: int, m: int = 0, **settings) -> None:
+        import clarabel
+
+        self._clarabel = clarabel
+        self.n, self.m = int(n), int(m)
+        self.settings = clarabel.DefaultSettings()
+        self.settings.verbose = False
+        # Presolve may drop rows with infinite bounds, which would change the data layout
+        # between calls and forbid in-place updates.
+        self.settings.presolve_enable = False
+        for key, value in settings.items():
+            if not hasattr(self.settings, key):
+                raise ValueError(f"unknown Clarabel setting {key!r}")
+            setattr(self.settings, key, value)
+        rows, cols = np.triu_indices(self.n)
+        # CSC order of the upper triangle: column by column, rows ascending.
+        order = np.lexsort((rows, cols))
+        self._rows, self._cols = rows[order], cols[order]
+        self._pvals = np.empty(self._rows.size)
+        self._b = np.empty(self.m + 2 * self.n)
+        self._solver = None
+        self._G_pattern = None
+
+    def _build(self, q, G) -> None:
+        clarabel = self._clarabel
+        P = sp.csc_matrix((self._pvals, (self._rows, self._cols)), shape=(self.n, self.n))
+        P.sort_indices()
+        eye = sp.identity(self.n, format="csc")
+        blocks = [eye, -eye]
+        if self.m:
+            Gd = np.asarray(G.toarray() if sp.issparse(G) else G, dtype=float)
+            mask = Gd != 0
+            self._G_pattern = mask
+            Gc = sp.csc_matrix(np.where(mask, Gd, 0.0))
+            blocks.insert(0, Gc)
+        A = sp.vstack(blocks, format="csc")
+        A.sort_indices()
+        self._A = A
+        coo = A.tocoo()  # keeps the CSC storage order of A.data
+        self._A_rows, self._A_cols = coo.row, coo.col
+        self._A_in_g = coo.row < self.m
+        self._solver = clarabel.DefaultSolver(P, q, A, self._b,
+                                              [clarabel.NonnegativeConeT(self._b.size)],
+                                              self.settings)
+
+    def solve(self, P, q, lb=None, ub=None, G=None, h=None) -> QPResult:
+        """Solve with new data (same sizes; same ``G`` pattern as the first call).
+
+        Parameters
+        ----------
+        P : ndarray, shape (n, n)
+            Symmetric Hessian (only the upper triangle is read).
+        q : ndarray, shape (n,)
+        lb, ub : ndarray, shape (n,), optional
+        G : ndarray, shape (m, n), optional; required when ``m > 0``
+        h : ndarray, shape (m,), optional; required when ``m > 0``
+
+        Returns
+        -------
+        QPResult
+        """
+        start = time.perf_counter()
+        n, m = self.n, self.m
+        P = P.toarray() if sp.issparse(P) else np.asarray(P, dtype=float)
+        q = np.asarray(q, dtype=float)
+        if P.shape != (n, n) or q.shape != (n,):
+            raise ValueError(f"PersistentClarabel expects P ({n}, {n}) and q ({n},), "
+                             f"got {P.shape} and {q.shape}")
+        if m and (G is None or h is None):
+            raise ValueError(f"PersistentClarabel was built with {m} rows of G z <= h; "
+                             f"pass G and h")
+        self._pvals[:] = P[self._rows, self._cols]
+        b = self._b
+        if m:
+            b[:m] = np.minimum(np.asarray(h, dtype=float), _INF)
+        b[m:m + n] = _INF if ub is None else np.minimum(np.asarray(ub, dtype=float), _INF)
+        b[m + n:] = _INF if lb is None else np.minimum(-np.asarray(lb, dtype=float), _INF)
+        try:
+            if self._solver is None:
+                self._build(q, G)
+            elif m:
+                Gd = np.asarray(G.toarray() if sp.issparse(G) else G, dtype=float)
+                if np.any((Gd != 0) & ~self._G_pattern):
+                    raise ValueError("G has non-zeros outside the pattern of the first call")
+                self._solver.update(P=self._pvals, q=q, A=self._A_values(Gd), b=b)
+            else:
+                self._solver.update(P=self._pvals, q=q, b=b)
+            res = self._solver.solve()
+        except ValueError:
+            raise
+        except Exception as exc:  # Clarabel raises on numerical trouble in some versions
+            return QPResult(None, False, f"{type(exc).__name__}: {exc}", PERSISTENT,
+                            time.perf_counter() - start)
+        status = str(res.status)
+        x = np.asarray(res.x, dtype=float)
+        ok = res.status == self._clarabel.SolverStatus.Solved and bool(np.all(np.isfinite(x)))
+        return QPResult(x, ok, status, PERSISTENT, time.perf_counter() - start,
+                        {"obj": res.obj_val, "iterations": res.iterations})
+
+    def _A_values(self, Gd: np.ndarray) -> np.ndarray:
+        # Values of A in its CSC storage order with the G block replaced.
+        vals = self._A.data.copy()
+        g = self._A_in_g
+        vals[g] = Gd[self._A_rows[g], self._A_cols[g]]
+        return vals
+
+
+class QPSolver:
+    """A QP solver for problems of one size, chosen by name.
+
+    Parameters
+    ----------
+    n : int
+        Number of variables.
+    solver : str
+        ``"clarabel-persistent"`` or any ``qpsolvers`` solver (default ``"clarabel"``).
+    m : int
+        Rows of ``G z <= h`` (0 for bounds only).
+    options : dict, optional
+        Solver settings (e.g. ``{"max_iter": 50}`` for Clarabel).
+    """
+
+    def __init__(self, n: int, solver: str = "clarabel", m: int = 0,
+                 options: dict | None = None) -> None:
+        self.name = _check_solver(solver)
+        self.n, self.m = int(n), int(m)
+        self.options = dict(options or {})
+        self._persistent = (PersistentClarabel(self.n, self.m, **self.options)
+                            if self.name == PERSISTENT else None)
+
+    def solve(self, P, q, lb=None, ub=None, G=None, h=None) -> QPResult:
+        """Solve ``min 1/2 z'Pz + q'z`` s.t. ``lb <= z <= ub``, ``G z <= h``.
+
+        Shapes and units as in :func:`solve_qp`; returns a :class:`QPResult`.
+        """
+        if self._persistent is not None:
+            return self._persistent.solve(P, q, lb, ub, G, h)
+        return solve_qp(P, q, lb, ub, G, h, solver=self.name, **self.options)

@@ -1,0 +1,383 @@
+"""Reference trajectories for the robot and the reference component.
+
+A trajectory gives the desired pose and velocities as functions of time, vectorised over
+``t``; the feed-forward voltages that would hold the robot on it follow from the motor and
+body model of :mod:`components.robot_model`.
+
+Three kinds are provided:
+
+- ``circle`` (eq. (27) of the paper with its defaults): centre ``[10, 25]`` m, radius 7.5 m,
+  angular rate 0.2 rad/s, so ``v_r = 1.5`` m/s and ``omega_r = 0.2`` rad/s;
+- ``figure_eight``: a lemniscate of Gerono ``x = cx + a sin(w t)``,
+  ``y = cy + (a / 2) sin(2 w t)``;
+- ``line``: a straight line at constant speed.
+
+Headings are continuous (not wrapped), so a reference can be compared with a plant whose
+heading is integrated without wrapping; compare angles through a wrapped difference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from components.robot_model import RobotParameters, steady_state_voltages
+
+__all__ = [
+    "Circle",
+    "FigureEight",
+    "Line",
+    "ReferenceComponent",
+    "Trajectory",
+    "feedforward_voltages",
+    "make_trajectory",
+]
+
+KEYS = ("x", "y", "theta", "v", "omega", "dv", "domega")
+
+
+class Trajectory:
+    """Base class: a reference trajectory evaluated by :meth:`at`.
+
+    Subclasses implement :meth:`at`. ``spec`` holds the dict the trajectory was built
+    from (see :func:`make_trajectory`).
+    """
+
+    kind = "trajectory"
+
+    def at(self, t) -> dict[str, np.ndarray]:
+        """Reference values at time(s) ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Time (s).
+
+        Returns
+        -------
+        dict of ndarray, each of the shape of ``t``
+            ``x``, ``y`` (m), ``theta`` (rad, continuous), ``v`` (m/s), ``omega`` (rad/s),
+            ``dv`` (m/s^2) and ``domega`` (rad/s^2).
+        """
+        raise NotImplementedError
+
+    def pose(self, t) -> np.ndarray:
+        """Reference pose ``[x, y, theta]`` at ``t``, shape ``t.shape + (3,)``."""
+        r = self.at(t)
+        return np.stack([r["x"], r["y"], r["theta"]], axis=-1)
+
+    def voltages(self, t, model: RobotParameters | None = None) -> np.ndarray:
+        """Feed-forward voltages ``[u_r, u_l]`` (V) at ``t``, shape ``t.shape + (2,)``.
+
+        See :func:`feedforward_voltages`.
+        """
+        return feedforward_voltages(self.at(t), model)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.spec!r})"
+
+
+def feedforward_voltages(ref: Mapping[str, np.ndarray], model: RobotParameters | None = None,
+                         tau_d=(0.0, 0.0)) -> np.ndarray:
+    """Voltages that make the model follow the reference velocities exactly.
+
+    The accelerations ``dv``, ``domega`` of the reference enter as the inertial forces
+    ``m dv`` and ``I domega``: eq. (10) with ``dv/dt = a`` is the steady-state balance
+    with the disturbance increased by ``m a``, so :func:`steady_state_voltages` gives the
+    answer (exact for ``L_a = 0``; with inductance the currents lag slightly).
+
+    Parameters
+    ----------
+    ref : mapping
+        ``v`` (m/s), ``omega`` (rad/s) and optionally ``dv`` (m/s^2), ``domega``
+        (rad/s^2), arrays of one shape ``S``.
+    model : RobotParameters, optional
+        The model the voltages are computed for (defaults to ``RobotParameters()``).
+    tau_d : array_like, shape (2,) or S + (2,)
+        Known disturbances ``[tau_d_v (N), tau_d_w (N m)]``.
+
+    Returns
+    -------
+    ndarray, shape S + (2,)
+        ``[u_r, u_l]`` (V).
+    """
+    p = model if model is not None else RobotParameters()
+    v = np.asarray(ref["v"], dtype=float)
+    w = np.asarray(ref["omega"], dtype=float)
+    dv = np.asarray(ref.get("dv", 0.0), dtype=float)
+    dw = np.asarray(ref.get("domega", 0.0), dtype=float)
+    tau = np.asarray(tau_d, dtype=float)
+    eff = np.stack(np.broadcast_arrays(tau[..., 0] + p.mass * dv, tau[..., 1] + p.inertia * dw),
+                   axis=-1)
+    return steady_state_voltages(p, v, w, eff)
+
+
+def _number(spec: Mapping, key: str, default: float, where: str, positive: bool = False,
+            nonzero: bool = False) -> float:
+    value = spec.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}: {key!r} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{where}: {key!r} must be > 0, got {value!r}")
+    if nonzero and value == 0:
+        raise ValueError(f"{where}: {key!r} must be non-zero, got {value!r}")
+    return float(value)
+
+
+def _point(spec: Mapping, key: str, default, where: str) -> tuple[float, float]:
+    value = spec.get(key, default)
+    if (not isinstance(value, (list, tuple)) or len(value) != 2
+            or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                       and math.isfinite(c) for c in value)):
+        raise ValueError(f"{where}: {key!r} must be a list of two finite numbers [x, y] (m), "
+                         f"got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+class Circle(Trajectory):
+    """Circle ``x = cx + R cos(w t + phase)``, ``y = cy + R sin(w t + phase)``.
+
+    Parameters
+    ----------
+    center : (float, float)
+        Centre (m); paper: ``(10, 25)``.
+    radius : float
+        Radius ``R`` (m), > 0; paper: 7.5.
+    omega : float
+        Angular rate ``w`` (rad/s), non-zero; negative runs clockwise. Paper: 0.2.
+    phase : float
+        Angle on the circle at ``t = 0`` (rad).
+    """
+
+    kind = "circle"
+
+    def __init__(self, center=(10.0, 25.0), radius: float = 7.5, omega: float = 0.2,
+                 phase: float = 0.0) -> None:
+        self.cx, self.cy = float(center[0]), float(center[1])
+        self.radius = float(radius)
+        self.omega = float(omega)
+        self.phase = float(phase)
+        self.spec = {"kind": "circle", "center": [self.cx, self.cy], "radius": self.radius,
+                     "omega": self.omega, "phase": self.phase}
+        # Tangent direction leads the radius by +pi/2 counter-clockwise, -pi/2 clockwise.
+        self._heading0 = self.phase + math.copysign(0.5 * math.pi, self.omega)
+
+    def at(self, t) -> dict[str, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        a = self.omega * t + self.phase
+        zeros = np.zeros_like(t)
+        return {
+            "x": self.cx + self.radius * np.cos(a),
+            "y": self.cy + self.radius * np.sin(a),
+            "theta": self.omega * t + self._heading0,
+            "v": zeros + self.radius * abs(self.omega),
+            "omega": zeros + self.omega,
+            "dv": zeros,
+            "domega": zeros.copy(),
+        }
+
+
+class FigureEight(Trajectory):
+    """Lemniscate of Gerono ``x = cx + a sin(w t)``, ``y = cy + (a / 2) sin(2 w t)``.
+
+    The heading starts at ``pi/4``, turns clockwise by ``3 pi / 2`` on the first lobe and
+    back on the second, so it stays in ``[-5 pi / 4, pi / 4]`` and is continuous without
+    unwrapping. The speed never vanishes.
+
+    Parameters
+    ----------
+    center : (float, float)
+        Crossing point (m).
+    amplitude : float
+        Half-width ``a`` (m), > 0.
+    omega : float
+        Rate ``w`` (rad/s), > 0; one figure takes ``2 pi / w`` seconds.
+    """
+
+    kind = "figure_eight"
+
+    def __init__(self, center=(0.0, 0.0), amplitude: float = 5.0, omega: float = 0.1) -> None:
+        self.cx, self.cy = float(center[0]), float(center[1])
+        self.a = float(amplitude)
+        self.w = float(omega)
+        self.spec = {"kind": "figure_eight", "center": [self.cx, self.cy],
+                     "amplitude": self.a, "omega": self.w}
+
+    def at(self, t) -> dict[str, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        a, w = self.a, self.w
+        s1, c1 = np.sin(w * t), np.cos(w * t)
+        s2, c2 = np.sin(2 * w * t), np.cos(2 * w * t)
+        xd, yd = a * w * c1, a * w * c2
+        xdd, ydd = -a * w * w * s1, -2.0 * a * w * w * s2
+        xddd, yddd = -a * w**3 * c1, -4.0 * a * w**3 * c2
+        v2 = xd * xd + yd * yd
+        v = np.sqrt(v2)
+        num = xd * ydd - yd * xdd
+        dnum = xd * yddd - yd * xddd
+        dv2 = 2.0 * (xd * xdd + yd * ydd)
+        theta = np.arctan2(yd, xd)
+        # atan2 wraps the part of [-5pi/4, -pi) to (3pi/4, pi]; the heading never lies in
+        # (pi/4, 3pi/4), so everything above pi/2 is shifted back by one turn.
+        theta = np.where(theta > 0.5 * math.pi, theta - 2.0 * math.pi, theta)
+        return {
+            "x": self.cx + a * s1,
+            "y": self.cy + 0.5 * a * s2,
+            "theta": theta,
+            "v": v,
+            "omega": num / v2,
+            "dv": 0.5 * dv2 / v,
+            "domega": (dnum * v2 - num * dv2) / (v2 * v2),
+        }
+
+
+class Line(Trajectory):
+    """Straight line ``p(t) = start + speed * t * [cos(heading), sin(heading)]``.
+
+    Parameters
+    ----------
+    start : (float, float)
+        Position at ``t = 0`` (m).
+    heading : float
+        Direction (rad).
+    speed : float
+        Speed (m/s), > 0.
+    """
+
+    kind = "line"
+
+    def __init__(self, start=(0.0, 0.0), heading: float = 0.0, speed: float = 1.0) -> None:
+        self.x0, self.y0 = float(start[0]), float(start[1])
+        self.heading = float(heading)
+        self.speed = float(speed)
+        self.spec = {"kind": "line", "start": [self.x0, self.y0], "heading": self.heading,
+                     "speed": self.speed}
+
+    def at(self, t) -> dict[str, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        zeros = np.zeros_like(t)
+        s = self.speed * t
+        return {
+            "x": self.x0 + s * math.cos(self.heading),
+            "y": self.y0 + s * math.sin(self.heading),
+            "theta": zeros + self.heading,
+            "v": zeros + self.speed,
+            "omega": zeros.copy(),
+            "dv": zeros.copy(),
+            "domega": zeros.copy(),
+        }
+
+
+_KINDS = {
+    "circle": ("center", "radius", "omega", "phase"),
+    "figure_eight": ("center", "amplitude", "omega"),
+    "line": ("start", "heading", "speed"),
+}
+_ALIASES = {"figure-eight": "figure_eight", "figure8": "figure_eight", "eight": "figure_eight",
+            "straight": "line"}
+
+
+def make_trajectory(spec) -> Trajectory:
+    """Build a trajectory from a TOML-style spec.
+
+    Parameters
+    ----------
+    spec : dict or Trajectory
+        ``{"kind": "circle", "center": [10, 25], "radius": 7.5, "omega": 0.2, "phase": 0}``,
+        ``{"kind": "figure_eight", "center": [0, 0], "amplitude": 5, "omega": 0.1}`` or
+        ``{"kind": "line", "start": [0, 0], "heading": 0, "speed": 1}``; omitted keys take
+        the defaults of the classes (the circle's are those of the paper). A
+        :class:`Trajectory` is returned as it is.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    ValueError
+        On an unknown kind, an unknown key, or a value of the wrong type or range.
+    """
+    if isinstance(spec, Trajectory):
+        return spec
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"trajectory must be a table like {{kind = \"circle\", ...}}, "
+                         f"got {spec!r}")
+    kind = spec.get("kind")
+    if not isinstance(kind, str):
+        raise ValueError(f"trajectory: 'kind' must be one of {sorted(_KINDS)}, got {kind!r}")
+    kind = _ALIASES.get(kind.lower(), kind.lower())
+    if kind not in _KINDS:
+        raise ValueError(f"trajectory: unknown kind {spec['kind']!r}; "
+                         f"expected one of {sorted(_KINDS)}")
+    allowed = _KINDS[kind]
+    unknown = sorted(set(spec) - set(allowed) - {"kind"})
+    if unknown:
+        raise ValueError(f"trajectory {kind!r}: unknown key(s) {unknown}; "
+                         f"expected some of {list(allowed)}")
+    where = f"trajectory {kind!r}"
+    if kind == "circle":
+        return Circle(center=_point(spec, "center", (10.0, 25.0), where),
+                      radius=_number(spec, "radius", 7.5, where, positive=True),
+                      omega=_number(spec, "omega", 0.2, where, nonzero=True),
+                      phase=_number(spec, "phase", 0.0, where))
+    if kind == "figure_eight":
+        return FigureEight(center=_point(spec, "center", (0.0, 0.0), where),
+                           amplitude=_number(spec, "amplitude", 5.0, where, positive=True),
+                           omega=_number(spec, "omega", 0.1, where, positive=True))
+    return Line(start=_point(spec, "start", (0.0, 0.0), where),
+                heading=_number(spec, "heading", 0.0, where),
+                speed=_number(spec, "speed", 1.0, where, positive=True))
+
+
+class ReferenceComponent:
+    """Sampled co-simulation component publishing a reference and its feed-forward.
+
+    Parameters
+    ----------
+    trajectory : dict
+        Spec for :func:`make_trajectory`.
+    model : dict, optional
+        :class:`RobotParameters` fields for the feed-forward voltages (defaults to the
+        nominal parameters).
+
+    Outputs ``x``, ``y`` (m), ``theta`` (rad), ``v`` (m/s), ``omega`` (rad/s), ``u_r``,
+    ``u_l`` (V), all at the step's start time and held over the step.
+    """
+
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ("x", "y", "theta", "v", "omega", "u_r", "u_l")
+    sampled = True
+
+    def __init__(self, trajectory: dict | None = None, model: dict | None = None) -> None:
+        self.trajectory = make_trajectory(trajectory if trajectory is not None
+                                          else {"kind": "circle"})
+        self.model = RobotParameters.from_dict(model)
+        self._out = dict.fromkeys(self.outputs, 0.0)
+
+    def initialize(self, t0: float, step: float) -> None:
+        """Publish the values at ``t0`` (s)."""
+        self.do_step(t0, step)
+
+    def set_inputs(self, values: Mapping[str, float]) -> None:
+        """No inputs; refuses any name."""
+        if values:
+            raise KeyError(f"ReferenceComponent has no inputs, got {sorted(values)}")
+
+    def do_step(self, t: float, h: float) -> None:
+        """Evaluate the reference at ``t`` (s)."""
+        r = self.trajectory.at(float(t))
+        u = feedforward_voltages(r, self.model)
+        out = self._out
+        for k in ("x", "y", "theta", "v", "omega"):
+            out[k] = float(r[k])
+        out["u_r"], out["u_l"] = float(u[0]), float(u[1])
+
+    def get_outputs(self) -> dict[str, float]:
+        """Current outputs by name."""
+        return dict(self._out)
+
+    def terminate(self) -> None:
+        """Nothing to release."""

@@ -1,0 +1,261 @@
+"""NMPC controller and the oracle predictor."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from components.nmpc import NMPCController, wrap_angle
+from components.predictors import OraclePredictor, make_predictor
+from components.qp import QPResult
+from components.robot_model import RobotParameters, integrate
+
+try:
+    from closed_loop import Q0, run_closed_loop
+except ImportError:  # tests collected as a package
+    from tests.closed_loop import Q0, run_closed_loop
+
+U_MAX = 12.0
+
+
+# -- oracle predictor ------------------------------------------------------------------
+@pytest.mark.parametrize("params", [RobotParameters(),
+                                    RobotParameters(F_v_lin=2, F_c_lin=1.0, F_v_ang=0.5,
+                                                    F_c_ang=0.3, eps_sgn=0.1, m_c=40)])
+def test_oracle_matches_model_and_its_jacobian(params):
+    tau = (3.0, 1.0)
+    oracle = OraclePredictor(params, T=0.1, h_max=0.01, tau_d=tau, jac_h_max=0.01)
+    rng = np.random.default_rng(0)
+    s0 = np.array([1.0, 2.0, 0.5, 1.2, 0.3])
+    U = rng.uniform(-5, 10, (6, 2))
+    traj, jac = oracle.predict(s0, U)
+    assert traj.shape == (6, 5) and jac.shape == (6, 5, 6, 2)
+    s, expected = s0, []
+    for u in U:
+        s = integrate(params, s, u, 0.1, 0.01, tau_d=tau)
+        expected.append(s)
+    np.testing.assert_allclose(traj, expected, atol=1e-12)
+    np.testing.assert_allclose(oracle.rollout(s0, U), traj, atol=0)
+    eps = 1e-6
+    fd = np.zeros_like(jac)
+    for i in range(6):
+        for c in range(2):
+            up, um = U.copy(), U.copy()
+            up[i, c] += eps
+            um[i, c] -= eps
+            fd[:, :, i, c] = (oracle.rollout(s0, up) - oracle.rollout(s0, um)) / (2 * eps)
+    np.testing.assert_allclose(jac, fd, atol=1e-8)
+    # Causality: future voltages do not move past states.
+    assert np.all(jac[np.triu_indices(6, 1)[0], :, np.triu_indices(6, 1)[1], :] == 0)
+    # The default coarse sensitivity step stays close to the exact derivative.
+    coarse = OraclePredictor(params, T=0.1, h_max=0.01, tau_d=tau).predict(s0, U)[1]
+    assert np.max(np.abs(coarse - jac)) < 2e-3 * np.max(np.abs(jac))
+
+
+def test_make_predictor():
+    p = RobotParameters()
+    assert isinstance(make_predictor("oracle", p, 0.1, h_max=0.02), OraclePredictor)
+    with pytest.raises(ValueError, match="unknown kind 'neural'"):
+        make_predictor("neural", p, 0.1)
+    with pytest.raises(ValueError, match="unknown option"):
+        make_predictor("oracle", p, 0.1, alpha=0.5)
+    obj = OraclePredictor(p)
+    assert make_predictor(obj, p, 0.1) is obj
+
+
+def test_wrap_angle():
+    angles = [math.pi, -math.pi, 3 * math.pi, 0.1, -0.1 - 4 * math.pi]
+    np.testing.assert_allclose(wrap_angle(angles), [math.pi, math.pi, math.pi, 0.1, -0.1])
+
+
+# -- closed loop on the nominal plant ------------------------------------------------------
+@pytest.fixture(scope="module")
+def paper_run():
+    ctrl = NMPCController(predictor="oracle", trajectory={"kind": "circle"})
+    return ctrl, run_closed_loop(ctrl, plant=RobotParameters(), x0=Q0, stop_time=30.0)
+
+
+def test_oracle_nmpc_tracks_paper_circle(paper_run):
+    ctrl, res = paper_run
+    assert res.mse_position <= 1e-6
+    assert res.mse_velocity <= 1e-6
+    # It starts 1.8 m off and at rest: the error must really come down.
+    assert res.position_error[0] > 1.5
+    assert np.all(res.position_error[res.t >= 10] < 1e-3)
+    assert res.events == []
+    assert len(ctrl.step_times) == len(res.t) - 1
+
+
+def test_voltages_stay_within_bounds(paper_run):
+    _, res = paper_run
+    u = res.u[:-1]
+    assert np.all(np.abs(u) <= U_MAX + 1e-9)
+    # The start needs full voltage, so the bound is active and still respected.
+    assert np.max(np.abs(u)) > U_MAX - 1e-3
+    # Settled on the circle: the feed-forward of the paper (3.92, 3.29) V.
+    np.testing.assert_allclose(u[-1], [3.9195, 3.2895], atol=1e-4)
+
+
+def test_longer_horizons_with_persistent_solver():
+    ctrl = NMPCController(predictor="oracle", Np=10, Nc=3, solver="clarabel-persistent")
+    assert ctrl._M.shape == (20, 6)
+    res = run_closed_loop(ctrl, stop_time=20.0)
+    assert res.mse_position <= 1e-6
+    assert np.all(np.abs(res.u[:-1]) <= U_MAX + 1e-9)
+
+
+def test_persistent_solver_gives_the_same_voltages():
+    a = NMPCController(predictor="oracle", solver="clarabel")
+    b = NMPCController(predictor="oracle", solver="clarabel-persistent")
+    ra = run_closed_loop(a, stop_time=3.0)
+    rb = run_closed_loop(b, stop_time=3.0)
+    np.testing.assert_allclose(ra.u[:-1], rb.u[:-1], atol=1e-5)
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(x=st.floats(-30, 30), y=st.floats(-30, 30), th=st.floats(-10, 10), v=st.floats(-3, 3),
+       w=st.floats(-2, 2), t=st.floats(0, 100), nc=st.integers(1, 3))
+def test_voltages_bounded_from_any_state(x, y, th, v, w, t, nc):
+    ctrl = NMPCController(predictor="oracle", Np=5, Nc=nc, u_min=[-12, -10], u_max=[12, 11],
+                          solver="clarabel-persistent")
+    ctrl.initialize(t, 0.1)
+    ctrl.set_inputs({"x": x, "y": y, "theta": th, "v": v, "omega": w})
+    ctrl.do_step(t, 0.1)
+    out = ctrl.get_outputs()
+    assert -12 - 1e-9 <= out["u_r"] <= 12 + 1e-9
+    assert -10 - 1e-9 <= out["u_l"] <= 11 + 1e-9
+
+
+def test_heading_error_is_wrapped():
+    ctrl = NMPCController(predictor="oracle")
+    s = np.array([19.0, 24.0, math.pi / 2, 0.0, 0.0])
+    z = np.array([4.0, 3.0])
+    a = ctrl.linearise(s, 0.0, z)
+    s2 = s.copy()
+    s2[2] += 4 * math.pi
+    b = ctrl.linearise(s2, 0.0, z)
+    assert a["cost"] == pytest.approx(b["cost"])
+    np.testing.assert_allclose(a["P"], b["P"], rtol=1e-9)
+
+
+def test_gauss_newton_lowers_the_cost():
+    # Far from the reference (large residuals) full Gauss-Newton steps oscillate here; the
+    # damped iteration must still reach a local minimum. Exact sensitivities, so that the
+    # fixed point is the true one.
+    ctrl = NMPCController(predictor="oracle", Nc=2, max_iterations=30, tolerance=1e-7,
+                          oracle={"jac_h_max": 0.01})
+    s = np.array([19.0, 24.0, math.pi / 2, 0.5, 0.0])
+    z0 = np.array([4.0, 3.0, 4.0, 3.0])
+    z, iters = ctrl.solve(s, 0.0, z0)
+    c0 = ctrl.linearise(s, 0.0, z0)["cost"]
+    c1 = ctrl.linearise(s, 0.0, z)["cost"]
+    assert c1 < c0
+    # At the result, no feasible nearby plan does better (local optimality check).
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        zt = np.clip(z + rng.normal(scale=0.05, size=4), -12, 12)
+        assert ctrl.linearise(s, 0.0, zt)["cost"] >= c1 - 1e-9
+
+
+# -- failures ----------------------------------------------------------------------
+def test_forced_solver_failure_falls_back(monkeypatch):
+    ctrl = NMPCController(predictor="oracle", Nc=2)
+    ctrl.initialize(0.0, 0.1)
+    ctrl.set_inputs(dict(zip(ctrl.inputs, [19.0, 24.0, math.pi / 2, 0.0, 0.0], strict=True)))
+    ctrl.do_step(0.0, 0.1)
+    plan = ctrl._plan.copy()
+    monkeypatch.setattr(ctrl.qp, "solve",
+                        lambda *a, **k: QPResult(None, False, "forced failure", "test"))
+    ctrl.set_inputs(dict(zip(ctrl.inputs, [19.0, 24.1, math.pi / 2, 0.5, 0.0], strict=True)))
+    ctrl.do_step(0.1, 0.1)
+    out = ctrl.get_outputs()
+    # The shifted plan: with Nc = 2 the second move of the previous plan.
+    np.testing.assert_allclose([out["u_r"], out["u_l"]], plan[2:], atol=1e-12)
+    assert len(ctrl.events) == 1
+    ev = ctrl.events[0]
+    assert ev["kind"] == "solver_fallback" and ev["component"] == "controller"
+    assert ev["time"] == pytest.approx(0.1) and "forced failure" in ev["message"]
+    assert len(ctrl.step_times) == 2
+
+
+def test_non_optimal_status_falls_back_and_run_continues():
+    # One interior-point iteration never reaches "Solved": a real non-optimal status.
+    ctrl = NMPCController(predictor="oracle", solver_options={"max_iter": 1})
+    res = run_closed_loop(ctrl, stop_time=1.0, settle_time=0.0)
+    assert len(res.events) == 10
+    assert all(e["kind"] == "solver_fallback" and "MaxIterations" in e["message"]
+               for e in res.events)
+    assert np.all(np.abs(res.u[:-1]) <= U_MAX + 1e-9)
+
+
+def test_fallback_clips_an_infeasible_warm_start(monkeypatch):
+    ctrl = NMPCController(predictor="oracle", u_min=-5, u_max=5)
+    ctrl.initialize(0.0, 0.1)
+    ctrl._plan = np.array([9.0, -9.0])
+    ctrl._started = False
+    monkeypatch.setattr(ctrl.qp, "solve",
+                        lambda *a, **k: QPResult(None, False, "NumericalError", "test"))
+    ctrl.set_inputs(dict(zip(ctrl.inputs, [19.0, 24.0, math.pi / 2, 0.0, 0.0], strict=True)))
+    ctrl.do_step(0.0, 0.1)
+    assert ctrl.get_outputs() == {"u_r": 5.0, "u_l": -5.0}
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"Np": 0}, ["Np", ">= 1"]),
+    ({"Np": 3, "Nc": 4}, ["Nc", "[1, 3]"]),
+    ({"Nc": 1.5}, ["Nc", "integer"]),
+    ({"Q": [1, 2]}, ["Q", "3 numbers"]),
+    ({"R": [0.1, -1]}, ["R[1]", ">= 0"]),
+    ({"u_min": 12, "u_max": -12}, ["u_min", "below u_max"]),
+    ({"T": 0}, ["T", "> 0"]),
+    ({"predictor": "neural"}, ["predictor", "oracle"]),
+    ({"solver": "nope"}, ["solver", "nope"]),
+    ({"max_iterations": 0}, ["max_iterations"]),
+    ({"tolerance": -1}, ["tolerance"]),
+    ({"model": {"mass": 3}}, ["model", "mass"]),
+    ({"trajectory": {"kind": "spiral"}}, ["trajectory", "spiral"]),
+    ({"predictor": "oracle", "oracle": {"h": 1}}, ["oracle", "h"]),
+    ({"alpha": 1.5}, ["alpha"]),
+])
+def test_bad_parameters_are_refused(kwargs, words):
+    kwargs = {"predictor": "oracle", **kwargs}
+    with pytest.raises(ValueError) as info:
+        NMPCController(**kwargs)
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_step_must_match_sample_time():
+    ctrl = NMPCController(predictor="oracle")
+    with pytest.raises(ValueError, match="T = 0.1"):
+        ctrl.initialize(0.0, 0.02)
+    with pytest.raises(KeyError, match="no input 'z'"):
+        ctrl.set_inputs({"z": 1.0})
+
+
+def test_component_attributes():
+    ctrl = NMPCController(predictor="oracle")
+    assert ctrl.sampled is True
+    assert ctrl.inputs == ("x", "y", "theta", "v", "omega")
+    assert ctrl.outputs == ("u_r", "u_l")
+
+
+def test_fuzzy_predictor_plugs_in():
+    pytest.importorskip("components.fuzzy")
+    ctrl = NMPCController(predictor="fuzzy", solver="clarabel-persistent")
+    res = run_closed_loop(ctrl, stop_time=3.0, settle_time=0.0)
+    assert np.all(np.isfinite(res.u[:-1]))
+    assert np.all(np.abs(res.u[:-1]) <= U_MAX + 1e-9)
+    assert res.position_error[-1] < res.position_error[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("predictor", ["fuzzy", "fuzzy-fixed"])
+def test_fuzzy_nmpc_paper_case1(predictor):
+    pytest.importorskip("components.fuzzy")
+    ctrl = NMPCController(predictor=predictor, model={"m_c": 30.0, "I_c": 12.0})
+    res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=60.0)
+    assert res.mse_position < 0.05

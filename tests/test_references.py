@@ -1,0 +1,156 @@
+"""Reference trajectories, feed-forward voltages and the sampled source components."""
+
+import math
+
+import numpy as np
+import pytest
+
+from components.disturbances import StepDisturbance
+from components.references import (
+    Circle,
+    FigureEight,
+    Line,
+    ReferenceComponent,
+    feedforward_voltages,
+    make_trajectory,
+)
+from components.robot_model import RobotParameters, derivatives, integrate
+
+
+def test_paper_circle_values():
+    c = make_trajectory({"kind": "circle"})
+    t = np.array([0.0, 5.0, 100.0])
+    r = c.at(t)
+    np.testing.assert_allclose(r["x"], 10 + 7.5 * np.cos(0.2 * t))
+    np.testing.assert_allclose(r["y"], 25 + 7.5 * np.sin(0.2 * t))
+    np.testing.assert_allclose(r["v"], 1.5)
+    np.testing.assert_allclose(r["omega"], 0.2)
+    # Continuous heading: 0.2 t + pi/2 without wrapping (20 + pi/2 at t = 100 s).
+    np.testing.assert_allclose(r["theta"], 0.2 * t + math.pi / 2)
+    assert r["x"].shape == t.shape
+    scalar = c.at(5.0)
+    assert np.ndim(scalar["x"]) == 0 and np.ndim(scalar["v"]) == 0
+
+
+def test_circle_holds_at_paper_voltages():
+    p = RobotParameters()
+    u = Circle().voltages(0.0, p)
+    np.testing.assert_allclose(u, [3.92, 3.29], atol=5e-3)
+    np.testing.assert_allclose(u, [3.9195, 3.2895], atol=1e-4)
+    # They are an equilibrium of the velocity dynamics.
+    d = derivatives(p, [0.0, 0.0, 0.0, 1.5, 0.2], u)
+    np.testing.assert_allclose(d[3:], 0.0, atol=1e-12)
+
+
+def test_clockwise_circle_heading():
+    c = Circle(center=(0, 0), radius=2.0, omega=-0.5)
+    t = np.linspace(0, 3, 301)
+    r = c.at(t)
+    dx, dy = np.gradient(r["x"], t), np.gradient(r["y"], t)
+    np.testing.assert_allclose((np.cos(r["theta"]) * r["v"])[1:-1], dx[1:-1], atol=1e-3)
+    np.testing.assert_allclose((np.sin(r["theta"]) * r["v"])[1:-1], dy[1:-1], atol=1e-3)
+    np.testing.assert_allclose(r["omega"], -0.5)
+
+
+@pytest.mark.parametrize("traj", [FigureEight(center=(1, 2), amplitude=4.0, omega=0.15),
+                                  Circle(), Line(start=(1, -1), heading=0.7, speed=0.8)])
+def test_trajectory_is_kinematically_consistent(traj):
+    t = np.linspace(0.0, 60.0, 60001)
+    r = traj.at(t)
+    dt = t[1] - t[0]
+    g = lambda a: np.gradient(a, dt)  # noqa: E731
+    sl = slice(2, -2)
+    np.testing.assert_allclose(g(r["x"])[sl], (r["v"] * np.cos(r["theta"]))[sl], atol=1e-5)
+    np.testing.assert_allclose(g(r["y"])[sl], (r["v"] * np.sin(r["theta"]))[sl], atol=1e-5)
+    np.testing.assert_allclose(g(r["theta"])[sl], r["omega"][sl], atol=1e-5)
+    np.testing.assert_allclose(g(r["v"])[sl], r["dv"][sl], atol=1e-5)
+    np.testing.assert_allclose(g(r["omega"])[sl], r["domega"][sl], atol=1e-5)
+    # Continuous heading: no jumps between neighbouring samples.
+    assert np.max(np.abs(np.diff(r["theta"]))) < 1e-2
+    assert np.all(r["v"] > 0)
+
+
+def test_figure_eight_shape():
+    f = FigureEight(center=(0, 0), amplitude=5.0, omega=0.1)
+    period = 2 * math.pi / 0.1
+    t = np.linspace(0, period, 2001)
+    r = f.at(t)
+    assert np.isclose(r["x"].max(), 5.0, atol=1e-3) and np.isclose(r["x"].min(), -5.0, atol=1e-3)
+    assert np.isclose(r["y"].max(), 2.5, atol=1e-3)
+    assert r["theta"].max() <= math.pi / 4 + 1e-9 and r["theta"].min() >= -5 * math.pi / 4 - 1e-9
+    # Back to the start after one period, heading included.
+    np.testing.assert_allclose([r["x"][-1], r["y"][-1], r["theta"][-1]],
+                               [r["x"][0], r["y"][0], r["theta"][0]], atol=1e-9)
+
+
+def test_dynamic_feedforward_drives_model_along_figure_eight():
+    p = RobotParameters(F_v_lin=1.0, F_v_ang=0.5)
+    f = FigureEight(amplitude=5.0, omega=0.2)
+    r0 = f.at(0.0)
+    s = np.array([r0["x"], r0["y"], r0["theta"], r0["v"], r0["omega"]], dtype=float)
+    h = 0.005
+    for k in range(int(20 / h)):
+        # Voltages at the interval midpoint approximate the continuous feed-forward.
+        u = f.voltages((k + 0.5) * h, p)
+        s = integrate(p, s, u, h, h)
+    r = f.at(20.0)
+    assert abs(s[3] - r["v"]) < 1e-3 and abs(s[4] - r["omega"]) < 1e-3
+    assert math.hypot(s[0] - r["x"], s[1] - r["y"]) < 1e-2
+    # Without the acceleration terms the same loop drifts.
+    u_static = feedforward_voltages({"v": r0["v"], "omega": r0["omega"]}, p)
+    u_dyn = f.voltages(0.0, p)
+    assert np.max(np.abs(u_dyn - u_static)) > 1e-2
+
+
+def test_line():
+    line = make_trajectory({"kind": "line", "start": [1, 2], "heading": math.pi / 2, "speed": 2})
+    r = line.at(3.0)
+    np.testing.assert_allclose([r["x"], r["y"], r["theta"], r["v"], r["omega"]],
+                               [1, 8, math.pi / 2, 2, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("spec, words", [
+    ({"kind": "spiral"}, ["unknown kind", "circle"]),
+    ({"radius": 2}, ["kind"]),
+    ({"kind": "circle", "radius": -1}, ["radius", "> 0"]),
+    ({"kind": "circle", "center": [1]}, ["center", "two"]),
+    ({"kind": "circle", "omega": 0}, ["omega"]),
+    ({"kind": "circle", "speed": 1}, ["unknown key", "speed"]),
+    ({"kind": "figure_eight", "omega": -0.1}, ["omega"]),
+    ({"kind": "line", "speed": "fast"}, ["speed", "number"]),
+    ("circle", ["table"]),
+])
+def test_bad_specs_are_refused(spec, words):
+    with pytest.raises(ValueError) as info:
+        make_trajectory(spec)
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_reference_component():
+    comp = ReferenceComponent(trajectory={"kind": "circle", "center": [10, 25]}, model={})
+    assert comp.sampled and comp.inputs == ()
+    comp.initialize(0.0, 0.1)
+    out = comp.get_outputs()
+    assert set(out) == set(comp.outputs)
+    assert out["x"] == pytest.approx(17.5) and out["y"] == pytest.approx(25.0)
+    assert out["u_r"] == pytest.approx(3.9195, abs=1e-4)
+    comp.do_step(5.0, 0.1)
+    out = comp.get_outputs()
+    assert out["theta"] == pytest.approx(1.0 + math.pi / 2)
+    assert out["x"] == pytest.approx(10 + 7.5 * math.cos(1.0))
+    with pytest.raises(ValueError, match="robot parameter"):
+        ReferenceComponent(trajectory={"kind": "circle"}, model={"mass": 3})
+
+
+def test_step_disturbance():
+    d = StepDisturbance(t_on=5.0, tau_d_v=40.0, tau_d_w=8.0)
+    assert d.sampled and d.outputs == ("tau_d_v", "tau_d_w")
+    d.initialize(0.0, 0.02)
+    assert d.get_outputs() == {"tau_d_v": 0.0, "tau_d_w": 0.0}
+    d.do_step(4.98, 0.02)
+    assert d.get_outputs()["tau_d_v"] == 0.0
+    d.do_step(0.02 * 250, 0.02)
+    assert d.get_outputs() == {"tau_d_v": 40.0, "tau_d_w": 8.0}
+    with pytest.raises(ValueError, match="t_on"):
+        StepDisturbance(t_on="soon")
