@@ -140,7 +140,12 @@ class NMPCController:
         Sample time (s) (paper: 0.1); must equal the component's step.
     solver : str
         QP solver: any ``qpsolvers`` name (default ``"clarabel"``) or
-        ``"clarabel-persistent"`` (in-place updated Clarabel, much faster).
+        ``"clarabel-persistent"`` (in-place updated Clarabel only, unchecked).
+    fast_path : bool
+        With ``solver = "clarabel"``: use a persistent, in-place updated Clarabel
+        instance while it agrees with ``qpsolvers`` (checked at the first solves and
+        periodically; see :class:`components.qp.QPSolver`). False: every QP goes
+        through ``qpsolvers``.
     solver_options : dict, optional
         Passed to the QP solver (e.g. ``{"max_iter": 50}``).
     max_iterations : int
@@ -169,7 +174,7 @@ class NMPCController:
                  T: float = 0.1, solver: str = "clarabel", solver_options: dict | None = None,
                  max_iterations: int = 3, tolerance: float = 1e-3, line_search: bool = True,
                  feedforward: bool = True, alpha: float = 0.92,
-                 fuzzy: dict | None = None) -> None:
+                 fuzzy: dict | None = None, fast_path: bool = True) -> None:
         self.trajectory = _trajectory(trajectory)
         self.model = _model("model", model)
         self.Np = _int("Np", Np, 1)
@@ -192,7 +197,8 @@ class NMPCController:
         if solver_options is not None and not isinstance(solver_options, Mapping):
             raise ValueError(f"solver_options must be a table, got {solver_options!r}")
         try:
-            self.qp = QPSolver(2 * self.Nc, solver, options=solver_options)
+            self.qp = QPSolver(2 * self.Nc, solver, options=solver_options,
+                               fast_path=fast_path)
         except ValueError as exc:
             raise ValueError(f"solver: {exc}") from None
         self.solver = self.qp.name
@@ -378,6 +384,9 @@ class NMPCController:
             P, q, _ = self._qp_data(jac, e, z, uref)
             res = self.qp.solve(P, q, lb, ub)
             iters += 1
+            for ev in self.qp.events:
+                self._event(t, ev["kind"], ev["message"])
+            self.qp.events.clear()
             if not res.success:
                 self._event(t, "solver_fallback",
                             f"QP solver {self.solver!r} failed at Gauss-Newton iteration "

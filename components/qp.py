@@ -14,8 +14,10 @@ with ``z`` of a fixed size ``n``. Two back ends:
   updated in place on every call, which skips the set-up and symbolic factorisation
   (tens of microseconds instead of hundreds).
 
-Both report a :class:`QPResult` with a success flag and the solver's status instead of
-raising when the solver does not converge, so the caller can fall back.
+:class:`QPSolver` with ``"clarabel"`` uses the second as a checked fast path for the
+first (see its docstring). Both report a :class:`QPResult` with a success flag and the
+solver's status instead of raising when the solver does not converge, so the caller can
+fall back.
 """
 
 from __future__ import annotations
@@ -266,31 +268,81 @@ class PersistentClarabel:
 class QPSolver:
     """A QP solver for problems of one size, chosen by name.
 
+    With ``solver="clarabel"`` (the default) and ``fast_path=True`` the problem is solved
+    by Clarabel through ``qpsolvers`` *and* kept in a :class:`PersistentClarabel` updated
+    in place. The persistent instance serves as the fast path only while it gives the
+    same solutions: the first ``verify_first`` solves, and every ``verify_every``-th one
+    after, run both and compare them (``max |x1 - x2| <= verify_tol * max(1, |x|)``).
+    A disagreement switches the fast path off for good and records an event; a solve that
+    the fast path does not finish is redone through ``qpsolvers``. Why: ``qpsolvers``
+    builds and factorises a new Clarabel problem on every call (hundreds of
+    microseconds), an in-place update skips that (tens), and the check keeps the
+    ``qpsolvers`` result as the reference.
+
     Parameters
     ----------
     n : int
         Number of variables.
     solver : str
-        ``"clarabel-persistent"`` or any ``qpsolvers`` solver (default ``"clarabel"``).
+        ``"clarabel-persistent"`` (fast path only, unchecked) or any ``qpsolvers``
+        solver (default ``"clarabel"``).
     m : int
         Rows of ``G z <= h`` (0 for bounds only).
     options : dict, optional
         Solver settings (e.g. ``{"max_iter": 50}`` for Clarabel).
+    fast_path : bool
+        Use the checked persistent Clarabel instance when ``solver == "clarabel"``.
+    verify_first, verify_every : int
+        Solves checked against ``qpsolvers`` at the start, and the period of the checks
+        after that.
+    verify_tol : float
+        Agreement required between the two paths.
     """
 
     def __init__(self, n: int, solver: str = "clarabel", m: int = 0,
-                 options: dict | None = None) -> None:
+                 options: dict | None = None, fast_path: bool = True,
+                 verify_first: int = 5, verify_every: int = 1000,
+                 verify_tol: float = 1e-6) -> None:
         self.name = _check_solver(solver)
         self.n, self.m = int(n), int(m)
         self.options = dict(options or {})
+        if not isinstance(fast_path, bool):
+            raise ValueError(f"fast_path must be true or false, got {fast_path!r}")
+        self.checked = fast_path and self.name == "clarabel"
         self._persistent = (PersistentClarabel(self.n, self.m, **self.options)
-                            if self.name == PERSISTENT else None)
+                            if self.name == PERSISTENT or self.checked else None)
+        self.verify_first = int(verify_first)
+        self.verify_every = max(1, int(verify_every))
+        self.verify_tol = float(verify_tol)
+        self.n_solves = 0
+        self.n_checks = 0
+        self.max_disagreement = 0.0
+        self.events: list[dict] = []
 
     def solve(self, P, q, lb=None, ub=None, G=None, h=None) -> QPResult:
         """Solve ``min 1/2 z'Pz + q'z`` s.t. ``lb <= z <= ub``, ``G z <= h``.
 
         Shapes and units as in :func:`solve_qp`; returns a :class:`QPResult`.
         """
-        if self._persistent is not None:
+        self.n_solves += 1
+        if self._persistent is None:
+            return solve_qp(P, q, lb, ub, G, h, solver=self.name, **self.options)
+        if not self.checked:
             return self._persistent.solve(P, q, lb, ub, G, h)
-        return solve_qp(P, q, lb, ub, G, h, solver=self.name, **self.options)
+        k = self.n_solves
+        check = k <= self.verify_first or k % self.verify_every == 0
+        fast = self._persistent.solve(P, q, lb, ub, G, h)
+        if not check and fast.success:
+            return fast
+        ref = solve_qp(P, q, lb, ub, G, h, solver=self.name, **self.options)
+        if check and fast.success and ref.success:
+            self.n_checks += 1
+            diff = float(np.max(np.abs(fast.x - ref.x)))
+            self.max_disagreement = max(self.max_disagreement, diff)
+            if diff > self.verify_tol * max(1.0, float(np.max(np.abs(ref.x)))):
+                self._persistent = None  # from now on, qpsolvers only
+                self.events.append({
+                    "kind": "qp_fast_path_off",
+                    "message": f"persistent Clarabel differs from qpsolvers by {diff:.3g} "
+                               f"at solve {k}; using qpsolvers from now on"})
+        return ref

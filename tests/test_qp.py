@@ -134,3 +134,48 @@ def test_nmpc_linearised_qp_matches_scipy():
     assert np.any(np.isclose(res.x, lin["ub"], atol=1e-6) | np.isclose(res.x, lin["lb"], atol=1e-6))
     pres = QPSolver(4, PERSISTENT).solve(lin["P"], lin["q"], lin["lb"], lin["ub"])
     np.testing.assert_allclose(pres.x, res.x, atol=1e-7)
+
+
+def test_checked_fast_path_agrees_then_serves(monkeypatch):
+    """With "clarabel" the persistent instance is checked against qpsolvers first."""
+    from components.qp import QPSolver
+
+    rng = np.random.default_rng(3)
+    s = QPSolver(4, "clarabel", verify_first=3, verify_every=10)
+    calls = {"qpsolvers": 0}
+    import components.qp as qpmod
+
+    real = qpmod.solve_qp
+
+    def counting(*a, **k):
+        calls["qpsolvers"] += 1
+        return real(*a, **k)
+
+    monkeypatch.setattr(qpmod, "solve_qp", counting)
+    for _ in range(20):
+        A = rng.normal(size=(4, 4))
+        P = A @ A.T + 0.1 * np.eye(4)
+        res = s.solve(P, rng.normal(size=4), -np.ones(4), np.ones(4))
+        assert res.success and np.all(np.abs(res.x) <= 1 + 1e-9)
+    assert s.n_checks == 5 and calls["qpsolvers"] == 5  # solves 1-3, 10 and 20
+    assert s.max_disagreement < 1e-6 and not s.events
+
+
+def test_checked_fast_path_switches_off_on_disagreement():
+    from components.qp import QPSolver
+
+    s = QPSolver(2, "clarabel", verify_first=2)
+    P, q = np.diag([2.0, 4.0]), np.array([-1.0, 1.0])
+    real = s._persistent.solve
+
+    def wrong(*a, **k):
+        r = real(*a, **k)
+        r.x = r.x + 1e-3
+        return r
+
+    s._persistent.solve = wrong
+    res = s.solve(P, q, -np.ones(2), np.ones(2))
+    np.testing.assert_allclose(res.x, [0.5, -0.25], atol=1e-7)  # the qpsolvers answer
+    assert s._persistent is None and s.events[0]["kind"] == "qp_fast_path_off"
+    res = s.solve(P, q, -np.ones(2), np.ones(2))
+    np.testing.assert_allclose(res.x, [0.5, -0.25], atol=1e-7)
