@@ -1,0 +1,136 @@
+"""The paper's experiments (issue 6): scenarios, controller ordering, targets, report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import Simulation, load_scenario
+from orchestrator.report import make_report, scenario_variant
+from orchestrator.scenario import parse_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+CASE1 = SCENARIOS / "paper_case1.toml"
+CASE2 = SCENARIOS / "paper_case2.toml"
+
+
+def run_variant(path: Path, controller: str, stop_time: float | None = None,
+                plant_line: dict | None = None):
+    data = load_scenario(path).data
+    data = scenario_variant(data, controller)
+    if stop_time is not None:
+        data["simulation"]["stop_time"] = stop_time
+    if plant_line is not None:
+        # Only the initial pose, which every plant has; then swap the one line.
+        plant = data["components"]["plant"]
+        plant["parameters"] = {k: plant["parameters"][k] for k in ("x0", "y0", "theta0")}
+        del plant["fmu"]
+        plant.update(plant_line)
+    sim = Simulation(parse_scenario(data, str(path)))
+    return sim.run(progress=False)
+
+
+def test_scenarios_carry_the_fixed_settings():
+    for path in (CASE1, CASE2):
+        sc = load_scenario(path)
+        assert sc.stop_time == 60.0 and sc.base_step == 0.02 and sc.settle_time == 10.0
+        assert sc.components["plant"].target == "wmr" and sc.components["plant"].step == 0.02
+        ctrl = sc.components["controller"]
+        assert ctrl.step == 0.1
+        p = ctrl.parameters
+        assert (p["Np"], p["Nc"], p["Q"], p["R"], p["alpha"]) == (5, 1, [50.0, 30.0, 1.0],
+                                                                  [0.005, 0.005], 0.92)
+        assert (p["u_min"], p["u_max"], p["predictor"]) == (-12.0, 12.0, "fuzzy")
+        assert p["model"] == {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
+        plant = sc.components["plant"].parameters
+        assert (plant["x0"], plant["y0"], plant["theta0"]) == (19.0, 24.0, np.pi / 2)
+        assert (plant["F_v_lin"], plant["F_c_lin"], plant["F_v_ang"], plant["F_c_ang"],
+                plant["eps_sgn"]) == (5.0, 4.0, 2.0, 1.5, 0.01)
+        assert plant["m_c"] == 36.0 and plant["K1"] == 7.2
+    d = load_scenario(CASE2).components["disturbance"].parameters
+    assert d == {"t_on": 5.0, "tau_d_v": 40.0, "tau_d_w": 8.0}
+    assert "disturbance" not in load_scenario(CASE1).components
+
+
+@pytest.mark.parametrize("path", [CASE1, CASE2], ids=["case1", "case2"])
+def test_adaptive_beats_non_adaptive_shortened(path):
+    """20 s runs (metrics from 10 s on): the ordering holds and voltages stay bounded."""
+    adaptive = run_variant(path, "adaptive", stop_time=20.0)
+    fixed = run_variant(path, "non_adaptive", stop_time=20.0)
+    assert adaptive.ok and fixed.ok
+    a, f = adaptive.metrics["mse_position"], fixed.metrics["mse_position"]
+    assert a < f / 100, (a, f)
+    for res in (adaptive, fixed):
+        assert res.metrics["max_abs_u"] <= 12.0
+        assert np.all(np.abs(res["controller.u_r"]) <= 12.0)
+
+
+def test_disturbance_reaches_the_plant():
+    res = run_variant(CASE2, "adaptive", stop_time=6.0)
+    t = res.time
+    assert np.all(res["disturbance.tau_d_v"][t < 5.0] == 0.0)
+    assert np.all(res["disturbance.tau_d_v"][t >= 5.0] == 40.0)
+    assert np.all(res["disturbance.tau_d_w"][t >= 5.0] == 8.0)
+
+
+@pytest.mark.parametrize("plant_line", [
+    {"fmu": "wmr"},
+    {"fmu": "unicycle"},
+    {"type": "components.plants:PythonRobotPlant"},
+], ids=["c-fmu-wmr", "pythonfmu-unicycle", "python-plant"])
+def test_swap_plant_in_the_closed_loop(plant_line, monkeypatch, tmp_path):
+    """The paper scenario runs unchanged with another plant (one line changed)."""
+    monkeypatch.chdir(tmp_path)
+    res = run_variant(CASE1, "adaptive", stop_time=12.0, plant_line=plant_line)
+    assert res.ok
+    # Every plant is driven onto the circle: the last position error is small.
+    err = np.hypot(res["plant.x"] - res["reference.x"], res["plant.y"] - res["reference.y"])
+    assert err[-1] < 0.05, err[-1]
+
+
+def test_report_writes_table_and_figures(tmp_path):
+    results = make_report(tmp_path, jobs=2, stop_time=12.0,
+                          controllers=("adaptive", "non_adaptive", "baseline", "oracle"))
+    for name in ("table4.md", "table4.csv", "report.json", "fig4_trajectories.png",
+                 "fig5_velocities.png", "fig6_voltages.png", "fig7_disturbance.png"):
+        assert (tmp_path / name).stat().st_size > 100, name
+    table = (tmp_path / "table4.md").read_text()
+    assert "0.0453" in table and "0.0019" in table  # the paper's values beside ours
+    for case in ("paper_case1", "paper_case2"):
+        m = results[case]
+        assert m["adaptive"]["mse_position"] < m["non_adaptive"]["mse_position"]
+        assert m["baseline"]["completed"] and m["oracle"]["completed"]
+        saved = json.loads((tmp_path / case / "adaptive" / "metrics.json").read_text())
+        assert saved["mse_position"] == m["adaptive"]["mse_position"]
+
+
+def test_variant_only_changes_the_controller():
+    data = load_scenario(CASE2).data
+    for ctrl in ("non_adaptive", "baseline", "oracle"):
+        v = scenario_variant(data, ctrl)
+        assert v["components"]["plant"] == data["components"]["plant"]
+        assert v["components"]["disturbance"] == data["components"]["disturbance"]
+        assert v["simulation"] == data["simulation"]
+    oracle = scenario_variant(data, "oracle")["components"]["controller"]["parameters"]
+    assert oracle["oracle_model"]["m_c"] == 36.0 and oracle["oracle"]["tau_d"] == [40.0, 8.0]
+    with pytest.raises(ValueError, match="unknown controller"):
+        scenario_variant(data, "pid")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path, pos_max", [(CASE1, 1e-5), (CASE2, 1e-4)], ids=["case1", "case2"])
+def test_full_paper_runs_meet_the_targets(path, pos_max):
+    """Issue 6: the full 60 s runs, as the scenario files have them."""
+    adaptive = run_variant(path, "adaptive")
+    fixed = run_variant(path, "non_adaptive")
+    assert adaptive.ok and fixed.ok
+    m = adaptive.metrics
+    assert m["mse_position"] <= pos_max, m["mse_position"]
+    if path == CASE1:
+        assert m["mse_velocity"] <= 1e-3, m["mse_velocity"]
+    assert fixed.metrics["mse_position"] >= 100 * m["mse_position"]
+    for res in (adaptive, fixed):
+        assert res.metrics["max_abs_u"] <= 12.0
