@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "pyplot", "save_figure"]
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the non-interactive Agg back end (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -40,7 +41,7 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
     list of Path
         The files written.
     """
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -60,7 +61,7 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
         ax.grid(True, alpha=0.3)
         ax.legend()
         ax.set_title(title or "Trajectory")
-        written.append(_save(fig, out_dir / "trajectory.png", plt))
+        written.append(save_figure(fig, out_dir / "trajectory.png"))
 
     if get(plant, "v") is not None:
         fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -73,7 +74,7 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
             ax.legend(loc="best")
         axes[-1].set_xlabel("time (s)")
         axes[0].set_title(title or "Velocities")
-        written.append(_save(fig, out_dir / "velocities.png", plt))
+        written.append(save_figure(fig, out_dir / "velocities.png"))
 
     if get(controller, "u_r") is not None:
         fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -87,11 +88,13 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
             ax.legend(loc="best")
         axes[-1].set_xlabel("time (s)")
         axes[0].set_title(title or "Motor voltages")
-        written.append(_save(fig, out_dir / "voltages.png", plt))
+        written.append(save_figure(fig, out_dir / "voltages.png"))
     return written
 
 
-def _save(fig, path: Path, plt) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, save as PNG and close ``fig``; return ``path``."""
+    plt = pyplot()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

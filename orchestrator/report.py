@@ -191,11 +191,9 @@ def _load(out: Path, case: str, ctrl: str):
 
 def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
     """Figs. 4-7 of the paper as PNG files in ``out``."""
-    import matplotlib
+    from .plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     written = []
     styles = {"adaptive": ("C0", "-"), "non_adaptive": ("C3", "-"),
               "baseline": ("C2", "-."), "oracle": ("C4", ":")}
@@ -215,7 +213,7 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
-        written.append(_save(fig, out / "fig4_trajectories.png", plt))
+        written.append(save_figure(fig, out / "fig4_trajectories.png"))
 
         fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
         for ax, var, unit in zip(axes, ("v", "omega"), ("m/s", "rad/s")):
@@ -230,7 +228,7 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
             ax.legend(fontsize=8)
         axes[0].set_title("Fig. 5: desired and actual velocities (case 1)")
         axes[-1].set_xlabel("time (s)")
-        written.append(_save(fig, out / "fig5_velocities.png", plt))
+        written.append(save_figure(fig, out / "fig5_velocities.png"))
 
         if "adaptive" in c1:
             t, s = c1["adaptive"]
@@ -246,7 +244,7 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
             axes[0].set_title("Fig. 6: motor voltages, adaptive fuzzy NMPC (case 1); "
                               "bounds +/-12 V dotted")
             axes[-1].set_xlabel("time (s)")
-            written.append(_save(fig, out / "fig6_voltages.png", plt))
+            written.append(save_figure(fig, out / "fig6_voltages.png"))
 
     c2 = {c: _load(out, "paper_case2", c) for c in ("non_adaptive", "adaptive")
           if c in results.get("paper_case2", {})}
@@ -266,12 +264,6 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8, loc="upper left")
         fig.suptitle("Fig. 7: trajectories with an external disturbance (case 2)")
-        written.append(_save(fig, out / "fig7_disturbance.png", plt))
+        written.append(save_figure(fig, out / "fig7_disturbance.png"))
     return written
 
-
-def _save(fig, path: Path, plt) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
