@@ -5,6 +5,12 @@ compiler and the FMI 2.0 headers shipped inside the installed ``fmpy`` package, 
 packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` and
 ``sources/`` (so that it is also a source FMU).
 
+``WMR3`` is the FMI 3.0 co-simulation build of the same plant: the FMI 3 glue in
+``fmus/wmr3/fmu3.c`` compiled together with the unchanged equations ``fmus/wmr/model.c``
+against the FMI 3.0 headers of ``fmpy``, packed with ``binaries/<platform tuple>/WMR3.so``
+(FMI 3 names binary folders by platform tuple, e.g. ``x86_64-linux``, where FMI 2 uses
+``linux64``).
+
 Other FMUs register a builder in :data:`BUILDERS`; ``unicycle`` is written in Python by
 ``fmus.unicycle.build`` and imported only when it is built.
 """
@@ -20,11 +26,15 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "ensure_fmu", "wmr_sources"]
+__all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "build_wmr", "build_wmr3",
+           "ensure_fmu", "wmr3_sources", "wmr_sources"]
 
 #: Folder of the C sources of ``WMR``; next to this file both in the repository and in an
 #: installed package (the sources are package data).
 WMR_DIR = Path(__file__).resolve().parent / "wmr"
+
+#: Folder of the FMI 3.0 glue of ``WMR3`` (the equations stay in :data:`WMR_DIR`).
+WMR3_DIR = Path(__file__).resolve().parent / "wmr3"
 
 _WMR_C_FILES = ("fmu.c", "model.c")
 _WMR_H_FILES = ("model.h",)
@@ -44,6 +54,24 @@ _BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
+_BUILD_DESCRIPTION3 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="WMR3" description="FMI 3.0 co-simulation; compile
+    all files into one shared library named WMR3 with the FMI 3 headers on the include path">
+    <SourceFileSet language="C99">
+      <SourceFile name="fmu3.c"/>
+      <SourceFile name="model.c"/>
+    </SourceFileSet>
+    <Library name="m"/>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
+
+#: Builders whose FMU is compiled from C here: a failure of these is an error in
+#: :func:`build_all`, not a skip.
+_C_FMUS = ("wmr", "wmr3")
+
+
 class BuildError(RuntimeError):
     """An FMU could not be built (missing compiler, compile error, missing builder)."""
 
@@ -58,16 +86,36 @@ def wmr_sources() -> list[Path]:
     return [WMR_DIR / n for n in (*_WMR_C_FILES, *_WMR_H_FILES, "modelDescription.xml")]
 
 
-def _fmi2_include_dir() -> Path:
-    """The folder of ``fmi2Functions.h`` inside the installed fmpy package."""
+def wmr3_sources() -> list[Path]:
+    """The source files of ``WMR3.fmu``: its FMI 3 glue and model description, and the
+    shared equations of ``WMR``."""
+    return [WMR3_DIR / "fmu3.c", WMR3_DIR / "modelDescription.xml", WMR_DIR / "model.c",
+            WMR_DIR / "model.h"]
+
+
+def _fmi_include_dir(version: int = 2) -> Path:
+    """The folder of ``fmi{version}Functions.h`` inside the installed fmpy package."""
     try:
         import fmpy
     except ImportError as exc:  # pragma: no cover - fmpy is a hard dependency
-        raise BuildError("fmpy is not installed; it provides the FMI 2 headers") from exc
+        raise BuildError(f"fmpy is not installed; it provides the FMI {version} headers") \
+            from exc
     inc = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (inc / "fmi2Functions.h").is_file():
-        raise BuildError(f"the FMI 2 headers were not found in the fmpy package ({inc})")
+    if not (inc / f"fmi{version}Functions.h").is_file():
+        raise BuildError(f"the FMI {version} headers were not found in the fmpy package ({inc})")
     return inc
+
+
+def _fmi2_include_dir() -> Path:
+    """The folder of ``fmi2Functions.h`` inside the installed fmpy package."""
+    return _fmi_include_dir(2)
+
+
+def _fmi3_platform_folder() -> str:
+    """The FMI 3 binary folder of this machine (``x86_64-linux`` here), as FMPy loads it."""
+    from fmpy import platform_tuple
+
+    return platform_tuple
 
 
 def _find_compiler() -> str:
@@ -89,6 +137,11 @@ def _find_compiler() -> str:
 
 
 def _compile_wmr(so_path: Path) -> None:
+    _compile("WMR", [WMR_DIR / f for f in _WMR_C_FILES], _fmi_include_dir(2), so_path)
+
+
+def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path) -> None:
+    """Compile ``c_files`` into the shared library ``so_path`` of FMU ``model``."""
     cc = _find_compiler()
     cmd = [
         *cc.split(),
@@ -96,14 +149,14 @@ def _compile_wmr(so_path: Path) -> None:
         "-O2",
         "-fPIC",
         "-shared",
-        # Only the fmi2* entry points are exported; the model stays internal so that two
-        # FMUs with the same helper names cannot clash inside one process.
+        # Only the fmi2*/fmi3* entry points are exported; the model stays internal so that
+        # two FMUs with the same helper names cannot clash inside one process.
         "-fvisibility=hidden",
         "-I",
-        str(_fmi2_include_dir()),
+        str(fmi_include),
         "-I",
         str(WMR_DIR),
-        *(str(WMR_DIR / f) for f in _WMR_C_FILES),
+        *(str(f) for f in c_files),
         "-o",
         str(so_path),
         "-lm",
@@ -114,7 +167,7 @@ def _compile_wmr(so_path: Path) -> None:
         raise BuildError(f"could not run the C compiler {cc!r}: {exc}") from exc
     if proc.returncode != 0:
         raise BuildError(
-            "compiling WMR failed:\n  " + " ".join(cmd) + "\n" + proc.stderr + proc.stdout
+            f"compiling {model} failed:\n  " + " ".join(cmd) + "\n" + proc.stderr + proc.stdout
         )
 
 
@@ -155,6 +208,46 @@ def build_wmr(out_dir: Path) -> Path:
     return target
 
 
+def build_wmr3(out_dir: Path) -> Path:
+    """Compile the FMI 3.0 build of the plant and pack ``WMR3.fmu``.
+
+    Same equations as ``WMR`` (``fmus/wmr/model.c``, compiled with the FMI 3 glue
+    ``fmus/wmr3/fmu3.c``); the binary goes to ``binaries/<fmpy.platform_tuple>/WMR3.so``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Folder to write ``WMR3.fmu`` into (created if missing).
+
+    Returns
+    -------
+    Path
+        The written ``.fmu`` file.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / "WMR3.fmu"
+    with tempfile.TemporaryDirectory(prefix="wmr3-build-") as tmp:
+        so_path = Path(tmp) / "WMR3.so"
+        _compile("WMR3", [WMR3_DIR / "fmu3.c", WMR_DIR / "model.c"], _fmi_include_dir(3),
+                 so_path)
+        fd, partial = tempfile.mkstemp(prefix=".WMR3-", suffix=".fmu.part", dir=out_dir)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+                zf.write(WMR3_DIR / "modelDescription.xml", "modelDescription.xml")
+                zf.write(so_path, f"binaries/{_fmi3_platform_folder()}/WMR3.so")
+                zf.write(WMR3_DIR / "fmu3.c", "sources/fmu3.c")
+                for name in ("model.c", "model.h"):
+                    zf.write(WMR_DIR / name, f"sources/{name}")
+                zf.writestr("sources/buildDescription.xml", _BUILD_DESCRIPTION3)
+            os.replace(partial, target)
+        except BaseException:
+            Path(partial).unlink(missing_ok=True)
+            raise
+    return target
+
+
 def _build_unicycle(out_dir: Path) -> Path:
     try:
         from fmus.unicycle.build import build
@@ -168,12 +261,15 @@ def _build_unicycle(out_dir: Path) -> Path:
 #: Builders by FMU name: each takes the output folder and returns the written ``.fmu``.
 BUILDERS: dict[str, Callable[[Path], Path]] = {
     "wmr": build_wmr,
+    "wmr3": build_wmr3,
     "unicycle": _build_unicycle,
 }
 
 def _sources(name: str) -> list[Path]:
     if name == "wmr":
         return wmr_sources()
+    if name == "wmr3":
+        return wmr3_sources()
     folder = Path(__file__).resolve().parent / name
     return [p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
 
@@ -184,7 +280,7 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
     Parameters
     ----------
     name : str
-        A key of :data:`BUILDERS` (``"wmr"``, ``"unicycle"``), case-insensitive.
+        A key of :data:`BUILDERS` (``"wmr"``, ``"wmr3"``, ``"unicycle"``), case-insensitive.
     out_dir : Path, optional
         Output folder; default ``build/fmus`` below the current working directory.
 
@@ -205,7 +301,10 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
 
 
 def build_all(out_dir: Path | None = None) -> list[Path]:
-    """Build every registered FMU; a builder whose module is missing is skipped.
+    """Build every registered FMU (``WMR.fmu``, ``WMR3.fmu``, ``Unicycle.fmu``).
+
+    A failure of the C plants is raised; a Python builder whose module is missing is
+    skipped with a message.
 
     Parameters
     ----------
@@ -223,7 +322,7 @@ def build_all(out_dir: Path | None = None) -> list[Path]:
         try:
             built.append(build_fmu(name, out_dir))
         except BuildError as exc:
-            if name == "wmr":
+            if name in _C_FMUS:
                 raise
             print(f"skipping FMU {name!r}: {exc}", file=sys.stderr)
     return built

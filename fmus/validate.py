@@ -1,4 +1,4 @@
-"""Check that a file is a usable FMI 2.0 co-simulation FMU for this platform.
+"""Check that a file is a usable FMI 2.0 or FMI 3.0 co-simulation FMU for this platform.
 
 Used by ``wmr-cosim validate FMU``: :func:`validate_fmu_file` returns the problems found
 (an empty list means valid) and :func:`main_validate` prints them and gives an exit
@@ -11,18 +11,39 @@ import sys
 import zipfile
 from pathlib import Path
 
-__all__ = ["PLATFORM", "main_validate", "validate_fmu_file"]
+__all__ = ["PLATFORM", "PLATFORM_TUPLE", "binary_folder", "main_validate",
+           "validate_fmu_file"]
 
-#: The binary folder an FMU needs to run here.
+#: The binary folder an FMI 1.0/2.0 FMU needs to run here.
 PLATFORM = "linux64"
+
+#: The binary folder an FMI 3.0 FMU needs to run here: FMI 3 names it by platform tuple.
+PLATFORM_TUPLE = "x86_64-linux"
 
 #: Length of the smoke simulation (s).
 SMOKE_TIME = 1.0
 
 
-def _binary_names(names: list[str], model_identifier: str) -> tuple[bool, list[str]]:
-    binaries = [n for n in names if n.startswith(f"binaries/{PLATFORM}/")]
-    return f"binaries/{PLATFORM}/{model_identifier}.so" in names, binaries
+def binary_folder(fmi_version: str) -> str:
+    """The ``binaries/`` sub-folder FMPy loads an FMU of ``fmi_version`` from here:
+    ``linux64`` for FMI 1.0/2.0, the platform tuple (``x86_64-linux``) for FMI 3.0."""
+    if str(fmi_version).startswith("3"):
+        try:
+            from fmpy import platform_tuple
+        except ImportError:  # pragma: no cover - fmpy is a hard dependency
+            return PLATFORM_TUPLE
+        return platform_tuple
+    try:
+        from fmpy import platform
+    except ImportError:  # pragma: no cover
+        return PLATFORM
+    return platform
+
+
+def _binary_names(names: list[str], model_identifier: str,
+                  folder: str = PLATFORM) -> tuple[bool, list[str]]:
+    binaries = [n for n in names if n.startswith(f"binaries/{folder}/")]
+    return f"binaries/{folder}/{model_identifier}.so" in names, binaries
 
 
 def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[str]:
@@ -31,7 +52,9 @@ def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[
     Checks, in order, stopping at the first group that fails: that the path is a zip
     file with a ``modelDescription.xml``; FMPy's validation of the model description
     (schema, names, model structure, units); that it offers co-simulation; that it has a
-    ``linux64`` binary; and a smoke simulation of ``smoke_time`` seconds with FMPy.
+    binary for this platform (``binaries/linux64/`` for FMI 2.0, ``binaries/x86_64-linux/``
+    for FMI 3.0, which names binary folders by platform tuple); and a smoke simulation of
+    ``smoke_time`` seconds with FMPy.
 
     Parameters
     ----------
@@ -79,11 +102,21 @@ def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[
     if md.coSimulation is None:
         return [f"{path}: the FMU has no CoSimulation interface (model exchange only); "
                 "this master runs co-simulation FMUs"]
-    has_binary, binaries = _binary_names(names, md.coSimulation.modelIdentifier)
+    folder = binary_folder(md.fmiVersion)
+    has_binary, binaries = _binary_names(names, md.coSimulation.modelIdentifier, folder)
     if not has_binary:
         found = ", ".join(binaries) if binaries else "none"
-        return [f"{path}: no binary for this platform: expected binaries/{PLATFORM}/"
-                f"{md.coSimulation.modelIdentifier}.so (found for {PLATFORM}: {found})"]
+        others = sorted({n.split("/")[1] for n in names
+                         if n.startswith("binaries/") and n.count("/") >= 2} - {folder})
+        hint = ""
+        if others:
+            hint = f"; the archive has binaries for {', '.join(others)}"
+            if str(md.fmiVersion).startswith("3") and PLATFORM in others:
+                hint += (f" (FMI {md.fmiVersion} names the folder by platform tuple, "
+                         f"{folder}, not {PLATFORM})")
+        return [f"{path}: no binary for this platform: expected binaries/{folder}/"
+                f"{md.coSimulation.modelIdentifier}.so for FMI {md.fmiVersion} "
+                f"(found for {folder}: {found}){hint}"]
     if smoke_time > 0:
         from fmpy import simulate_fmu
 
@@ -114,7 +147,7 @@ def main_validate(path: str | Path) -> int:
         for p in problems:
             print(f"  - {p}", file=sys.stderr)
         return 2
-    print(f"OK: {path} is a valid FMI co-simulation FMU for {PLATFORM} "
+    print(f"OK: {path} is a valid FMI co-simulation FMU for this platform "
           f"(validated and simulated for {SMOKE_TIME:g} s)")
     return 0
 

@@ -22,7 +22,7 @@ from .errors import ComponentError, ScenarioError
 
 __all__ = ["FMUComponent", "load_python_component", "read_fmu_description"]
 
-BUILTIN_FMUS = ("wmr", "unicycle")
+BUILTIN_FMUS = ("wmr", "wmr3", "unicycle")
 
 
 def resolve_fmu(target: str, base_dir: Path) -> Path:
@@ -73,6 +73,11 @@ class FMUComponent:
         Our variable name -> the FMU's variable name, for FMUs that use other names.
     source : str
         The scenario file, for error messages.
+
+    Notes
+    -----
+    Inputs and outputs of type Real (FMI 2) or Float64 (FMI 3) are connected and
+    recorded; variables of other types can be set as parameters only.
 
     Raises
     ------
@@ -140,9 +145,11 @@ class FMUComponent:
     def _check_binary(path: Path, md, source: str, key: str) -> None:
         import zipfile
 
-        from fmpy import platform, sharedLibraryExtension
+        from fmpy import platform, platform_tuple, sharedLibraryExtension
 
-        lib = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+        # FMI 3 names binary folders by platform tuple (x86_64-linux), FMI 2 by linux64.
+        folder = platform_tuple if md.fmiVersion.startswith("3") else platform
+        lib = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
         with zipfile.ZipFile(path) as z:
             names = z.namelist()
         if lib not in names:
@@ -197,7 +204,11 @@ class FMUComponent:
                 self._fmu.instantiate(callbacks=cb, loggingOn=True)
                 self._fmu.setupExperiment(startTime=t0)
             self._apply_parameters()
-            self._fmu.enterInitializationMode()
+            if self.fmi_version.startswith("3"):
+                # FMI 3 has no setupExperiment: the start time comes with this call.
+                self._fmu.enterInitializationMode(startTime=t0)
+            else:
+                self._fmu.enterInitializationMode()
             self._fmu.exitInitializationMode()
         except Exception as exc:
             raise ComponentError(self.name, t0, self._explain("initialisation", exc)) from None
@@ -216,11 +227,13 @@ class FMUComponent:
                     self._fmu.setFloat64(vr, [float(value)])
                 else:
                     self._fmu.setReal(vr, [float(value)])
-            elif t in ("Integer", "Int32", "Int64", "Enumeration"):
-                if self.fmi_version.startswith("3"):
-                    self._fmu.setInt32(vr, [int(value)])
-                else:
-                    self._fmu.setInteger(vr, [int(value)])
+            elif t in ("Integer", "Enumeration") and not self.fmi_version.startswith("3"):
+                self._fmu.setInteger(vr, [int(value)])
+            elif t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+                       "UInt64", "Enumeration"):
+                # FMI 3 enumerations are Int64 values.
+                setter = getattr(self._fmu, f"set{'Int64' if t == 'Enumeration' else t}")
+                setter(vr, [int(value)])
             elif t == "Boolean":
                 self._fmu.setBoolean(vr, [bool(value)])
             elif t == "String":
@@ -262,7 +275,11 @@ class FMUComponent:
         """Integrate the FMU from ``t`` to ``t + h`` (s)."""
         try:
             if self.fmi_version.startswith("3"):
-                self._fmu.doStep(t, h)
+                _event, terminate, early, last_time = self._fmu.doStep(t, h)
+                if terminate or early:
+                    why = "asked to terminate" if terminate else "returned early"
+                    raise RuntimeError(f"the FMU {why} at t = {last_time} s; this master "
+                                       "steps on a fixed grid and cannot continue")
             else:
                 self._fmu.fmi2DoStep(self._fmu.component, t, h, 1)
         except Exception as exc:
