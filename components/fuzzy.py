@@ -58,7 +58,7 @@ import math
 import numpy as np
 
 from . import fuzzy_rules
-from .kinematics import pose_step
+from .kinematics import sinc
 from .robot_model import RobotParameters, integrate
 
 __all__ = [
@@ -130,6 +130,9 @@ class GaussianFuzzySystem:
         self._neg_half = np.full(n, -0.5)
         self._b = 1.0
         self._inv_sigma = np.empty((M, n))
+        # Bumped whenever the parameters change through this class, so that derived
+        # tables (FuzzyPredictor's fast path) know when to rebuild.
+        self.generation = 0
         self.refresh()
 
     @property
@@ -140,6 +143,7 @@ class GaussianFuzzySystem:
     @ybar.setter
     def ybar(self, value) -> None:
         self._Y[:, 0] = value
+        self.generation += 1
 
     @property
     def M(self) -> int:
@@ -152,8 +156,52 @@ class GaussianFuzzySystem:
         return self.xbar.shape[1]
 
     def refresh(self) -> None:
-        """Recompute the cached inverse widths after ``sigma`` changed."""
+        """Recompute the cached inverse widths after ``sigma`` changed.
+
+        Call it after changing any parameter in place (``ybar``, ``xbar`` or ``sigma``):
+        it also marks tables derived from the parameters as stale.
+        """
         np.divide(1.0, self.sigma, out=self._inv_sigma)
+        self.generation += 1
+
+    def quadratic_form(self, K: np.ndarray | None = None,
+                       H: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Tables that evaluate the system and its input gradient with two products.
+
+        ``log z_l = -1/2 sum_i (x_i - xbar_li)^2 / sigma_li^2`` is a quadratic in ``x``:
+        ``log z = phi(x) @ K`` with ``phi(x) = [x^2, x, 1]`` (7 entries for n = 3). And
+        ``z @ H`` holds every sum the output and its gradient need:
+        ``[sum z ybar, sum z, sum z ybar A, sum z A, sum z ybar C, sum z C]`` with
+        ``A = 1/sigma^2``, ``C = xbar/sigma^2`` (n columns each), since
+        ``d log z_l / d x_i = C_li - A_li x_i``.
+
+        Parameters
+        ----------
+        K, H : ndarray, optional
+            Arrays (or views) of the shapes below to fill in place.
+
+        Returns
+        -------
+        K : ndarray, shape (2 n + 1, M)
+        H : ndarray, shape (M, 2 + 4 n)
+        """
+        M, n = self.xbar.shape
+        # Contiguous temporaries, then one copy into each output: ufuncs writing into
+        # strided views of the callers' block tables are several times slower.
+        A = self._inv_sigma * self._inv_sigma
+        C = self.xbar * A
+        y = self._Y[:, :1]
+        k = np.concatenate([-0.5 * A.T, C.T, np.dot(self.xbar * C, self._neg_half)[None]])
+        h = np.concatenate([self._Y, y * A, A, y * C, C], axis=1)
+        if K is None:
+            K = k
+        else:
+            K[...] = k
+        if H is None:
+            H = h
+        else:
+            H[...] = h
+        return K, H
 
     def copy(self) -> GaussianFuzzySystem:
         """An independent copy (parameters and bounds)."""
@@ -290,35 +338,45 @@ class GaussianFuzzySystem:
         if not math.isfinite(r):
             return math.nan
         phi = self._z * (1.0 / self._b)
-        G = float(phi @ phi)
+        G = float(np.dot(phi, phi))
         if premise_rate > 0:
             self._premise_terms(f)
             dfx = self._w[:, None] * self._EI          # d f / d xbar
             dfs = dfx * self._E                        # d f / d sigma
-            G += premise_rate * (float(np.einsum("ij,ij->", dfx, dfx))
-                                 + float(np.einsum("ij,ij->", dfs, dfs)))
+            # vdot of the flattened (M, n) arrays: the sums of squares without einsum's
+            # set-up cost, which dominates for 45 x 3 entries.
+            G += premise_rate * (float(np.vdot(dfx, dfx)) + float(np.vdot(dfs, dfs)))
         if not math.isfinite(G):
             return math.nan
         step = alpha * r / max(1.0, G)
         ybar = self._Y[:, 0]
         ybar -= step * phi
+        # np.clip's Python wrapper costs more than the clipping; the ufuncs do the same.
         if self.ybar_bounds is not None:
-            np.clip(ybar, *self.ybar_bounds, out=ybar)
+            lo, hi = self.ybar_bounds
+            np.minimum(np.maximum(ybar, lo, out=ybar), hi, out=ybar)
         if premise_rate > 0:
             ps = step * premise_rate
+            lim = max_premise_step
             dfx *= ps
             dfs *= ps
-            np.clip(dfx, -max_premise_step, max_premise_step, out=dfx)
-            np.clip(dfs, -max_premise_step, max_premise_step, out=dfs)
-            self.xbar -= dfx
-            self.sigma -= dfs
+            if lim != np.inf:
+                np.minimum(np.maximum(dfx, -lim, out=dfx), lim, out=dfx)
+                np.minimum(np.maximum(dfs, -lim, out=dfs), lim, out=dfs)
+            xbar, sigma = self.xbar, self.sigma
+            xbar -= dfx
+            sigma -= dfs
             if self.xbar_bounds is not None:
-                np.clip(self.xbar, *self.xbar_bounds, out=self.xbar)
+                lo, hi = self.xbar_bounds
+                np.minimum(np.maximum(xbar, lo, out=xbar), hi, out=xbar)
             if self.sigma_bounds is not None:
-                np.clip(self.sigma, *self.sigma_bounds, out=self.sigma)
+                lo, hi = self.sigma_bounds
+                np.minimum(np.maximum(sigma, lo, out=sigma), hi, out=sigma)
             # A width must stay positive even without bounds.
-            np.maximum(self.sigma, 1e-6, out=self.sigma)
+            np.maximum(sigma, 1e-6, out=sigma)
             self.refresh()
+        else:
+            self.generation += 1
         return r
 
     # ------------------------------------------------------------------ batches
@@ -531,6 +589,8 @@ class FuzzyPredictor:
         self._initial = tuple(s.copy() for s in self.systems)
         self._prev = None
         self.last_error = np.full(2, np.nan)
+        self._pair_key = None
+        self._K = self._H = None
 
     # -------------------------------------------------------------- construction
     def _inputs(self, v, w, u_r, u_l):
@@ -607,18 +667,100 @@ class FuzzyPredictor:
         return (self.v_scale * self.systems[0].evaluate_batch(X1),
                 self.w_scale * self.systems[1].evaluate_batch(X2))
 
+    def _pair_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """Block tables of both systems for :meth:`_pair` (rebuilt when one has changed).
+
+        The key holds the system objects themselves (not their ids), so a reset or a
+        deep copy can never meet tables of other parameters.
+        """
+        s1, s2 = self.systems
+        key = self._pair_key
+        if (key is None or key[0] is not s1 or key[2] is not s2
+                or key[1] != s1.generation or key[3] != s2.generation):
+            M1, M2 = s1.M, s2.M
+            if self._K is None or self._K.shape != (14, M1 + M2):
+                # Off-diagonal blocks stay zero: each system sees only its own features.
+                self._K = np.zeros((14, M1 + M2))
+                self._H = np.zeros((M1 + M2, 28))
+            K, H = self._K, self._H
+            s1.quadratic_form(K[:7, :M1], H[:M1, :14])
+            s2.quadratic_form(K[7:, M1:], H[M1:, 14:])
+            self._pair_key = (s1, s1.generation, s2, s2.generation)
+        return self._K, self._H
+
+    def _pair(self, vn: float, wn: float, us: float, ud: float, gradients: bool = True):
+        """Both systems at normalised inputs, with their input gradients.
+
+        Two small matrix products (:meth:`GaussianFuzzySystem.quadratic_form`) instead of
+        a dozen numpy calls per system: at 45 rules the calls, not the arithmetic, cost.
+
+        Returns
+        -------
+        (f1, f2, g1, g2) or None
+            Outputs and gradient tuples w.r.t. each system's own input order (None
+            without ``gradients``); None instead of the tuple when an input is so far
+            from every rule that the firing strengths underflow (the caller then takes
+            the log-shifted path of :meth:`GaussianFuzzySystem.gradient`).
+        """
+        K, H = self._pair_tables()
+        vv, ww = vn * vn, wn * wn
+        feats = np.array([vv, ww, us * us, vn, wn, us, 1.0, ww, vv, ud * ud, wn, vn, ud, 1.0])
+        t = np.dot(np.exp(np.dot(feats, K)), H).tolist()
+        b1, b2 = t[1], t[15]
+        if not (b1 > 1e-200 and b2 > 1e-200):
+            return None
+        f1, f2 = t[0] / b1, t[14] / b2
+        if not gradients:
+            return f1, f2, None, None
+        # df/dx_i = (sum z ybar dq_i - f sum z dq_i) / b with dq_i = C_i - A_i x_i.
+        g1 = (((t[8] - vn * t[2]) - f1 * (t[11] - vn * t[5])) / b1,
+              ((t[9] - wn * t[3]) - f1 * (t[12] - wn * t[6])) / b1,
+              ((t[10] - us * t[4]) - f1 * (t[13] - us * t[7])) / b1)
+        g2 = (((t[22] - wn * t[16]) - f2 * (t[25] - wn * t[19])) / b2,
+              ((t[23] - vn * t[17]) - f2 * (t[26] - vn * t[20])) / b2,
+              ((t[24] - ud * t[18]) - f2 * (t[27] - ud * t[21])) / b2)
+        return f1, f2, g1, g2
+
     def _step_with_derivatives(self, v: float, w: float, u_r: float, u_l: float):
         """Next velocities and their derivatives w.r.t. ``(v, w)`` and ``(u_r, u_l)``."""
         vs, ws, us_ = self.v_scale, self.w_scale, self.u_scale
         vn, wn = v / vs, w / ws
-        s1, s2 = self.systems
-        f1, g1 = s1.gradient((vn, wn, (u_r + u_l) / us_))
-        f2, g2 = s2.gradient((wn, vn, (u_r - u_l) / us_))
+        x1 = (vn, wn, (u_r + u_l) / us_)
+        x2 = (wn, vn, (u_r - u_l) / us_)
+        pair = self._pair(vn, wn, x1[2], x2[2])
+        if pair is None:
+            s1, s2 = self.systems
+            f1, g1 = s1.gradient(x1)
+            f2, g2 = s2.gradient(x2)
+        else:
+            f1, f2, g1, g2 = pair
         dv_du = g1[2] * vs / us_
         dw_du = g2[2] * ws / us_
         A = np.array([[g1[0], g1[1] * vs / ws], [g2[1] * ws / vs, g2[0]]])
         B = np.array([[dv_du, dv_du], [dw_du, -dw_du]])
         return vs * f1, ws * f2, A, B
+
+    def _velocities(self, v: float, w: float, u_r: float, u_l: float,
+                    derivatives: bool):
+        """Next velocities (m/s, rad/s) as floats; with ``derivatives`` also the entries
+        ``(a00, a01, a10, a11, bv, bw)`` of ``A = d(v1, w1)/d(v, w)`` and of
+        ``B = [[bv, bv], [bw, -bw]] = d(v1, w1)/d(u_r, u_l)``."""
+        vs, ws, us_ = self.v_scale, self.w_scale, self.u_scale
+        vn, wn = v / vs, w / ws
+        usum, udif = (u_r + u_l) / us_, (u_r - u_l) / us_
+        pair = self._pair(vn, wn, usum, udif, derivatives)
+        if pair is None:
+            s1, s2 = self.systems
+            if not derivatives:
+                return vs * s1.evaluate((vn, wn, usum)), ws * s2.evaluate((wn, vn, udif)), None
+            f1, g1 = s1.gradient((vn, wn, usum))
+            f2, g2 = s2.gradient((wn, vn, udif))
+        else:
+            f1, f2, g1, g2 = pair
+        if not derivatives:
+            return vs * f1, ws * f2, None
+        return vs * f1, ws * f2, (g1[0], g1[1] * vs / ws, g2[1] * ws / vs, g2[0],
+                                  g1[2] * vs / us_, g2[2] * ws / us_)
 
     # -------------------------------------------------------------- interface
     def observe(self, state, u_prev) -> None:
@@ -657,6 +799,10 @@ class FuzzyPredictor:
             self.last_error = np.array([e1 * self.v_scale, e2 * self.w_scale])
         self._prev = (v, w)
 
+    def rollout(self, state, u_seq) -> np.ndarray:
+        """Predicted states at ``k+1 .. k+N``, shape (N, 5), without the Jacobian."""
+        return self.predict(state, u_seq, jacobian=False)[0]
+
     def predict(self, state, u_seq, jacobian: bool = True):
         """Predict the state over a horizon and its sensitivity to the voltages.
 
@@ -675,34 +821,69 @@ class FuzzyPredictor:
             Predicted states at ``k+1 .. k+N``.
         jac : ndarray, shape (N, 5, N, 2)
             ``jac[j, :, i, :] = d traj[j] / d u_seq[i]`` (zero for ``i > j``).
+
+        Notes
+        -----
+        The pose step of :func:`components.kinematics.pose_step` is written out in
+        float arithmetic, and the sensitivities are propagated as one 5 x 5 transition
+        per step, ``J_j = Phi_j J_{j-1}`` plus the direct effect ``Gamma_j`` of
+        ``u_seq[j]``: for five states numpy's per-call cost, not the arithmetic, is
+        what a step costs.
         """
-        u_seq = np.asarray(u_seq, dtype=float).reshape(-1, 2)
-        N = len(u_seq)
-        pose = np.array(state[:3], dtype=float)
+        u_rows = np.asarray(u_seq, dtype=float).reshape(-1, 2).tolist()
+        N = len(u_rows)
+        x, y, th = float(state[0]), float(state[1]), float(state[2])
         v, w = float(state[3]), float(state[4])
-        traj = np.empty((N, 5))
-        if not jacobian:
-            for j in range(N):
-                v1, w1 = self.one_step(v, w, u_seq[j, 0], u_seq[j, 1])
-                pose = pose_step(pose, v, w, v1, w1, self.T, derivatives=False)
-                traj[j, :3] = pose
-                traj[j, 3], traj[j, 4] = v1, w1
-                v, w = v1, w1
-            return traj, None
-        jac = np.zeros((N, 5, N, 2))
-        # Sensitivities of the current pose / velocities to all 2N voltages.
-        Sp = np.zeros((3, 2 * N))
-        Sv = np.zeros((2, 2 * N))
-        for j in range(N):
-            v1, w1, A, B = self._step_with_derivatives(v, w, u_seq[j, 0], u_seq[j, 1])
-            Sv1 = A @ Sv
-            Sv1[:, 2 * j:2 * j + 2] += B
-            pose, Pp, Pv = pose_step(pose, v, w, v1, w1, self.T)
-            Sp = Pp @ Sp + Pv[:, :2] @ Sv + Pv[:, 2:] @ Sv1
-            Sv = Sv1
-            traj[j, :3] = pose
-            traj[j, 3], traj[j, 4] = v1, w1
-            jac[j, :3] = Sp.reshape(3, N, 2)
-            jac[j, 3:] = Sv.reshape(2, N, 2)
+        T = self.T
+        cos, sin = math.cos, math.sin
+        rows = []
+        jac = J = phi = None
+        if jacobian:
+            jac = np.zeros((N, 5, N, 2))
+            J = jac.reshape(N, 5, 2 * N)
+            phi = np.zeros((5, 5))
+            phi[0, 0] = phi[1, 1] = phi[2, 2] = 1.0
+        for j, (u_r, u_l) in enumerate(u_rows):
+            v1, w1, d = self._velocities(v, w, u_r, u_l, jacobian)
+            vm, wm = 0.5 * (v + v1), 0.5 * (w + w1)
+            a = 0.5 * T * wm
+            S, dS = sinc(a)
+            c, s = cos(th + a), sin(th + a)
+            Tv = T * vm
+            if jacobian:
+                a00, a01, a10, a11, bv, bw = d
+                # half = d pose / d (v0, w0) = d pose / d (v1, w1) (each mean is half).
+                hxv, hyv = 0.5 * T * c * S, 0.5 * T * s * S
+                hxw = 0.25 * T * Tv * (c * dS - s * S)
+                hyw = 0.25 * T * Tv * (s * dS + c * S)
+                hth = 0.5 * T
+                # Phi = [[Pp, half (I + A)], [0, A]]; Gamma = [[half B], [B]].
+                phi[0, 2], phi[1, 2] = -Tv * s * S, Tv * c * S
+                phi[0, 3] = hxv * (1.0 + a00) + hxw * a10
+                phi[0, 4] = hxv * a01 + hxw * (1.0 + a11)
+                phi[1, 3] = hyv * (1.0 + a00) + hyw * a10
+                phi[1, 4] = hyv * a01 + hyw * (1.0 + a11)
+                phi[2, 3] = hth * a10
+                phi[2, 4] = hth * (1.0 + a11)
+                phi[3, 3], phi[3, 4], phi[4, 3], phi[4, 4] = a00, a01, a10, a11
+                Jj = J[j]
+                if j:
+                    np.matmul(phi, J[j - 1], out=Jj)
+                gx, gy, gt = hxv * bv + hxw * bw, hyv * bv + hyw * bw, hth * bw
+                Jj[0, 2 * j] += gx
+                Jj[0, 2 * j + 1] += gx - 2.0 * hxw * bw
+                Jj[1, 2 * j] += gy
+                Jj[1, 2 * j + 1] += gy - 2.0 * hyw * bw
+                Jj[2, 2 * j] += gt
+                Jj[2, 2 * j + 1] -= gt
+                Jj[3, 2 * j] += bv
+                Jj[3, 2 * j + 1] += bv
+                Jj[4, 2 * j] += bw
+                Jj[4, 2 * j + 1] -= bw
+            x += Tv * c * S
+            y += Tv * s * S
+            th += T * wm
+            rows.append((x, y, th, v1, w1))
             v, w = v1, w1
+        traj = np.array(rows, dtype=float).reshape(N, 5)
         return traj, jac

@@ -31,7 +31,7 @@ import numpy as np
 
 from components.predictors import PREDICTOR_KINDS, make_predictor
 from components.qp import QPSolver
-from components.references import feedforward_voltages, make_trajectory
+from components.references import feedforward_float, make_trajectory
 from components.robot_model import RobotParameters
 
 __all__ = ["NMPCController", "wrap_angle"]
@@ -241,6 +241,8 @@ class NMPCController:
         self._ub = np.tile(self.u_max, Nc_)
         self._t_pred = self.T * np.arange(1, Np_ + 1)
         self._t_ctrl = self.T * np.arange(Nc_)
+        self._t_pred_list = self._t_pred.tolist()
+        self._t_ctrl_list = self._t_ctrl.tolist()
 
         self.events: list[dict] = []
         self.step_times: list[float] = []
@@ -300,8 +302,22 @@ class NMPCController:
     def _uref(self, t: float) -> np.ndarray:
         if not self.feedforward:
             return np.zeros(2 * self.Nc)
-        ref = self.trajectory.at(t + self._t_ctrl)
-        return feedforward_voltages(ref, self.model).ravel()
+        # Float arithmetic per instant: for a handful of instants numpy's per-call cost
+        # on tiny arrays is far above the arithmetic.
+        at, model = self.trajectory.at_float, self.model
+        out = []
+        for dt in self._t_ctrl_list:
+            out.extend(feedforward_float(at(t + dt), model))
+        return np.array(out)
+
+    def _ref_pose(self, t: float) -> np.ndarray:
+        """Reference poses at ``t + T .. t + Np T``, shape (Np, 3)."""
+        at = self.trajectory.at_float
+        rows = []
+        for dt in self._t_pred_list:
+            r = at(t + dt)
+            rows.append((r["x"], r["y"], r["theta"]))
+        return np.array(rows)
 
     def _shifted(self, z: np.ndarray) -> np.ndarray:
         return np.concatenate([z[2:], z[-2:]])
@@ -345,7 +361,7 @@ class NMPCController:
         """
         state = np.asarray(state, dtype=float)
         z = np.asarray(z, dtype=float)
-        ref_pose = self.trajectory.pose(t + self._t_pred)
+        ref_pose = self._ref_pose(t)
         uref = self._uref(t)
         traj, jac = self.predictor.predict(state, self._useq(z))
         e0 = self._errors(traj, ref_pose)
@@ -370,7 +386,7 @@ class NMPCController:
         """
         lb, ub = self._lb, self._ub
         z = np.clip(np.asarray(z0, dtype=float), lb, ub)
-        ref_pose = self.trajectory.pose(t + self._t_pred)
+        ref_pose = self._ref_pose(t)
         uref = self._uref(t)
         traj, jac = self.predictor.predict(state, self._useq(z))
         e = self._errors(traj, ref_pose)

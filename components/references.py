@@ -23,7 +23,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from components.robot_model import RobotParameters, steady_state_voltages
+from components.robot_model import (
+    RobotParameters,
+    steady_state_voltages,
+    steady_state_voltages_float,
+)
 
 __all__ = [
     "Circle",
@@ -32,6 +36,7 @@ __all__ = [
     "ReferenceComponent",
     "Trajectory",
     "feedforward_voltages",
+    "feedforward_float",
     "make_trajectory",
 ]
 
@@ -62,6 +67,14 @@ class Trajectory:
             ``dv`` (m/s^2) and ``domega`` (rad/s^2).
         """
         raise NotImplementedError
+
+    def at_float(self, t: float) -> dict[str, float]:
+        """:meth:`at` for one time ``t`` (s), as Python floats.
+
+        Subclasses override it with float arithmetic where :meth:`at` would spend its
+        time in numpy's per-call overhead on 0-d arrays.
+        """
+        return {k: float(v) for k, v in self.at(float(t)).items()}
 
     def pose(self, t) -> np.ndarray:
         """Reference pose ``[x, y, theta]`` at ``t``, shape ``t.shape + (3,)``."""
@@ -112,6 +125,30 @@ def feedforward_voltages(ref: Mapping[str, np.ndarray], model: RobotParameters |
     eff = np.stack(np.broadcast_arrays(tau[..., 0] + p.mass * dv, tau[..., 1] + p.inertia * dw),
                    axis=-1)
     return steady_state_voltages(p, v, w, eff)
+
+
+def feedforward_float(ref: Mapping[str, float], model: RobotParameters | None = None,
+                      tau_v: float = 0.0, tau_w: float = 0.0) -> tuple[float, float]:
+    """:func:`feedforward_voltages` at one instant, in float arithmetic.
+
+    Parameters
+    ----------
+    ref : mapping of str to float
+        ``v`` (m/s), ``omega`` (rad/s), optionally ``dv`` (m/s^2), ``domega`` (rad/s^2),
+        e.g. from :meth:`Trajectory.at_float`.
+    model : RobotParameters, optional
+    tau_v, tau_w : float
+        Known disturbances (N, N m).
+
+    Returns
+    -------
+    (float, float)
+        ``(u_r, u_l)`` (V).
+    """
+    p = model if model is not None else RobotParameters()
+    return steady_state_voltages_float(p, ref["v"], ref["omega"],
+                                       tau_v + p.mass * ref.get("dv", 0.0),
+                                       tau_w + p.inertia * ref.get("domega", 0.0))
 
 
 def _number(spec: Mapping, key: str, default: float, where: str, positive: bool = False,
@@ -177,6 +214,14 @@ class Circle(Trajectory):
             "dv": zeros,
             "domega": zeros.copy(),
         }
+
+    def at_float(self, t: float) -> dict[str, float]:
+        a = self.omega * t + self.phase
+        return {"x": self.cx + self.radius * math.cos(a),
+                "y": self.cy + self.radius * math.sin(a),
+                "theta": self.omega * t + self._heading0,
+                "v": self.radius * abs(self.omega), "omega": self.omega,
+                "dv": 0.0, "domega": 0.0}
 
 
 class FigureEight(Trajectory):
@@ -368,12 +413,11 @@ class ReferenceComponent:
 
     def do_step(self, t: float, h: float) -> None:
         """Evaluate the reference at ``t`` (s)."""
-        r = self.trajectory.at(float(t))
-        u = feedforward_voltages(r, self.model)
+        r = self.trajectory.at_float(float(t))
         out = self._out
         for k in ("x", "y", "theta", "v", "omega"):
-            out[k] = float(r[k])
-        out["u_r"], out["u_l"] = float(u[0]), float(u[1])
+            out[k] = r[k]
+        out["u_r"], out["u_l"] = feedforward_float(r, self.model)
 
     def get_outputs(self) -> dict[str, float]:
         """Current outputs by name."""

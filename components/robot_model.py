@@ -30,6 +30,7 @@ __all__ = [
     "derivatives",
     "integrate",
     "steady_state_voltages",
+    "steady_state_voltages_float",
     "wheel_speeds",
 ]
 
@@ -235,3 +236,33 @@ def steady_state_voltages(p: RobotParameters, v, omega, tau_d=(0.0, 0.0)) -> np.
     u_r = (tau_r + p.K2 * w_r) / p.K1
     u_l = (tau_l + p.K2 * w_l) / p.K1
     return np.stack(np.broadcast_arrays(u_r, u_l), axis=-1)
+
+
+def steady_state_voltages_float(p: RobotParameters, v: float, omega: float,
+                                tau_v: float = 0.0, tau_w: float = 0.0) -> tuple[float, float]:
+    """:func:`steady_state_voltages` for one operating point, in float arithmetic.
+
+    The same formulas for scalars: numpy's per-call cost on 0-d arrays is a hundred times
+    the arithmetic, and the reference and the controller evaluate this at every sample.
+
+    Parameters
+    ----------
+    p : RobotParameters
+    v, omega : float
+        Velocities to hold (m/s, rad/s).
+    tau_v, tau_w : float
+        Disturbances (N, N m).
+
+    Returns
+    -------
+    (float, float)
+        ``(u_r, u_l)`` (V).
+    """
+    fric_v = p.F_v_lin * v + p.F_c_lin * math.tanh(v / p.eps_sgn)
+    fric_w = p.F_v_ang * omega + p.F_c_ang * math.tanh(omega / p.eps_sgn)
+    t_sum = p.r * (p.m_c * p.d * omega * omega + fric_v + tau_v)
+    t_diff = p.r * (-p.m_c * p.d * omega * v + fric_w + tau_w) / p.b
+    w_r, w_l = (v + p.b * omega) / p.r, (v - p.b * omega) / p.r
+    tau_r = 0.5 * (t_sum + t_diff)
+    tau_l = 0.5 * (t_sum - t_diff)
+    return (tau_r + p.K2 * w_r) / p.K1, (tau_l + p.K2 * w_l) / p.K1

@@ -11,6 +11,7 @@ interoperability test::
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping
 
@@ -53,7 +54,9 @@ class Schedule:
                 raise ValueError(f"Schedule: {name!r} must hold finite numbers")
             self.values[name] = arr
         self.outputs = tuple(self.values)
-        self._current = {n: float(a[0]) for n, a in self.values.items()}
+        self._times = t.tolist()
+        self._rows = [{n: float(a[i]) for n, a in self.values.items()} for i in range(t.size)]
+        self._current = self._rows[0]
 
     def initialize(self, t0: float, step: float) -> None:
         """Start at ``t0`` (s)."""
@@ -64,9 +67,9 @@ class Schedule:
 
     def do_step(self, t: float, h: float) -> None:
         """Take the values that hold at ``t`` (s)."""
-        i = max(0, int(np.searchsorted(self.times, t + 1e-12 * max(1.0, math.fabs(t)),
-                                       side="right")) - 1)
-        self._current = {n: float(a[i]) for n, a in self.values.items()}
+        # bisect on a list: np.searchsorted on a 0-d query costs microseconds per step.
+        i = max(0, bisect.bisect_right(self._times, t + 1e-12 * max(1.0, math.fabs(t))) - 1)
+        self._current = self._rows[i]
 
     def get_outputs(self) -> dict[str, float]:
         """Current values by name."""

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import itertools
 import math
 import shutil
 import tempfile
+import weakref
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -86,6 +88,11 @@ class FMUComponent:
     """
 
     sampled = False
+    #: Instantiate with FMI debug logging on. Off by default: an FMU that traces every
+    #: call through the logger callback costs a Python callback per FMI call (more than
+    #: the FMU's own step for small models); errors are logged either way by FMUs that
+    #: follow the standard's advice, and kept in :attr:`log`.
+    debug_logging = False
 
     def __init__(self, path: Path, name: str, parameters: Mapping[str, Any] | None = None,
                  mapping: Mapping[str, str] | None = None, source: str = "<scenario>") -> None:
@@ -190,18 +197,18 @@ class FMUComponent:
                     fmi2CallbackAllocateMemoryTYPE,
                     fmi2CallbackFreeMemoryTYPE,
                     fmi2CallbackFunctions,
-                    fmi2CallbackLoggerTYPE,
                 )
                 from fmpy.logging import addLoggerProxy
 
                 self._fmu = FMU2Slave(**kwargs)
                 cb = fmi2CallbackFunctions()
-                cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+                cb.logger = _fmi2_dispatch_logger()
+                cb.componentEnvironment = _register_log_sink(self)
                 cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
                 cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
                 addLoggerProxy(ctypes.byref(cb))
                 self._callbacks = cb  # keep alive as long as the instance
-                self._fmu.instantiate(callbacks=cb, loggingOn=True)
+                self._fmu.instantiate(callbacks=cb, loggingOn=bool(self.debug_logging))
                 self._fmu.setupExperiment(startTime=t0)
             self._apply_parameters()
             if self.fmi_version.startswith("3"):
@@ -248,22 +255,60 @@ class FMUComponent:
         self._out_val_arr = (ctypes.c_double * n_out)()
         self._in_index = {n: i for i, n in enumerate(self.inputs)}
         f = self._fmu
+        comp = f.component
+        in_vr, in_val, out_vr, out_val = (self._in_vr_arr, self._in_val_arr,
+                                          self._out_vr_arr, self._out_val_arr)
         if self.fmi_version.startswith("3"):
-            comp = f.component
-            self._set = lambda: f.fmi3SetFloat64(comp, self._in_vr_arr, n_in,
-                                                 self._in_val_arr, n_in)
-            self._get = lambda: f.fmi3GetFloat64(comp, self._out_vr_arr, n_out,
-                                                 self._out_val_arr, n_out)
-        else:
-            comp = f.component
-            self._set = lambda: f.fmi2SetReal(comp, self._in_vr_arr, n_in, self._in_val_arr)
-            self._get = lambda: f.fmi2GetReal(comp, self._out_vr_arr, n_out, self._out_val_arr)
+            self._set = lambda: f.fmi3SetFloat64(comp, in_vr, n_in, in_val, n_in)
+            self._get = lambda: f.fmi3GetFloat64(comp, out_vr, n_out, out_val, n_out)
+
+            def step3(t, h):
+                _event, terminate, early, last_time = f.doStep(t, h)
+                if terminate or early:
+                    why = "asked to terminate" if terminate else "returned early"
+                    raise RuntimeError(f"the FMU {why} at t = {last_time} s; this master "
+                                       "steps on a fixed grid and cannot continue")
+
+            self._step = step3
+            return
+        # FMI 2: the library's functions directly (FMPy has set their argument types),
+        # with FMPy's status check: its Python wrapper per call costs as much as a
+        # small FMU's doStep, and the master makes three calls per step.
+        from fmpy.fmi1 import FMICallException
+
+        dll = f.dll
+        raw_set, raw_get, raw_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+        if not all(getattr(fn, "argtypes", None) for fn in (raw_set, raw_get, raw_step)):
+            self._set = lambda: f.fmi2SetReal(comp, in_vr, n_in, in_val)
+            self._get = lambda: f.fmi2GetReal(comp, out_vr, n_out, out_val)
+            self._step = lambda t, h: f.fmi2DoStep(comp, t, h, 1)
+            return
+
+        def set_real():
+            status = raw_set(comp, in_vr, n_in, in_val)
+            if status > 1:  # fmi2Discard, fmi2Error, fmi2Fatal, as FMPy checks
+                raise FMICallException(function="fmi2SetReal", status=status)
+
+        def get_real():
+            status = raw_get(comp, out_vr, n_out, out_val)
+            if status > 1:
+                raise FMICallException(function="fmi2GetReal", status=status)
+
+        def do_step(t, h):
+            status = raw_step(comp, t, h, 1)
+            if status > 1:
+                raise FMICallException(function="fmi2DoStep", status=status)
+
+        self._set, self._get, self._step = set_real, get_real, do_step
 
     def set_inputs(self, values: Mapping[str, float]) -> None:
         """Set real inputs by our names (SI units)."""
         arr, index = self._in_val_arr, self._in_index
         for n, v in values.items():
             arr[index[n]] = v
+        self._push_inputs()
+
+    def _push_inputs(self) -> None:
         if self._in_vrs:
             try:
                 self._set()
@@ -271,30 +316,43 @@ class FMUComponent:
                 raise ComponentError(self.name, self.time, self._explain("set inputs", exc)) \
                     from None
 
+    def input_setter(self, names):
+        """A function ``write(values)`` that sets the inputs ``names`` (in that order).
+
+        The master's fast path: it binds the connected inputs once instead of passing a
+        dict at every step. Same effect as :meth:`set_inputs` with those names.
+        """
+        pos = [self.inputs.index(n) for n in names]
+
+        def write(values) -> None:
+            arr = self._in_val_arr
+            for p, v in zip(pos, values):
+                arr[p] = v
+            self._push_inputs()
+
+        return write
+
     def do_step(self, t: float, h: float) -> None:
         """Integrate the FMU from ``t`` to ``t + h`` (s)."""
         try:
-            if self.fmi_version.startswith("3"):
-                _event, terminate, early, last_time = self._fmu.doStep(t, h)
-                if terminate or early:
-                    why = "asked to terminate" if terminate else "returned early"
-                    raise RuntimeError(f"the FMU {why} at t = {last_time} s; this master "
-                                       "steps on a fixed grid and cannot continue")
-            else:
-                self._fmu.fmi2DoStep(self._fmu.component, t, h, 1)
+            self._step(t, h)
         except Exception as exc:
             raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
         self.time = t + h
 
-    def get_outputs(self) -> dict[str, float]:
-        """Current real outputs by our names."""
+    def get_output_values(self) -> list[float]:
+        """Current real outputs in the order of :attr:`outputs` (the master's fast path)."""
         if self._out_vrs:
             try:
                 self._get()
             except Exception as exc:
                 raise ComponentError(self.name, self.time, self._explain("get outputs", exc)) \
                     from None
-        return dict(zip(self.outputs, self._out_val_arr))
+        return self._out_val_arr[:]
+
+    def get_outputs(self) -> dict[str, float]:
+        """Current real outputs by our names."""
+        return dict(zip(self.outputs, self.get_output_values()))
 
     def get_state(self):
         """Save the FMU state (FMI get-FMU-state); ``None`` if the FMU cannot."""
@@ -338,6 +396,47 @@ class FMUComponent:
     def _explain(self, what: str, exc: Exception) -> str:
         detail = f"; the FMU said: {self.log[-1]}" if self.log else ""
         return f"{what} failed ({exc}){detail}"
+
+
+# FMPy's native logger proxy keeps ONE global pointer to the Python logger of the last
+# callbacks it was given. A logger bound to one component would dangle once that
+# component is freed, and every later FMU message in the process (any FMPy user's) would
+# call freed memory. So one module-level logger, alive for good, is what the proxy sees;
+# it routes each message by the component environment to its component's log.
+_LOG_SINKS: dict[int, Any] = {}
+_LOG_ENV = itertools.count(1)
+_DISPATCH2 = None
+
+
+def _fmi2_dispatch_logger():
+    global _DISPATCH2
+    if _DISPATCH2 is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE, printLogMessage
+
+        def dispatch(env, instance, status, category, message):
+            sink = _LOG_SINKS.get(env or 0)
+            if sink is not None:
+                sink(message)
+            else:  # an FMU instantiated elsewhere with FMPy's default callbacks
+                printLogMessage(env, instance, status, category, message)
+
+        _DISPATCH2 = fmi2CallbackLoggerTYPE(dispatch)
+    return _DISPATCH2
+
+
+def _register_log_sink(comp: FMUComponent) -> int:
+    """A component-environment id whose messages go to ``comp.log`` while it lives."""
+    env = next(_LOG_ENV)
+    ref = weakref.ref(comp)
+
+    def sink(message) -> None:
+        c = ref()
+        if c is not None:
+            c.log.append(_decode(message))
+
+    _LOG_SINKS[env] = sink
+    weakref.finalize(comp, _LOG_SINKS.pop, env, None)
+    return env
 
 
 def _decode(message) -> str:

@@ -24,6 +24,10 @@ Optional attributes the master reads when present:
   ``metrics.json``.
 - ``step_times``: a list of the wall-clock seconds each ``do_step`` took (controllers), for
   ``controller_step_ms_median`` and ``controller_step_ms_p99``.
+- ``get_output_values()``: the outputs as a sequence in the order of ``outputs``, and
+  ``input_setter(names)``: a function that takes input values in the order of ``names``.
+  Fast paths that spare building a dict per exchange (the FMU adapter has both); without
+  them the master uses ``get_outputs`` and ``set_inputs``, with the same effect.
 """
 
 from __future__ import annotations

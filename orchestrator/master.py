@@ -71,9 +71,12 @@ class Master:
             self._entries.append(_Entry(cname, comp, spec.ticks, spec.ticks * sc.base_step,
                                         bool(getattr(comp, "sampled", False)), out_idx,
                                         [n for n, _ in srcs], [i for _, i in srcs]))
+        for e in self._entries:
+            e.bind()
         self._sampled = [e for e in self._entries if e.sampled]
         self._continuous = [e for e in self._entries if not e.sampled]
         self._pending: dict[int, list[_Entry]] = {}
+        self._gauss_seidel = sc.algorithm == "gauss-seidel"
         self._recorded_final = False
 
     # -- clock -----------------------------------------------------------------------
@@ -114,17 +117,18 @@ class Master:
         self.initialized = True
 
     def _publish(self, e: _Entry, t: float) -> None:
-        outs = e.comp.get_outputs()
+        vals = e.read()
+        if not all(map(math.isfinite, vals)):
+            for var, v in zip(e.comp.outputs, vals):
+                if not math.isfinite(v):
+                    raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
         values = self.values
-        for var, idx in zip(e.comp.outputs, e.out_idx):
-            v = outs[var]
-            if not math.isfinite(v):
-                raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
+        for idx, v in zip(e.out_idx, vals):
             values[idx] = v
 
     def _feed(self, e: _Entry, values: list[float]) -> None:
         if e.in_names:
-            e.comp.set_inputs(dict(zip(e.in_names, [values[i] for i in e.in_idx])))
+            e.write([values[i] for i in e.in_idx])
 
     def step(self) -> None:
         """Advance one base step (see the module docstring for the order of exchange)."""
@@ -137,7 +141,7 @@ class Master:
     def _tick(self, final: bool) -> None:
         n = self.n
         t = self.time_of(n)
-        snapshot = self.values if self.scenario.algorithm == "gauss-seidel" else list(self.values)
+        snapshot = self.values if self._gauss_seidel else list(self.values)
         current = None
         try:
             for e in self._sampled:
@@ -243,7 +247,8 @@ class Master:
 
 
 class _Entry:
-    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx")
+    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
+                 "read", "write")
 
     def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx):
         self.name = name
@@ -254,3 +259,32 @@ class _Entry:
         self.out_idx = out_idx
         self.in_names = in_names
         self.in_idx = in_idx
+        self.read = self.write = None
+
+    def bind(self) -> None:
+        """Choose how outputs are read and inputs written, once per run.
+
+        A component may offer ``get_output_values()`` (outputs in the order of
+        ``outputs``) and ``input_setter(names)`` (a function taking values in the order
+        of ``names``); the FMU adapter does, which spares a dict per exchange. Any other
+        component goes through ``get_outputs()`` and ``set_inputs(dict)``.
+        """
+        comp = self.comp
+        fast_read = getattr(comp, "get_output_values", None)
+        if callable(fast_read):
+            self.read = fast_read
+        else:
+            names = tuple(comp.outputs)
+            get = comp.get_outputs
+
+            def read():
+                outs = get()
+                return [outs[n] for n in names]
+
+            self.read = read
+        setter = getattr(comp, "input_setter", None)
+        if callable(setter) and self.in_names:
+            self.write = setter(tuple(self.in_names))
+        else:
+            names_in, set_inputs = tuple(self.in_names), comp.set_inputs
+            self.write = lambda vals: set_inputs(dict(zip(names_in, vals)))

@@ -1,0 +1,119 @@
+"""Cost of the adaptive fuzzy model (microseconds per call).
+
+On the fuzzy predictor the paper's case 1 controller builds (its approximate model,
+``alpha = 0.92``), at inputs from the operating range:
+
+- ``fuzzy_eval_grad_us``: one fuzzy system (45 rules, 3 inputs), output and input
+  gradient (:meth:`GaussianFuzzySystem.gradient`);
+- ``fuzzy_step_derivatives_us``: one step of the velocity model with its derivatives,
+  both systems (what each horizon step of a prediction with Jacobian costs);
+- ``fuzzy_adapt_us``: one adaptation step of one system (eqs. (23)-(25),
+  :meth:`GaussianFuzzySystem.adapt`);
+- ``fuzzy_observe_us``: one :meth:`FuzzyPredictor.observe`, both systems adapted;
+- ``fuzzy_predict_jac_us`` / ``fuzzy_predict_us``: a 5-step prediction (``Np`` of the
+  paper) with and without the Jacobian.
+
+Each figure is the median over ``repeat`` rounds of the mean over a batch of calls.
+
+Run alone: ``python -m benchmarks.bench_fuzzy [--repeat N] [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import dump, figure, median, time_per_call
+
+# The controller's approximate model in paper case 1.
+MODEL = {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
+
+
+def predictor():
+    """The case 1 controller's fuzzy predictor (freshly initialised)."""
+    from components.predictors import make_predictor
+    from components.robot_model import RobotParameters
+
+    return make_predictor("fuzzy", RobotParameters.from_dict(MODEL), 0.1, alpha=0.92)
+
+
+def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
+    """Time the fuzzy model's calls.
+
+    Parameters
+    ----------
+    repeat : int
+        Rounds (figures are medians over them).
+    quick : bool
+        Smaller batches.
+
+    Returns
+    -------
+    dict
+        ``figures`` (name -> figure in us).
+    """
+    number = 200 if quick else 2000
+    rng = np.random.default_rng(1)
+    pred = predictor()
+    s1 = pred.systems[0]
+    # Normalised inputs of system 1 at typical operating points.
+    xs = [tuple(x) for x in rng.uniform(-0.6, 0.6, size=(64, 3))]
+    ys = rng.uniform(-0.5, 0.5, size=64).tolist()
+    it = iter(range(1 << 62))
+
+    def grad():
+        s1.gradient(xs[next(it) & 63])
+
+    def step_deriv():
+        k = next(it) & 63
+        pred._step_with_derivatives(1.5 * xs[k][0], 0.2, 6.0, 5.0)
+
+    work = s1.copy()
+
+    def adapt():
+        k = next(it) & 63
+        work.adapt(xs[k], ys[k], 0.92, premise_rate=1.0, max_premise_step=0.02)
+
+    obs_pred = copy.deepcopy(pred)
+    state = np.array([19.0, 24.0, 1.57, 1.4, 0.2])
+    u = np.array([6.0, 5.0])
+
+    def observe():
+        k = next(it) & 63
+        state[3] = 1.4 + 0.1 * xs[k][0]
+        obs_pred.observe(state, u)
+
+    u_seq = np.tile([6.0, 5.0], (5, 1))
+
+    def predict_jac():
+        pred.predict(state, u_seq)
+
+    def predict():
+        pred.predict(state, u_seq, jacobian=False)
+
+    calls = {"fuzzy_eval_grad_us": grad, "fuzzy_step_derivatives_us": step_deriv,
+             "fuzzy_adapt_us": adapt, "fuzzy_observe_us": observe,
+             "fuzzy_predict_jac_us": predict_jac, "fuzzy_predict_us": predict}
+    rounds: dict[str, list[float]] = {k: [] for k in calls}
+    for _ in range(max(1, repeat)):
+        for name, fn in calls.items():
+            n = number // 5 if name.startswith("fuzzy_predict") else number
+            rounds[name] += time_per_call(fn, n, 1)
+    figures = {k: figure(1e6 * median(v), "us") for k, v in rounds.items()}
+    return {"figures": figures}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line of ``python -m benchmarks.bench_fuzzy``."""
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_fuzzy")
+    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args(argv)
+    dump(run(a.repeat, a.quick))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""Helpers shared by the benchmark modules: timing, statistics, machine description."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO_DIR = REPO / "scenarios"
+
+#: Distributions whose versions decide the figures; missing ones are reported as None.
+VERSIONED = ("numpy", "scipy", "fmpy", "clarabel", "qpsolvers", "osqp", "daqp", "proxsuite",
+             "libcosimpy")
+
+
+def median(values: Sequence[float]) -> float:
+    """Median of a non-empty sequence (same unit as the values)."""
+    return float(statistics.median(values))
+
+
+def percentile(values: Sequence[float], p: float) -> float:
+    """The ``p``-th percentile (0..100) with linear interpolation, as numpy's default."""
+    xs = sorted(values)
+    if not xs:
+        raise ValueError("percentile of an empty sequence")
+    k = (len(xs) - 1) * p / 100.0
+    lo = math.floor(k)
+    hi = min(lo + 1, len(xs) - 1)
+    return float(xs[lo] + (xs[hi] - xs[lo]) * (k - lo))
+
+
+def time_per_call(fn: Callable[[], Any], number: int, repeat: int) -> list[float]:
+    """Seconds per call of ``fn``, one mean over ``number`` calls for each of ``repeat`` rounds.
+
+    A mean over a batch is used for calls of microseconds, where one ``perf_counter``
+    pair would cost as much as the call; the rounds give the spread.
+    """
+    out = []
+    for _ in range(max(1, repeat)):
+        start = time.perf_counter()
+        for _ in range(number):
+            fn()
+        out.append((time.perf_counter() - start) / number)
+    return out
+
+
+def cpu_model() -> str:
+    """CPU model name from ``/proc/cpuinfo`` (or :func:`platform.processor`)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, Any]:
+    """Description of the machine and software the figures were taken on."""
+    versions = {}
+    for dist in VERSIONED:
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = None
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = os.cpu_count()
+    try:
+        load = list(os.getloadavg())
+    except (AttributeError, OSError):
+        load = None
+    return {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "cores_usable": usable,
+        "load_average": load,
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "versions": versions,
+    }
+
+
+def figure(value: float, unit: str, target: tuple[str, float] | None = None,
+           **extra: Any) -> dict[str, Any]:
+    """One reported figure: ``value`` in ``unit`` and, optionally, a target
+    ``(">=" or "<=", bound)`` with its PASS/MISS verdict."""
+    out: dict[str, Any] = {"value": float(value), "unit": unit}
+    if target is not None:
+        op, bound = target
+        ok = value >= bound if op == ">=" else value <= bound
+        out["target"] = {"op": op, "value": float(bound)}
+        out["status"] = "PASS" if ok else "MISS"
+    out.update(extra)
+    return out
+
+
+def dump(result: dict[str, Any]) -> None:
+    """Print a module's result as JSON (for ``python -m benchmarks.bench_x``)."""
+    print(json.dumps(result, indent=2, default=float))

@@ -1,0 +1,121 @@
+"""Run every benchmark and write ``bench.json`` and ``bench.md``: ``wmr-cosim bench``.
+
+Order: fuzzy model, QP solvers, master overhead, then paper case 1 (the longest, and the
+one whose controller latency depends on everything before it being warm).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from benchmarks import bench_case1, bench_fuzzy, bench_master, bench_qp
+from benchmarks.common import machine
+
+__all__ = ["run_benchmarks", "markdown"]
+
+SECTIONS = (
+    ("case1", "Paper case 1, end to end", bench_case1),
+    ("master", "Master overhead (plant FMU alone)", bench_master),
+    ("qp", "QP cost (NMPC QPs of case 1)", bench_qp),
+    ("fuzzy", "Fuzzy model", bench_fuzzy),
+)
+RUN_ORDER = ("fuzzy", "qp", "master", "case1")
+
+
+def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:
+    """Run all measurements and write ``out_dir/bench.json`` and ``out_dir/bench.md``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output folder (created).
+    repeat : int
+        Repetitions per measurement (figures are medians), >= 1.
+    quick : bool
+        Shorter runs and smaller problem sets (for tests and smoke checks); targets are
+        still evaluated but mean less.
+
+    Returns
+    -------
+    dict
+        What ``bench.json`` holds: ``machine``, ``settings``, one entry per section
+        (``case1``, ``master``, ``qp``, ``fuzzy``) with its ``figures``, ``targets``
+        (every figure that has one, with PASS/MISS) and ``notes``.
+    """
+    repeat = max(1, int(repeat))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result: dict[str, Any] = {"machine": machine(),
+                              "settings": {"repeat": repeat, "quick": bool(quick)}}
+    modules = {key: mod for key, _, mod in SECTIONS}
+    start = time.perf_counter()
+    for key in RUN_ORDER:
+        t0 = time.perf_counter()
+        print(f"bench: {key} ...", file=sys.stderr, flush=True)
+        result[key] = modules[key].run(repeat=repeat, quick=quick)
+        result[key]["elapsed_s"] = time.perf_counter() - t0
+    result["elapsed_s"] = time.perf_counter() - start
+    result["targets"] = [
+        {"name": name, "value": f["value"], "unit": f["unit"], "op": f["target"]["op"],
+         "target": f["target"]["value"], "status": f["status"]}
+        for key, _, _ in SECTIONS for name, f in result[key]["figures"].items()
+        if "target" in f]
+    result["notes"] = [n for key, _, _ in SECTIONS for n in result[key].get("notes", [])]
+    (out / "bench.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
+    text = markdown(result)
+    (out / "bench.md").write_text(text)
+    print(text)
+    return result
+
+
+def _fmt(v: float) -> str:
+    if v == 0:
+        return "0"
+    a = abs(v)
+    if a >= 1000 or a < 0.01:
+        return f"{v:.3g}"
+    return f"{v:.3g}" if a < 10 else f"{v:.1f}"
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The report as Markdown: machine, one table of every figure, the horizon scaling."""
+    m = result["machine"]
+    v = m["versions"]
+    lines = ["# wmr-cosim benchmarks", ""]
+    lines.append(f"Machine: {m['cpu']}, {m['cores']} cores ({m['cores_usable']} usable), "
+                 f"load average {', '.join(f'{x:.2f}' for x in m['load_average'] or [])}; "
+                 f"{m['platform']}")
+    lines.append("")
+    lines.append("Software: Python " + m["python"] + ", "
+                 + ", ".join(f"{k} {val}" for k, val in v.items() if val is not None))
+    lines.append("")
+    s = result["settings"]
+    lines.append(f"Median of {s['repeat']} repetition(s)"
+                 + (" (quick mode: shortened runs)" if s["quick"] else "")
+                 + f"; took {result.get('elapsed_s', 0):.0f} s.")
+    lines.append("")
+    lines += ["| section | figure | value | unit | target | status |",
+              "|---|---|---:|---|---|---|"]
+    for key, title, _ in SECTIONS:
+        for name, f in result[key]["figures"].items():
+            tgt = f"{f['target']['op']} {_fmt(f['target']['value'])}" if "target" in f else ""
+            lines.append(f"| {title} | {name} | {_fmt(f['value'])} | {f['unit']} | {tgt} | "
+                         f"{f.get('status', '')} |")
+    scaling = result["qp"].get("scaling") or []
+    if scaling:
+        names = list(scaling[0]["us"])
+        lines += ["", "QP solve time (us, median) against the horizons:", "",
+                  "| Np | Nc | variables | " + " | ".join(names) + " |",
+                  "|---:|---:|---:|" + "---:|" * len(names)]
+        for row in scaling:
+            lines.append(f"| {row['Np']} | {row['Nc']} | {row['n_vars']} | "
+                         + " | ".join(_fmt(row["us"][n]) for n in names) + " |")
+    lines += ["", "Targets: " + ", ".join(f"{t['name']} {t['status']}"
+                                           for t in result["targets"])]
+    if result["notes"]:
+        lines += ["", "Notes:", ""] + [f"- {n}" for n in result["notes"]]
+    return "\n".join(lines) + "\n"

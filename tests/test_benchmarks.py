@@ -1,0 +1,51 @@
+"""The benchmark suite runs and writes its report (no timing assertions: figures are
+checked against their targets by the report itself, never by tests)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from benchmarks.run import run_benchmarks
+
+EXPECTED = {
+    "case1": ("case1_wall_s", "case1_realtime_factor", "controller_step_ms_median",
+              "controller_step_ms_p99"),
+    "master": ("master_orchestrator_us_per_step", "master_fmpy_bare_us_per_step",
+               "master_ratio_vs_fmpy_bare"),
+    "qp": ("qp_qpsolvers_clarabel_us", "qp_clarabel_persistent_us", "qp_clarabel_fresh_us",
+           "qp_ratio_clarabel_persistent_vs_qpsolvers_clarabel",
+           "qp_maxdiff_clarabel_persistent"),
+    "fuzzy": ("fuzzy_eval_grad_us", "fuzzy_step_derivatives_us", "fuzzy_adapt_us",
+              "fuzzy_observe_us"),
+}
+TARGETS = {"case1_realtime_factor", "controller_step_ms_p99", "master_ratio_vs_fmpy_bare"}
+
+
+def test_quick_benchmark_writes_json_and_markdown(tmp_path):
+    result = run_benchmarks(tmp_path, repeat=1, quick=True)
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert data["settings"] == {"repeat": 1, "quick": True}
+    assert data.keys() == result.keys()
+    m = data["machine"]
+    assert m["cpu"] and m["cores"] >= 1 and m["python"]
+    for dist in ("numpy", "fmpy", "clarabel", "qpsolvers"):
+        assert m["versions"][dist]
+    for section, names in EXPECTED.items():
+        figures = data[section]["figures"]
+        for name in names:
+            assert name in figures, (section, name)
+        for name, f in figures.items():
+            v = f["value"]
+            assert math.isfinite(v), (name, v)
+            # Differences between solutions may be exactly zero; everything else is > 0.
+            assert v >= 0 if "diff" in name else v > 0, (name, v)
+    assert {t["name"] for t in data["targets"]} == TARGETS
+    assert all(t["status"] in ("PASS", "MISS") for t in data["targets"])
+    scaling = data["qp"]["scaling"]
+    assert scaling and all(r["us"]["clarabel_persistent"] > 0 for r in scaling)
+    md = (tmp_path / "bench.md").read_text()
+    assert "| section | figure | value | unit | target | status |" in md
+    assert m["cpu"] in md
+    for name in TARGETS:
+        assert name in md
