@@ -1,14 +1,17 @@
 """The ``wmr-cosim`` command line (also ``python -m orchestrator``).
 
 Exit status: 0 success; 1 a run that failed part-way (its results are still written);
-2 bad input (scenario, ``--set``, FMU file, arguments), refused before anything ran.
+2 bad input (scenario, ``--set``, FMU file, output folder, arguments), refused before
+anything ran; 130 a run interrupted by Ctrl-C or SIGTERM (its results are still written).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .errors import ScenarioError
@@ -63,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         if debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -71,8 +74,25 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a one-line message beats a traceback for users
         if debug:
             raise
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 1
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _on_sigterm(handler):
+    """Install a SIGTERM handler (main thread only); return the previous one."""
+    if threading.current_thread() is not threading.main_thread() or handler is None:
+        return None
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _one_line(exc: object) -> str:
+    """A message on one line: the lines of a multi-line message joined by spaces."""
+    parts = [p.strip() for p in str(exc).splitlines()]
+    return " ".join(p for p in parts if p)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -89,7 +109,14 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "run":
         from .simulation import run_scenario
 
-        res = run_scenario(args.scenario, args.out, args.overrides, plots=not args.no_plots)
+        # SIGTERM (a batch scheduler's time limit, `kill`) stops the run like Ctrl-C: the
+        # master catches it, and the rows so far, metrics.json and the plots are written.
+        previous = _on_sigterm(_raise_interrupt)
+        try:
+            res = run_scenario(args.scenario, args.out, args.overrides,
+                               plots=not args.no_plots)
+        finally:
+            _on_sigterm(previous)
         m = res.metrics
         for key in ("mse_position", "mse_velocity", "max_abs_u", "wall_time_s",
                     "controller_step_ms_median", "controller_step_ms_p99"):
@@ -97,8 +124,9 @@ def _dispatch(args: argparse.Namespace) -> int:
                 print(f"{key:26s} {m[key]:.6g}")
         print(f"results in {res.out_dir}")
         if res.error is not None:
-            print(f"error: {res.error}", file=sys.stderr)
-            return 1
+            print(f"error: {_one_line(res.error)}", file=sys.stderr)
+            interrupted = any(e.get("kind") == "interrupted" for e in m.get("events", ()))
+            return 130 if interrupted else 1
         return 0
     if args.command == "report":
         from .report import make_report

@@ -9,6 +9,7 @@ digits, so reading the CSV back gives the very floats that were recorded.
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +92,7 @@ class Recorder:
 
 
 def read_signals_csv(path: Path | str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Read a ``signals.csv`` written by :class:`Recorder`.
+    """Read a ``signals.csv`` written by :class:`Recorder`, also while it is being written.
 
     Returns
     -------
@@ -100,9 +101,14 @@ def read_signals_csv(path: Path | str) -> tuple[np.ndarray, dict[str, np.ndarray
     signals : dict of str to ndarray, shape (n,)
     """
     path = Path(path)
-    with open(path, encoding="utf-8") as f:
+    with open(path, encoding="utf-8", newline="") as f:
         header = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        # A file another process is still writing may end in the middle of a row: read
+        # only the complete lines (every written row ends with a line break).
+        complete = (line for line in f if line.endswith("\n"))
+        with warnings.catch_warnings():  # a run that failed at once has no rows
+            warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+            data = np.loadtxt(complete, delimiter=",", ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
     return data[:, 0], {c: data[:, i] for i, c in enumerate(header) if i > 0}

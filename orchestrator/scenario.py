@@ -45,7 +45,9 @@ file, the dotted key and what is expected.
 from __future__ import annotations
 
 import copy
+import json
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +70,19 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 # Steps must be integer multiples of the base step up to this relative slack, because
 # decimal step sizes such as 0.1 / 0.02 are not exact in binary floating point.
 TICK_TOLERANCE = 1e-9
+# A run longer than this many base steps is refused as a typo (1e9 steps of 0.02 s are
+# 231 days of simulated time); without a bound, base_step = 1e-300 would "run" forever.
+MAX_TICKS = 10**9
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def dotted(prefix: str, key: Any) -> str:
+    """``prefix.key`` for messages, with ``key`` quoted as TOML writes it when it is not a
+    bare key, so that a key holding a newline or a dot still gives a one-line message."""
+    k = str(key)
+    if not _BARE_KEY.match(k):
+        k = json.dumps(k, ensure_ascii=False)
+    return f"{prefix}.{k}" if prefix else k
 
 
 @dataclass
@@ -226,9 +241,11 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 
 def _parse_value(raw: str) -> Any:
     try:
-        return tomllib.loads(f"v = {raw}")["v"]
+        parsed = tomllib.loads(f"v = {raw}")
     except tomllib.TOMLDecodeError:
         return raw
+    # "1\nname = 2" parses, but as two keys: the value is then the text as it stands.
+    return parsed["v"] if list(parsed) == ["v"] else raw
 
 
 def _number(source: str, key: str, value: Any, *, positive: bool = False,
@@ -258,13 +275,15 @@ def _unknown(source: str, prefix: str, table: dict[str, Any], allowed: set[str])
             if prefix and k in TOP_KEYS:
                 hint = (f" ({k!r} is a top-level key: in TOML it must stand before the first "
                         f"[table], or be written as [[{k}]] tables)")
-            raise ScenarioError(source, f"{prefix}{k}",
+            raise ScenarioError(source, dotted(prefix.rstrip("."), k),
                                 f"unknown key; expected one of {sorted(allowed)}{hint}")
 
 
 def ticks_of(step: float, base_step: float) -> int | None:
     """``step / base_step`` as an integer, or None when it is not an integer multiple."""
     ratio = step / base_step
+    if not math.isfinite(ratio):
+        return None
     n = round(ratio)
     if n < 1 or abs(ratio - n) > TICK_TOLERANCE * max(1.0, ratio):
         return None
@@ -301,6 +320,9 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     if n_ticks is None:
         raise ScenarioError(source, "simulation.stop_time", f"stop_time - start_time = "
                             f"{stop - start} s is not a whole number of base steps ({base} s)")
+    if n_ticks > MAX_TICKS:
+        raise ScenarioError(source, "simulation.base_step", f"{n_ticks} base steps of {base} s "
+                            f"from start_time to stop_time; expected at most {MAX_TICKS}")
     algorithm = sim.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise ScenarioError(source, "simulation.algorithm",
@@ -315,14 +337,15 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         raise ScenarioError(source, "components", "no components; expected at least one")
     components: dict[str, ComponentSpec] = {}
     for cname, craw in comps_raw.items():
-        prefix = f"components.{cname}"
+        prefix = dotted("components", cname)
         if not cname.isidentifier():
             raise ScenarioError(source, prefix, "component names must be identifiers "
                                 "(letters, digits, underscores)")
         components[cname] = _component(source, prefix, cname, _table(source, prefix, craw), base)
 
     order = sim.get("order", list(components))
-    if not isinstance(order, list) or sorted(map(str, order)) != sorted(components):
+    if (not isinstance(order, list) or not all(isinstance(c, str) for c in order)
+            or sorted(order) != sorted(components)):
         raise ScenarioError(source, "simulation.order", "expected a list naming every "
                             f"component once, i.e. a permutation of {list(components)}, "
                             f"got {order!r}")
@@ -333,7 +356,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     _unknown(source, "metrics.", metrics_raw, METRIC_KEYS)
     metrics = {role: role for role in METRIC_KEYS}
     for role, cname in metrics_raw.items():
-        if cname not in components:
+        if not isinstance(cname, str) or cname not in components:
             raise ScenarioError(source, f"metrics.{role}", f"names no component; expected one "
                                 f"of {list(components)}, got {cname!r}")
         metrics[role] = cname
@@ -371,7 +394,7 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
     mapping = _table(source, f"{prefix}.map", raw.get("map", {}))
     for k, v in mapping.items():
         if not isinstance(v, str) or not v:
-            raise ScenarioError(source, f"{prefix}.map.{k}", "expected the component's own "
+            raise ScenarioError(source, dotted(f"{prefix}.map", k), "expected the component's own "
                                 f"variable name as a string, got {v!r}")
     record = raw.get("record")
     if record is not None and (not isinstance(record, list)

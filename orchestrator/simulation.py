@@ -13,7 +13,9 @@ Example
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sys
 import time as _time
 from dataclasses import dataclass, field
@@ -22,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ComponentError, ScenarioError
 from .master import Master
 from .metrics import compute_metrics
 from .recorder import Recorder
@@ -89,9 +92,16 @@ class Simulation:
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.plots = plots
         self.system = build_system(scenario)
-        csv_path = self.out_dir / "signals.csv" if self.out_dir is not None else None
-        keep = keep_in_memory or csv_path is None
-        self.recorder = Recorder(self.system.signals, csv_path, keep=keep)
+        self._made_out_dir = False
+        try:
+            if self.out_dir is not None:
+                self._made_out_dir = _prepare_out_dir(self.out_dir)
+            csv_path = self.out_dir / "signals.csv" if self.out_dir is not None else None
+            keep = keep_in_memory or csv_path is None
+            self.recorder = Recorder(self.system.signals, csv_path, keep=keep)
+        except BaseException:
+            self.system.terminate()
+            raise
         self.master = Master(self.system, self.recorder)
         self._results: Results | None = None
 
@@ -109,7 +119,8 @@ class Simulation:
 
     def initialize(self) -> None:
         """Initialise the components (done by the first step if not called)."""
-        self.master.initialize()
+        with _keep_cwd():
+            self.master.initialize()
 
     def step(self) -> float:
         """Advance one base step; return the new time (s)."""
@@ -141,7 +152,8 @@ class Simulation:
         """
         show = sys.stderr.isatty() if progress is None else progress
         reporter = _Progress(self.scenario) if show else None
-        self.master.run(reporter)
+        with _keep_cwd():
+            self.master.run(reporter)
         if reporter is not None:
             reporter.done()
         return self.results()
@@ -157,22 +169,41 @@ class Simulation:
         sc = self.scenario
         roles = sc.metrics
         ctrl = sc.components.get(roles["controller"])
-        metrics = compute_metrics(
-            time, signals, plant=roles["plant"], reference=roles["reference"],
-            controller=roles["controller"], controller_step=ctrl.step if ctrl else None,
-            settle_time=sc.settle_time, start_time=sc.start_time, wall_time_s=m.wall_time,
-            step_times_s=m.step_times(roles["controller"]), events=m.all_events())
+        events = _events(m)
+        try:
+            metrics = compute_metrics(
+                time, signals, plant=roles["plant"], reference=roles["reference"],
+                controller=roles["controller"],
+                controller_step=ctrl.step if ctrl else None, settle_time=sc.settle_time,
+                start_time=sc.start_time, wall_time_s=m.wall_time,
+                step_times_s=m.step_times(roles["controller"]), events=events)
+        except Exception as exc:  # the results on disk matter more than a statistic
+            metrics = {"wall_time_s": m.wall_time, "events": events,
+                       "metrics_error": f"{type(exc).__name__}: {exc}"}
         metrics["scenario"] = sc.name
         metrics["stop_time"] = sc.stop_time
         metrics["end_time"] = float(time[-1]) if len(time) else sc.start_time
         metrics["completed"] = m.error is None and m.finished
-        metrics["error"] = str(m.error) if m.error is not None else None
+        metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
         res = Results(time=time, signals=signals, metrics=metrics,
                       error=metrics["error"], out_dir=self.out_dir)
         if self.out_dir is not None:
             res.files = self._write(res)
         self._results = res
         return res
+
+    def discard(self) -> None:
+        """Give up before running: terminate the components and remove ``signals.csv``
+        (and the output folder, if this simulation created it and it is empty)."""
+        self.master.close()
+        csv_path = self.recorder.csv_path
+        if csv_path is not None:
+            csv_path.unlink(missing_ok=True)
+            if self._made_out_dir:
+                try:
+                    self.out_dir.rmdir()
+                except OSError:
+                    pass  # not empty: someone else's files
 
     def _write(self, res: Results) -> list[Path]:
         out = self.out_dir
@@ -196,11 +227,100 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
     """Load, run and write one scenario; the function behind ``wmr-cosim run``.
 
     ``out_dir`` defaults to ``results/<scenario name>``.
+
+    Raises
+    ------
+    ScenarioError
+        For bad input, found before the run: the scenario, the output folder, and a
+        component that cannot be initialised with the scenario's parameters (an FMU
+        refusing ``m_c = -1`` in initialisation mode, say). Failures after the first
+        step do not raise: the run stops, and its results so far are written.
     """
     scenario = load_scenario(path, overrides)
     out = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
     sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots)
+    try:
+        sim.initialize()
+    except ComponentError as exc:
+        sim.discard()
+        spec = scenario.components.get(exc.component)
+        key = f"components.{exc.component}" if spec is not None else ""
+        if spec is not None and spec.parameters:
+            key += ".parameters"
+        raise ScenarioError(scenario.source, key, f"component {exc.component!r} could not be "
+                            f"initialised: {exc.message}") from None
     return sim.run(progress)
+
+
+@contextlib.contextmanager
+def _keep_cwd():
+    """Restore the working directory afterwards: FMPy changes into an FMU's binaries
+    folder to load it and stays there when loading fails, and that folder is deleted
+    when the component is terminated, which would leave the process nowhere."""
+    try:
+        cwd = os.getcwd()
+    except OSError:
+        cwd = None
+    try:
+        yield
+    finally:
+        if cwd is not None:
+            try:
+                if os.getcwd() != cwd:
+                    os.chdir(cwd)
+            except OSError:
+                os.chdir(cwd)
+
+
+def _describe(error: BaseException, t: float) -> str:
+    """The failure that stopped a run, as one line."""
+    if isinstance(error, KeyboardInterrupt):
+        return f"interrupted at t = {t:.6g} s; the results so far are written"
+    return str(error) or type(error).__name__
+
+
+def _events(master: Master) -> list[dict[str, Any]]:
+    """Events of the master and of every component, sorted by time.
+
+    Like :meth:`Master.all_events`, but tolerant of what user components keep in their
+    ``events`` lists (plain strings, dicts without a time), so that a component's odd
+    event can never stop ``metrics.json`` from being written.
+    """
+    events = []
+    for cname, comp in master.system.components.items():
+        try:
+            items = list(getattr(comp, "events", None) or ())
+        except Exception:
+            continue
+        for ev in items:
+            ev = dict(ev) if isinstance(ev, dict) else {"kind": "message", "message": str(ev)}
+            ev.setdefault("component", cname)
+            events.append(ev)
+    events.extend(dict(ev) for ev in master.events)
+
+    def when(ev: dict[str, Any]) -> float:
+        try:
+            return float(ev.get("time", 0.0))
+        except (TypeError, ValueError):
+            return 0.0
+
+    return sorted(events, key=when)
+
+
+def _prepare_out_dir(out: Path) -> bool:
+    """Create the output folder if needed; True when it was created here.
+
+    Raises ScenarioError when it cannot be created or written, before anything ran.
+    """
+    existed = out.is_dir()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(str(out), "", "cannot be used as the output folder "
+                            f"({exc.strerror or exc}); expected a writable folder") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ScenarioError(str(out), "", "the output folder is not writable")
+    return not existed
 
 
 class _Progress:

@@ -7,6 +7,9 @@ still runs before the first step, so every problem is a :class:`ScenarioError`.
 
 from __future__ import annotations
 
+import math
+import sys
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,6 +18,10 @@ from .errors import ScenarioError
 from .scenario import Scenario
 
 __all__ = ["System", "build_system"]
+
+# Messages an FMU logged that are kept for error reports (the newest ones). An FMU that
+# logs every call would otherwise grow its adapter's log by three strings per step.
+FMU_LOG_KEEP = 200
 
 
 @dataclass
@@ -67,12 +74,20 @@ def build_system(scenario: Scenario) -> System:
             spec = scenario.components[cname]
             if spec.kind == "fmu":
                 path = resolve_fmu(spec.target, scenario.base_dir)
-                built[cname] = FMUComponent(path, cname, spec.parameters, spec.map, src)
+                if path.is_dir():
+                    raise ScenarioError(src, f"components.{cname}.fmu", f"{str(path)!r} is a "
+                                        "folder; expected an .fmu file (an FMU is a zip "
+                                        "archive: zip an extracted FMU's contents)")
+                comp = FMUComponent(path, cname, spec.parameters, spec.map, src)
+                built[cname] = comp
+                _check_fmu_parameter_types(comp, spec.parameters, src, cname)
+                if isinstance(getattr(comp, "log", None), list):
+                    comp.log = deque(comp.log, maxlen=FMU_LOG_KEEP)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
                                         "map is for FMUs; a Python component uses its own names")
-                built[cname] = load_python_component(spec.target, spec.parameters, cname, src)
+                built[cname] = _python_component(spec.target, spec.parameters, cname, src)
         system = System(scenario=scenario, components=built)
         _wire(system)
     except BaseException:
@@ -83,6 +98,54 @@ def build_system(scenario: Scenario) -> System:
                 pass
         raise
     return system
+
+
+def _python_component(target: str, parameters: dict[str, Any], cname: str, src: str):
+    """:func:`load_python_component`, with any failure of the user's code as a ScenarioError.
+
+    The module's import may raise anything (a SyntaxError, an error at import time) and
+    so may the constructor when given odd parameters; both are bad input, found before
+    the run, so they are refused like every other scenario problem.
+    """
+    try:
+        return load_python_component(target, parameters, cname, src)
+    except ScenarioError:
+        raise
+    except Exception as exc:
+        module = target.partition(":")[0]
+        if module in sys.modules:
+            key, what = f"components.{cname}.parameters", f"{target} refused its parameters"
+        else:
+            key, what = f"components.{cname}.type", f"importing {module!r} failed"
+        raise ScenarioError(src, key, f"{what} ({type(exc).__name__}: {exc})") from None
+
+
+def _check_fmu_parameter_types(comp: FMUComponent, parameters: dict[str, Any], src: str,
+                               cname: str) -> None:
+    """Refuse parameter values that do not fit the FMU variable's type (before the run)."""
+    for pname, value in parameters.items():
+        var = comp.variables.get(comp.map.get(pname, pname))
+        if var is None:
+            continue  # the adapter has refused unknown names already
+        key = f"components.{cname}.parameters.{pname}"
+        t = var.type
+        is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if t in ("Real", "Float64", "Float32"):
+            ok, expected = is_number, "a number"
+            if ok and not math.isfinite(float(value)):
+                ok, expected = False, "a finite number"
+        elif t in ("Integer", "Int32", "Int64", "Enumeration"):
+            ok = is_number and math.isfinite(float(value)) and float(value) == int(value)
+            expected = "an integer"
+        elif t == "Boolean":
+            ok, expected = isinstance(value, bool), "true or false"
+        elif t == "String":
+            ok, expected = isinstance(value, str), "a string"
+        else:
+            continue
+        if not ok:
+            raise ScenarioError(src, key, f"{pname!r} is a {t} variable of {comp.path.name}; "
+                                f"expected {expected}, got {value!r}")
 
 
 def _wire(system: System) -> None:
