@@ -281,6 +281,12 @@ class NMPCController:
         start = time.perf_counter()
         state = self._state.copy()
         self.predictor.observe(state, self._u_prev.copy())
+        pending = getattr(self.predictor, "events", None)
+        if pending:
+            # The predictor does not know the time; report its notes as ours, then drop them.
+            for note in pending:
+                self._event(t, "predictor", str(note))
+            pending.clear()
         if self._started:
             self._plan = self._shifted(self._plan)
         self._started = True

@@ -230,20 +230,38 @@ class Master:
                 from None
 
     def all_events(self) -> list[dict[str, Any]]:
-        """Events of the master and of every component that keeps an ``events`` list."""
+        """Events of the master and of every component that keeps an ``events`` list.
+
+        Sorted by time. Each event is tagged with the component's name in the scenario
+        (a component cannot know what the scenario calls it). Tolerant of what user
+        components keep there (plain strings, dicts without a time), so that an odd
+        event can never stop ``metrics.json`` from being written.
+        """
         events = []
         for e in self._entries:
-            for ev in getattr(e.comp, "events", ()) or ():
-                ev = dict(ev)
-                ev.setdefault("component", e.name)
+            try:
+                items = list(getattr(e.comp, "events", None) or ())
+            except Exception:
+                continue
+            for ev in items:
+                ev = dict(ev) if isinstance(ev, dict) else {"kind": "message",
+                                                             "message": str(ev)}
+                ev["component"] = e.name
                 events.append(ev)
-        events.extend(self.events)
-        return sorted(events, key=lambda ev: float(ev.get("time", 0.0)))
+        events.extend(dict(ev) for ev in self.events)
+        return sorted(events, key=_event_time)
 
     def step_times(self, component: str) -> np.ndarray:
         """Wall seconds of each ``do_step`` of a component that records ``step_times``."""
         comp = self.system.components.get(component)
         return np.asarray(getattr(comp, "step_times", []) or [], dtype=float)
+
+
+def _event_time(ev: dict[str, Any]) -> float:
+    try:
+        return float(ev.get("time", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
 
 
 class _Entry:

@@ -169,7 +169,7 @@ class Simulation:
         sc = self.scenario
         roles = sc.metrics
         ctrl = sc.components.get(roles["controller"])
-        events = _events(m)
+        events = m.all_events()
         try:
             metrics = compute_metrics(
                 time, signals, plant=roles["plant"], reference=roles["reference"],
@@ -277,34 +277,6 @@ def _describe(error: BaseException, t: float) -> str:
     if isinstance(error, KeyboardInterrupt):
         return f"interrupted at t = {t:.6g} s; the results so far are written"
     return str(error) or type(error).__name__
-
-
-def _events(master: Master) -> list[dict[str, Any]]:
-    """Events of the master and of every component, sorted by time.
-
-    Like :meth:`Master.all_events`, but tolerant of what user components keep in their
-    ``events`` lists (plain strings, dicts without a time), so that a component's odd
-    event can never stop ``metrics.json`` from being written.
-    """
-    events = []
-    for cname, comp in master.system.components.items():
-        try:
-            items = list(getattr(comp, "events", None) or ())
-        except Exception:
-            continue
-        for ev in items:
-            ev = dict(ev) if isinstance(ev, dict) else {"kind": "message", "message": str(ev)}
-            ev.setdefault("component", cname)
-            events.append(ev)
-    events.extend(dict(ev) for ev in master.events)
-
-    def when(ev: dict[str, Any]) -> float:
-        try:
-            return float(ev.get("time", 0.0))
-        except (TypeError, ValueError):
-            return 0.0
-
-    return sorted(events, key=when)
 
 
 def _prepare_out_dir(out: Path) -> bool:

@@ -259,3 +259,18 @@ def test_fuzzy_nmpc_paper_case1(predictor):
     ctrl = NMPCController(predictor=predictor, model={"m_c": 30.0, "I_c": 12.0})
     res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=60.0)
     assert res.mse_position < 0.05
+
+
+def test_predictor_notes_become_timed_events():
+    """A skipped adaptation sample (non-finite measurement) reaches the controller's events."""
+    from components.nmpc import NMPCController
+
+    ctrl = NMPCController(trajectory={"kind": "circle"}, predictor="fuzzy")
+    ctrl.initialize(0.0, 0.1)
+    ctrl.set_inputs({"x": 17.5, "y": 25.0, "theta": 1.57, "v": 0.0, "omega": 0.0})
+    ctrl.do_step(0.0, 0.1)
+    ctrl.set_inputs({"v": float("nan")})
+    ctrl.do_step(0.1, 0.1)
+    notes = [e for e in ctrl.events if e["kind"] == "predictor"]
+    assert notes and notes[0]["time"] == 0.1 and "skipped" in notes[0]["message"]
+    assert not ctrl.predictor.events

@@ -243,3 +243,21 @@ def test_scenario_order_and_metrics_roles(tmp_path):
     sc = load_scenario(write(tmp_path, text))
     assert sc.order == ["plant", "driver"]
     assert sc.n_ticks == 50
+
+
+def test_events_carry_the_scenario_component_name(tmp_path):
+    text = OPEN_LOOP.format(stop=0.2, driver_step=0.1).replace(
+        "[components.plant]", """[components.watch]
+type = "probe_components:Probe"
+step = 0.1
+
+[components.plant]""").replace('connections = [', 'connections = [["plant.x", "watch.x"], ')
+    sim = Simulation.from_file(write(tmp_path, text))
+    probe = sim.system.components["watch"]
+    probe.events.append({"time": 0.05, "component": "controller", "kind": "note",
+                         "message": "hello"})
+    probe.events.append("a bare string")
+    res = sim.run(progress=False)
+    evs = res.metrics["events"]
+    assert [e["component"] for e in evs] == ["watch", "watch"]
+    assert evs[1]["time"] == 0.05 and evs[0]["message"] == "a bare string"
