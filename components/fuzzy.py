@@ -501,6 +501,39 @@ def _sample_model(model: RobotParameters, T: float, v_scale: float, w_scale: flo
 
 
 # ---------------------------------------------------------------------- predictor
+def _fixed_point_input(system: GaussianFuzzySystem, head: tuple[float, float], target: float,
+                       tol: float = 1e-12, max_iter: int = 60) -> float | None:
+    """The input ``u`` in ``[-1, 1]`` with ``system((head..., u)) = target``, or None.
+
+    Newton steps kept inside a bracket that shrinks by bisection whenever a step leaves
+    it, so it converges whenever the residual changes sign over the range.
+    """
+    def g(u: float) -> tuple[float, float]:
+        f, d = system.gradient((head[0], head[1], u))
+        return f - target, float(d[2])
+
+    lo, hi = -1.0, 1.0
+    g_lo, g_hi = g(lo)[0], g(hi)[0]
+    if g_lo == 0.0:
+        return lo
+    if g_hi == 0.0:
+        return hi
+    if g_lo * g_hi > 0:
+        return None
+    u = 0.5 * (lo + hi)
+    for _ in range(max_iter):
+        r, d = g(u)
+        if abs(r) <= tol:
+            return u
+        if (r < 0) == (g_lo < 0):
+            lo, g_lo = u, r
+        else:
+            hi = u
+        step = u - r / d if d != 0.0 else None
+        u = step if step is not None and lo < step < hi else 0.5 * (lo + hi)
+    return u
+
+
 class FuzzyPredictor:
     """Adaptive fuzzy model of the velocities and multi-step state predictor (Figs. 1-2).
 
@@ -660,6 +693,29 @@ class FuzzyPredictor:
         s1, s2 = self.systems
         return (self.v_scale * s1.evaluate((vn, wn, us)),
                 self.w_scale * s2.evaluate((wn, vn, ud)))
+
+    def steady_voltages(self, v: float, w: float) -> tuple[float, float] | None:
+        """Voltages that the adapted model says hold ``v`` (m/s), ``omega`` (rad/s) steady.
+
+        Each fuzzy system has its own voltage input (the sum for ``v``, the difference
+        for ``omega``), so the fixed point ``f(v, omega, u) = v`` splits into two scalar
+        equations, solved by safeguarded Newton steps within the voltage range. The NMPC
+        uses it for the reference input of its cost: a reference input from any other
+        model would pull the optimum off the reference by the R-weighted mismatch.
+
+        Returns
+        -------
+        (float, float) or None
+            ``(u_r, u_l)`` (V), or None when a system has no fixed point in range.
+        """
+        vn, wn = v / self.v_scale, w / self.w_scale
+        s1, s2 = self.systems
+        us = _fixed_point_input(s1, (vn, wn), vn)
+        ud = _fixed_point_input(s2, (wn, vn), wn)
+        if us is None or ud is None:
+            return None
+        u_sum, u_diff = us * self.u_scale, ud * self.u_scale
+        return 0.5 * (u_sum + u_diff), 0.5 * (u_sum - u_diff)
 
     def one_step_batch(self, v, w, u_r, u_l) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`one_step` for arrays of samples (shape (B,) each); returns two (B,) arrays."""

@@ -32,7 +32,7 @@ import numpy as np
 from components.predictors import PREDICTOR_KINDS, make_predictor
 from components.qp import QPSolver
 from components.references import feedforward_float, make_trajectory
-from components.robot_model import RobotParameters
+from components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["NMPCController", "wrap_angle"]
 
@@ -141,6 +141,13 @@ class NMPCController:
     solver : str
         QP solver: any ``qpsolvers`` name (default ``"clarabel"``) or
         ``"clarabel-persistent"`` (in-place updated Clarabel only, unchecked).
+    reference_input : str
+        Where the reference input ``u_ref`` of the cost comes from: ``"predictor"``
+        (default) shifts the model's feed-forward by the difference between the
+        predictor's static map (the adapted fuzzy model's fixed point, the oracle's exact
+        steady state) and the model's, so that at steady state ``u_ref`` is exactly what
+        the predictor says holds the reference; ``"model"``: the approximate model's
+        feed-forward alone.
     fast_path : bool
         With ``solver = "clarabel"``: use a persistent, in-place updated Clarabel
         instance while it agrees with ``qpsolvers`` (checked at the first solves and
@@ -174,7 +181,8 @@ class NMPCController:
                  T: float = 0.1, solver: str = "clarabel", solver_options: dict | None = None,
                  max_iterations: int = 3, tolerance: float = 1e-3, line_search: bool = True,
                  feedforward: bool = True, alpha: float = 0.92,
-                 fuzzy: dict | None = None, fast_path: bool = True) -> None:
+                 fuzzy: dict | None = None, fast_path: bool = True,
+                 reference_input: str = "predictor") -> None:
         self.trajectory = _trajectory(trajectory)
         self.model = _model("model", model)
         self.Np = _int("Np", Np, 1)
@@ -191,6 +199,10 @@ class NMPCController:
             raise ValueError(f"feedforward must be true or false, got {feedforward!r}")
         self.line_search = line_search
         self.feedforward = feedforward
+        if reference_input not in ("predictor", "model"):
+            raise ValueError("reference_input must be \"predictor\" or \"model\", "
+                             f"got {reference_input!r}")
+        self.reference_input = reference_input
         alpha = _float("alpha", alpha)
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {alpha}")
@@ -311,9 +323,23 @@ class NMPCController:
         # Float arithmetic per instant: for a handful of instants numpy's per-call cost
         # on tiny arrays is far above the arithmetic.
         at, model = self.trajectory.at_float, self.model
+        steady = (getattr(self.predictor, "steady_voltages", None)
+                  if self.reference_input == "predictor" else None)
         out = []
         for dt in self._t_ctrl_list:
-            out.extend(feedforward_float(at(t + dt), model))
+            r = at(t + dt)
+            u_r, u_l = feedforward_float(r, model)
+            if steady is not None:
+                # Shift the model's feed-forward by the predictor's own static map, so
+                # that the R term pulls towards what holds the reference *in the model
+                # the NMPC predicts with*; otherwise the optimum sits off the reference
+                # by the mismatch of the two maps (a steady offset on the circle).
+                held = steady(r["v"], r["omega"])
+                if held is not None and math.isfinite(held[0]) and math.isfinite(held[1]):
+                    m_r, m_l = steady_state_voltages_float(model, r["v"], r["omega"])
+                    u_r += held[0] - m_r
+                    u_l += held[1] - m_l
+            out.extend((u_r, u_l))
         return np.array(out)
 
     def _ref_pose(self, t: float) -> np.ndarray:

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from components.robot_model import RobotParameters
+from components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["OraclePredictor", "make_predictor", "PREDICTOR_KINDS"]
 
@@ -96,6 +96,13 @@ class OraclePredictor:
         self._m, self._I = m, inertia
 
     # -- interface -----------------------------------------------------------------
+    def steady_voltages(self, v: float, w: float) -> tuple[float, float]:
+        """Voltages (V) that hold ``v`` (m/s), ``omega`` (rad/s) on the exact model.
+
+        With the known disturbance ``tau_d``; see :func:`steady_state_voltages_float`.
+        """
+        return steady_state_voltages_float(self.model, v, w, self.tau_d[0], self.tau_d[1])
+
     def observe(self, state, u_prev) -> None:
         """The oracle knows the model; nothing to learn."""
 

@@ -182,3 +182,18 @@ def test_step_disturbance_is_absorbed_within_tens_of_samples():
     assert max(errs[:5]) > 1e-2                 # the disturbance is felt
     assert max(errs[30:]) < 1e-4
     assert errs[-1] < 1e-7
+
+
+def test_steady_voltages_is_the_fixed_point_of_both_systems():
+    from components.fuzzy import FuzzyPredictor
+    from components.robot_model import RobotParameters
+
+    model = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
+    pred = FuzzyPredictor(model)
+    for v, w in [(1.5, 0.2), (0.5, -0.4), (-1.0, 0.8), (0.0, 0.0)]:
+        u = pred.steady_voltages(v, w)
+        assert u is not None
+        v1, w1 = pred.one_step(v, w, *u)
+        assert abs(v1 - v) < 1e-9 and abs(w1 - w) < 1e-9
+    # Far outside what +/-12 V can hold there is no fixed point in range.
+    assert pred.steady_voltages(40.0, 0.0) is None

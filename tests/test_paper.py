@@ -68,6 +68,20 @@ def test_adaptive_beats_non_adaptive_shortened(path):
         assert np.all(np.abs(res["controller.u_r"]) <= 12.0)
 
 
+@pytest.mark.parametrize("controller", ["adaptive", "oracle"])
+def test_reference_input_from_the_predictor_removes_the_steady_offset(controller):
+    """u_ref from the approximate model leaves a steady offset on the circle (its R term
+    pulls towards the wrong voltages); taken from the predictor's own static map, the
+    offset vanishes. Shortened case 1, metrics from 10 s."""
+    own = run_variant(CASE1, controller, stop_time=20.0)
+    data = scenario_variant(load_scenario(CASE1).data, controller)
+    data["simulation"]["stop_time"] = 20.0
+    data["components"]["controller"]["parameters"]["reference_input"] = "model"
+    other = Simulation(parse_scenario(data, str(CASE1))).run(progress=False)
+    assert own.metrics["mse_position"] < 1e-12
+    assert other.metrics["mse_position"] > 1e3 * own.metrics["mse_position"]
+
+
 def test_disturbance_reaches_the_plant():
     res = run_variant(CASE2, "adaptive", stop_time=6.0)
     t = res.time
