@@ -9,6 +9,7 @@ Both expose the attributes of :class:`orchestrator.component.Component`.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import importlib
 import itertools
@@ -95,7 +96,8 @@ class FMUComponent:
     debug_logging = False
 
     def __init__(self, path: Path, name: str, parameters: Mapping[str, Any] | None = None,
-                 mapping: Mapping[str, str] | None = None, source: str = "<scenario>") -> None:
+                 mapping: Mapping[str, str] | None = None, source: str = "<scenario>",
+                 retries: int = 0) -> None:
         from fmpy import platform
 
         key = f"components.{name}.fmu"
@@ -107,6 +109,13 @@ class FMUComponent:
             raise ScenarioError(source, key, f"{path.name} has no co-simulation interface "
                                 "(model exchange only); expected an FMI co-simulation FMU")
         self._check_binary(path, md, source, key)
+        self.retries = int(retries)
+        if self.retries and not getattr(md.coSimulation, "canGetAndSetFMUstate", False):
+            raise ScenarioError(source, f"components.{name}.retries", f"{path.name} cannot "
+                                "get and set its FMU state, which retrying a step needs; "
+                                "expected retries = 0")
+        self.events: list[dict[str, Any]] = []
+        self._saved = None
         self.path = path
         self.name = name
         self.source = source
@@ -333,12 +342,52 @@ class FMUComponent:
         return write
 
     def do_step(self, t: float, h: float) -> None:
-        """Integrate the FMU from ``t`` to ``t + h`` (s)."""
+        """Integrate the FMU from ``t`` to ``t + h`` (s).
+
+        With ``retries > 0`` the FMU state is saved before the step; a failed step is
+        redone from it in 2, 4, ... equal sub-steps, at most ``retries`` times, and each
+        retry is recorded in :attr:`events`.
+        """
+        if self.retries:
+            self._step_with_retries(t, h)
+        else:
+            try:
+                self._step(t, h)
+            except Exception as exc:
+                raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
+        self.time = t + h
+
+    def _step_with_retries(self, t: float, h: float) -> None:
+        self._saved = self._fmu.getFMUState() if self._saved is None else \
+            self._save_into(self._saved)
         try:
             self._step(t, h)
+            return
         except Exception as exc:
-            raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
-        self.time = t + h
+            first = self._explain("doStep", exc)
+        for attempt in range(1, self.retries + 1):
+            n = 2 ** attempt
+            try:
+                self._fmu.setFMUState(self._saved)
+                for i in range(n):
+                    # Sub-step times from the step's start, so they meet t + h exactly.
+                    t_i = t + h * i / n
+                    self._step(t_i, t + h * (i + 1) / n - t_i)
+            except Exception:
+                continue
+            self.events.append({"time": t, "kind": "fmu_step_retried", "message":
+                                f"doStep({t:.6g}, {h:.6g}) failed ({first}); redone from the "
+                                f"saved FMU state in {n} sub-steps (retry {attempt})"})
+            return
+        raise ComponentError(self.name, t, f"{first}; still failing after {self.retries} "
+                             f"retries from the saved FMU state")
+
+    def _save_into(self, state):
+        # Reuse the FMU's state buffer: get-FMU-state updates a state it is handed.
+        get = self._fmu.fmi3GetFMUState if self.fmi_version.startswith("3") else \
+            self._fmu.fmi2GetFMUstate
+        get(self._fmu.component, ctypes.byref(state))
+        return state
 
     def get_output_values(self) -> list[float]:
         """Current real outputs in the order of :attr:`outputs` (the master's fast path)."""
@@ -373,6 +422,10 @@ class FMUComponent:
     def terminate(self) -> None:
         """Terminate and free the instance and remove the extracted files."""
         if self._fmu is not None:
+            if self._saved is not None:
+                with contextlib.suppress(Exception):
+                    self._fmu.freeFMUState(self._saved)
+                self._saved = None
             try:
                 self._fmu.terminate()
             except Exception:  # an FMU in error state may refuse; freeing is what matters

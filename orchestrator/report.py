@@ -265,5 +265,20 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
             ax.legend(fontsize=8, loc="upper left")
         fig.suptitle("Fig. 7: trajectories with an external disturbance (case 2)")
         written.append(save_figure(fig, out / "fig7_disturbance.png"))
+
+        # At the scale of the circle both runs look alike; the error over time shows
+        # the disturbance and how each controller copes with it.
+        fig, ax = plt.subplots(figsize=(8, 4))
+        for ctrl, (t, s) in c2.items():
+            err = np.hypot(s["plant.x"] - s["reference.x"], s["plant.y"] - s["reference.y"])
+            ax.semilogy(t, np.maximum(err, 1e-16), color=styles[ctrl][0], lw=1.1,
+                        label=LABELS[ctrl])
+        ax.axvline(5.0, color="r", ls=":", lw=1.0, label="disturbance on")
+        ax.axvline(10.0, color="k", ls=":", lw=0.8, label="settle time (metrics from here)")
+        ax.set(xlabel="time (s)", ylabel="position error (m)",
+               title="Fig. 7 (c): position error with the disturbance (case 2)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        written.append(save_figure(fig, out / "fig7c_error.png"))
     return written
 

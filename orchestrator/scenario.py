@@ -24,6 +24,8 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     parameters = { m_c = 36.0 }       # set in initialisation mode
     map = { x = "pos_x" }             # optional: our name = the FMU's variable name
     record = ["x", "y"]               # optional: outputs to record (default: all)
+    retries = 2                       # optional, FMUs: retry a failed step from the saved
+                                      # FMU state in 2, then 4 sub-steps
 
     [components.controller]
     type = "components.nmpc:NMPCController"   # "module:Class" of a Python component
@@ -64,7 +66,8 @@ __all__ = ["ComponentSpec", "Scenario", "apply_overrides", "load_scenario", "par
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order"}
-COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record"}
+COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries"}
+MAX_RETRIES = 10
 METRIC_KEYS = {"plant", "reference", "controller"}
 ALGORITHMS = ("gauss-seidel", "jacobi")
 # Steps must be integer multiples of the base step up to this relative slack, because
@@ -105,6 +108,9 @@ class ComponentSpec:
         Our variable name -> the component's own name.
     record : list[str] or None
         Outputs to record, None for all.
+    retries : int
+        FMUs only: how often a failed step is retried from the FMU state saved before
+        it, each time in twice as many equal sub-steps (0: a failed step stops the run).
     """
 
     name: str
@@ -115,6 +121,7 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     map: dict[str, str] = field(default_factory=dict)
     record: list[str] | None = None
+    retries: int = 0
 
 
 @dataclass
@@ -400,8 +407,17 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
     if record is not None and (not isinstance(record, list)
                                or not all(isinstance(r, str) for r in record)):
         raise ScenarioError(source, f"{prefix}.record", "expected a list of output names")
+    retries = raw.get("retries", 0)
+    if isinstance(retries, bool) or not isinstance(retries, int) \
+            or not 0 <= retries <= MAX_RETRIES:
+        raise ScenarioError(source, f"{prefix}.retries", f"expected a whole number from 0 to "
+                            f"{MAX_RETRIES}, got {retries!r}")
+    if retries and kind != "fmu":
+        raise ScenarioError(source, f"{prefix}.retries", "retries are for FMUs (a step is "
+                            "retried from a saved FMU state); this component has 'type'")
     return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
-                         parameters=dict(params), map=dict(mapping), record=record)
+                         parameters=dict(params), map=dict(mapping), record=record,
+                         retries=retries)
 
 
 def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]

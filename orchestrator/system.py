@@ -78,7 +78,8 @@ def build_system(scenario: Scenario) -> System:
                     raise ScenarioError(src, f"components.{cname}.fmu", f"{str(path)!r} is a "
                                         "folder; expected an .fmu file (an FMU is a zip "
                                         "archive: zip an extracted FMU's contents)")
-                comp = FMUComponent(path, cname, spec.parameters, spec.map, src)
+                comp = FMUComponent(path, cname, spec.parameters, spec.map, src,
+                                    retries=spec.retries)
                 built[cname] = comp
                 _check_fmu_parameter_types(comp, spec.parameters, src, cname)
                 if isinstance(getattr(comp, "log", None), list):

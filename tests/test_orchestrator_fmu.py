@@ -205,3 +205,63 @@ parameters = {{ h_max = 0.002, m_c = 50.0 }}
     assert res.ok
     assert not np.allclose(res["plant.v"], res["plant2.v"])
     shutil.rmtree(tmp_path / "unused", ignore_errors=True)
+
+
+def test_failed_fmu_step_is_retried_from_the_saved_state(tmp_path, wmr_fmu):
+    """A step that fails after having moved the FMU is redone from the saved state in
+    sub-steps; the results equal a run without the fault, and an event says so."""
+    params = {"h_max": 0.001}
+    _, clean = run_text(tmp_path, open_loop(f'fmu = "{wmr_fmu}"', params), "a.toml")
+    p = tmp_path / "b.toml"
+    p.write_text(open_loop(f'fmu = "{wmr_fmu}"\nretries = 2', params))
+    sim = Simulation.from_file(p)
+    sim.initialize()
+    plant = sim.system.components["plant"]
+    real_step, calls = plant._step, {"n": 0}
+
+    def flaky(t, h):
+        calls["n"] += 1
+        if calls["n"] == 40:  # the 40th call advances the FMU, then reports a failure
+            real_step(t, h)
+            raise RuntimeError("injected fault")
+        real_step(t, h)
+
+    plant._step = flaky
+    res = sim.run(progress=False)
+    assert res.ok
+    for o in ("x", "y", "theta", "v", "omega"):
+        np.testing.assert_allclose(res[f"plant.{o}"], clean[f"plant.{o}"], rtol=0, atol=1e-12)
+    ev = [e for e in res.metrics["events"] if e["kind"] == "fmu_step_retried"]
+    assert len(ev) == 1 and ev[0]["component"] == "plant"
+    assert ev[0]["time"] == pytest.approx(39 * 0.02) and "injected fault" in ev[0]["message"]
+
+
+def test_retries_are_bounded(tmp_path, wmr_fmu):
+    p = tmp_path / "s.toml"
+    p.write_text(open_loop(f'fmu = "{wmr_fmu}"\nretries = 3', {"h_max": 0.001}))
+    sim = Simulation.from_file(p)
+    sim.initialize()
+    plant = sim.system.components["plant"]
+    real_step, calls = plant._step, {"n": 0}
+
+    def broken(t, h):
+        calls["n"] += 1
+        if t >= 0.5 - 1e-9:
+            raise RuntimeError("permanent fault")
+        real_step(t, h)
+
+    plant._step = broken
+    res = sim.run(progress=False)
+    assert not res.ok and "still failing after 3 retries" in res.error
+    assert res.time[-1] == pytest.approx(0.5)
+    # 25 good steps; at t = 0.5 the step and each of the 3 retries fail on their first call
+    assert calls["n"] == 25 + 1 + 3
+
+
+@pytest.mark.parametrize("value, needle", [(-1, "0 to 10"), (11, "0 to 10"), ("2", "0 to 10")])
+def test_bad_retries_value(tmp_path, wmr_fmu, capsys, value, needle):
+    p = tmp_path / "s.toml"
+    p.write_text(open_loop(f'fmu = "{wmr_fmu}"\nretries = {value!r}'.replace("'", '"'), {}))
+    assert main(["run", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "components.plant.retries" in err and needle in err

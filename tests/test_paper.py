@@ -109,7 +109,8 @@ def test_report_writes_table_and_figures(tmp_path):
     results = make_report(tmp_path, jobs=2, stop_time=12.0,
                           controllers=("adaptive", "non_adaptive", "baseline", "oracle"))
     for name in ("table4.md", "table4.csv", "report.json", "fig4_trajectories.png",
-                 "fig5_velocities.png", "fig6_voltages.png", "fig7_disturbance.png"):
+                 "fig5_velocities.png", "fig6_voltages.png", "fig7_disturbance.png",
+                 "fig7c_error.png"):
         assert (tmp_path / name).stat().st_size > 100, name
     table = (tmp_path / "table4.md").read_text()
     assert "0.0453" in table and "0.0019" in table  # the paper's values beside ours
