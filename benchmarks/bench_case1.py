@@ -15,11 +15,10 @@ Run alone: ``python -m benchmarks.bench_case1 [--repeat N] [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import time
 from typing import Any
 
-from benchmarks.common import SCENARIO_DIR, dump, figure, median, percentile
+from benchmarks.common import SCENARIO_DIR, figure, main_for, median, percentile
 
 TARGET_RTF = 60.0           # at least 60x faster than real time
 TARGET_STEP_P99_MS = 2.0    # controller step p99 <= 2 ms
@@ -97,11 +96,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     """Command line of ``python -m benchmarks.bench_case1``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_case1")
-    p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args(argv)
-    dump(run(a.repeat, a.quick))
+    main_for("bench_case1", run, argv)
 
 
 if __name__ == "__main__":

@@ -20,13 +20,12 @@ Run alone: ``python -m benchmarks.bench_fuzzy [--repeat N] [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import copy
 from typing import Any
 
 import numpy as np
 
-from benchmarks.common import dump, figure, median, time_per_call
+from benchmarks.common import figure, main_for, median, time_per_call
 
 # The controller's approximate model in paper case 1.
 MODEL = {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
@@ -108,11 +107,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     """Command line of ``python -m benchmarks.bench_fuzzy``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_fuzzy")
-    p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args(argv)
-    dump(run(a.repeat, a.quick))
+    main_for("bench_fuzzy", run, argv)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ Run alone: ``python -m benchmarks.bench_master [--repeat N] [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import json
 import shutil
@@ -39,7 +38,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import REPO, dump, figure, median
+from benchmarks.common import REPO, figure, main_for, median
 
 TARGET_OVERHEAD = 1.3       # orchestrator <= 1.3x a bare FMPy loop
 H = 0.02
@@ -342,11 +341,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
 
 def main(argv: list[str] | None = None) -> None:
     """Command line of ``python -m benchmarks.bench_master``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_master")
-    p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args(argv)
-    dump(run(a.repeat, a.quick))
+    main_for("bench_master", run, argv)
 
 
 if __name__ == "__main__":

@@ -23,14 +23,13 @@ Run alone: ``python -m benchmarks.bench_qp [--repeat N] [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from benchmarks.common import SCENARIO_DIR, dump, figure, median
+from benchmarks.common import SCENARIO_DIR, figure, main_for, median
 
 REFERENCE = "qpsolvers_clarabel"
 OTHER_QPSOLVERS = ("osqp", "daqp", "proxqp")
@@ -223,11 +222,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     """Command line of ``python -m benchmarks.bench_qp``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_qp")
-    p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args(argv)
-    dump(run(a.repeat, a.quick))
+    main_for("bench_qp", run, argv)
 
 
 if __name__ == "__main__":

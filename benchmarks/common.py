@@ -108,3 +108,19 @@ def figure(value: float, unit: str, target: tuple[str, float] | None = None,
 def dump(result: dict[str, Any]) -> None:
     """Print a module's result as JSON (for ``python -m benchmarks.bench_x``)."""
     print(json.dumps(result, indent=2, default=float))
+
+
+def main_for(module: str, run: Callable[[int, bool], dict[str, Any]],
+             argv: list[str] | None = None) -> None:
+    """Command line shared by the ``python -m benchmarks.<module>`` entry points.
+
+    Parses ``--repeat N`` and ``--quick``, runs ``run(repeat, quick)`` and prints the
+    result as JSON.
+    """
+    import argparse
+
+    p = argparse.ArgumentParser(prog=f"python -m benchmarks.{module}")
+    p.add_argument("--repeat", type=int, default=5, help="repetitions per measurement")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions, shorter runs")
+    a = p.parse_args(argv)
+    dump(run(a.repeat, a.quick))

@@ -261,3 +261,26 @@ step = 0.1
     evs = res.metrics["events"]
     assert [e["component"] for e in evs] == ["watch", "watch"]
     assert evs[1]["time"] == 0.05 and evs[0]["message"] == "a bare string"
+
+
+def test_progress_line_only_after_a_second(tmp_path, capsys, monkeypatch):
+    from orchestrator import simulation
+
+    sc = load_scenario(write(tmp_path, OPEN_LOOP.format(stop=10.0, driver_step=0.1)))
+    clock = {"now": 100.0}
+    monkeypatch.setattr(simulation._time, "perf_counter", lambda: clock["now"])
+    p = simulation._Progress(sc)
+    clock["now"] = 100.5
+    p(2.0)
+    assert capsys.readouterr().err == ""  # a run under a second shows nothing
+    clock["now"] = 101.5
+    p(5.0)
+    p.done()
+    err = capsys.readouterr().err
+    assert "50.0%" in err and "t =     5.00 s" in err and err.endswith("\n")
+
+
+def test_no_progress_when_stderr_is_not_a_terminal(tmp_path, capfd):
+    sim = Simulation.from_file(write(tmp_path, OPEN_LOOP.format(stop=1.0, driver_step=0.1)))
+    sim.run()  # default: progress only on a terminal; pytest's stderr is not one
+    assert capfd.readouterr().err == ""
