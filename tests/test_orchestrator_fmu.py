@@ -265,3 +265,27 @@ def test_bad_retries_value(tmp_path, wmr_fmu, capsys, value, needle):
     assert main(["run", str(p)]) == 2
     err = capsys.readouterr().err
     assert "components.plant.retries" in err and needle in err
+
+
+def test_pythonfmu_unicycle_open_loop_equals_libcosim(tmp_path):
+    """Interoperability across toolchains: the PythonFMU-built plant gives the same
+    outputs in the orchestrator (FMPy) and in libcosim."""
+    pytest.importorskip("libcosimpy")
+    pytest.importorskip("pythonfmu")
+    from test_fmu_libcosim import CHILD
+
+    from fmus.build import ensure_fmu
+
+    fmu = ensure_fmu("unicycle", tmp_path / "fmus")
+    params = {"h_max": 0.002, "theta0": 0.4}
+    _, res = run_text(tmp_path, open_loop(f'fmu = "{fmu}"', params))
+    assert res.ok
+    outs = ["x", "y", "theta", "v", "omega"]
+    spec = {"h": 0.02, "params": params, "schedule": SCHEDULE, "outputs": outs}
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(fmu), json.dumps(spec)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    cosim = np.array(json.loads(proc.stdout.strip().splitlines()[-1])["rows"])
+    ours = np.column_stack([res[f"plant.{o}"][1:] for o in outs])
+    np.testing.assert_allclose(ours, cosim, rtol=0, atol=1e-9)
+    assert np.max(np.abs(res["plant.v"])) > 1.0
