@@ -3,13 +3,15 @@
 The plant FMU ``WMR`` is compiled from the C sources in ``fmus/wmr`` with the system C
 compiler and the FMI 2.0 headers shipped inside the installed ``fmpy`` package, then
 packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` and
-``sources/`` (so that it is also a source FMU).
+``sources/`` (so that it is also a source FMU): the FMI 2 glue ``fmu.c``, the
+FMI-independent instance logic ``instance.c`` and the equations ``model.c``.
 
 ``WMR3`` is the FMI 3.0 co-simulation build of the same plant: the FMI 3 glue in
-``fmus/wmr3/fmu3.c`` compiled together with the unchanged equations ``fmus/wmr/model.c``
-against the FMI 3.0 headers of ``fmpy``, packed with ``binaries/<platform tuple>/WMR3.so``
-(FMI 3 names binary folders by platform tuple, e.g. ``x86_64-linux``, where FMI 2 uses
-``linux64``).
+``fmus/wmr3/fmu3.c`` compiled together with the same ``fmus/wmr/instance.c`` and
+``fmus/wmr/model.c`` against the FMI 3.0 headers of ``fmpy``, packed with
+``binaries/<platform tuple>/WMR3.so`` (FMI 3 names binary folders by platform tuple, e.g.
+``x86_64-linux``, where FMI 2 uses ``linux64``). Both are built by one function,
+:func:`_build_c_fmu`, from a :class:`_CFmu` that says what differs.
 
 Other FMUs register a builder in :data:`BUILDERS`; ``unicycle`` is written in Python by
 ``fmus.unicycle.build`` and imported only when it is built.
@@ -24,6 +26,7 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "build_wmr", "build_wmr3",
@@ -36,36 +39,59 @@ WMR_DIR = Path(__file__).resolve().parent / "wmr"
 #: Folder of the FMI 3.0 glue of ``WMR3`` (the equations stay in :data:`WMR_DIR`).
 WMR3_DIR = Path(__file__).resolve().parent / "wmr3"
 
-_WMR_C_FILES = ("fmu.c", "model.c")
-_WMR_H_FILES = ("model.h",)
+#: C sources and headers in :data:`WMR_DIR` that both C FMUs compile besides their glue.
+_SHARED_C_FILES = ("instance.c", "model.c")
+_SHARED_H_FILES = ("instance.h", "model.h")
 _PLATFORM = "linux64"
 
 _BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="WMR" description="FMI 2.0 co-simulation; compile
-    all files into one shared library named WMR with the FMI 2 headers on the include path">
+  <BuildConfiguration modelIdentifier="{model}" description="FMI {v}.0 co-simulation; compile
+    all files into one shared library named {model} with the FMI {v} headers on the include path">
     <SourceFileSet language="C99">
-      <SourceFile name="fmu.c"/>
-      <SourceFile name="model.c"/>
-    </SourceFileSet>
+{files}    </SourceFileSet>
     <Library name="m"/>
   </BuildConfiguration>
 </fmiBuildDescription>
 """
 
 
-_BUILD_DESCRIPTION3 = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="WMR3" description="FMI 3.0 co-simulation; compile
-    all files into one shared library named WMR3 with the FMI 3 headers on the include path">
-    <SourceFileSet language="C99">
-      <SourceFile name="fmu3.c"/>
-      <SourceFile name="model.c"/>
-    </SourceFileSet>
-    <Library name="m"/>
-  </BuildConfiguration>
-</fmiBuildDescription>
-"""
+def _fmi3_platform_folder() -> str:
+    """The FMI 3 binary folder of this machine (``x86_64-linux`` here), as FMPy loads it."""
+    from fmpy import platform_tuple
+
+    return platform_tuple
+
+
+@dataclass(frozen=True)
+class _CFmu:
+    """What tells the C FMUs apart; the rest of their build is the same."""
+
+    model: str  #: model identifier: names the shared library and the ``.fmu``
+    fmi_version: int  #: 2 or 3: which ``fmpy`` headers, and the build description text
+    glue: Path  #: the FMI glue C file
+    model_description: Path
+    binary_folder: Callable[[], str]  #: the folder below ``binaries/``
+
+    @property
+    def c_files(self) -> list[Path]:
+        """The C files compiled into the library, the glue first."""
+        return [self.glue, *(WMR_DIR / n for n in _SHARED_C_FILES)]
+
+    @property
+    def sources(self) -> list[Path]:
+        """The files packed into ``sources/``: the C files and their headers."""
+        return [*self.c_files, *(WMR_DIR / n for n in _SHARED_H_FILES)]
+
+    def build_description(self) -> str:
+        """``sources/buildDescription.xml``: how an importer compiles :attr:`sources`."""
+        files = "".join(f'      <SourceFile name="{f.name}"/>\n' for f in self.c_files)
+        return _BUILD_DESCRIPTION.format(model=self.model, v=self.fmi_version, files=files)
+
+
+_WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", WMR_DIR / "modelDescription.xml", lambda: _PLATFORM)
+_WMR3 = _CFmu("WMR3", 3, WMR3_DIR / "fmu3.c", WMR3_DIR / "modelDescription.xml",
+              _fmi3_platform_folder)
 
 #: Builders whose FMU is compiled from C here: a failure of these is an error in
 #: :func:`build_all`, not a skip.
@@ -83,14 +109,13 @@ def default_out_dir() -> Path:
 
 def wmr_sources() -> list[Path]:
     """The source files of ``WMR.fmu`` (C, headers, model description)."""
-    return [WMR_DIR / n for n in (*_WMR_C_FILES, *_WMR_H_FILES, "modelDescription.xml")]
+    return [*_WMR.sources, _WMR.model_description]
 
 
 def wmr3_sources() -> list[Path]:
     """The source files of ``WMR3.fmu``: its FMI 3 glue and model description, and the
-    shared equations of ``WMR``."""
-    return [WMR3_DIR / "fmu3.c", WMR3_DIR / "modelDescription.xml", WMR_DIR / "model.c",
-            WMR_DIR / "model.h"]
+    instance logic and equations shared with ``WMR``."""
+    return [*_WMR3.sources, _WMR3.model_description]
 
 
 def _fmi_include_dir(version: int = 2) -> Path:
@@ -111,13 +136,6 @@ def _fmi2_include_dir() -> Path:
     return _fmi_include_dir(2)
 
 
-def _fmi3_platform_folder() -> str:
-    """The FMI 3 binary folder of this machine (``x86_64-linux`` here), as FMPy loads it."""
-    from fmpy import platform_tuple
-
-    return platform_tuple
-
-
 def _find_compiler() -> str:
     """The C compiler: ``$CC`` if set, else ``cc`` or ``gcc`` from ``PATH``."""
     env_cc = os.environ.get("CC")
@@ -134,10 +152,6 @@ def _find_compiler() -> str:
         "no C compiler found (tried $CC, cc, gcc); the WMR FMU is compiled from C. "
         "Install one, e.g. `apt-get install gcc`, or set CC to your compiler."
     )
-
-
-def _compile_wmr(so_path: Path) -> None:
-    _compile("WMR", [WMR_DIR / f for f in _WMR_C_FILES], _fmi_include_dir(2), so_path)
 
 
 def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path) -> None:
@@ -171,6 +185,33 @@ def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path) 
         )
 
 
+def _build_c_fmu(spec: _CFmu, out_dir: Path) -> Path:
+    """Compile ``spec`` and pack ``<model>.fmu`` into ``out_dir`` (created if missing)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{spec.model}.fmu"
+    with tempfile.TemporaryDirectory(prefix=f"{spec.model.lower()}-build-") as tmp:
+        so_path = Path(tmp) / f"{spec.model}.so"
+        _compile(spec.model, spec.c_files, _fmi_include_dir(spec.fmi_version), so_path)
+        # Write next to the target and rename, so that a concurrent reader (another test
+        # process, the orchestrator) never sees a half-written zip.
+        fd, partial = tempfile.mkstemp(prefix=f".{spec.model}-", suffix=".fmu.part",
+                                       dir=out_dir)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+                zf.write(spec.model_description, "modelDescription.xml")
+                zf.write(so_path, f"binaries/{spec.binary_folder()}/{spec.model}.so")
+                for path in spec.sources:
+                    zf.write(path, f"sources/{path.name}")
+                zf.writestr("sources/buildDescription.xml", spec.build_description())
+            os.replace(partial, target)
+        except BaseException:
+            Path(partial).unlink(missing_ok=True)
+            raise
+    return target
+
+
 def build_wmr(out_dir: Path) -> Path:
     """Compile the C plant FMU and pack ``WMR.fmu``.
 
@@ -184,35 +225,15 @@ def build_wmr(out_dir: Path) -> Path:
     Path
         The written ``.fmu`` file.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / "WMR.fmu"
-    with tempfile.TemporaryDirectory(prefix="wmr-build-") as tmp:
-        so_path = Path(tmp) / "WMR.so"
-        _compile_wmr(so_path)
-        # Write next to the target and rename, so that a concurrent reader (another test
-        # process, the orchestrator) never sees a half-written zip.
-        fd, partial = tempfile.mkstemp(prefix=".WMR-", suffix=".fmu.part", dir=out_dir)
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-                zf.write(WMR_DIR / "modelDescription.xml", "modelDescription.xml")
-                zf.write(so_path, f"binaries/{_PLATFORM}/WMR.so")
-                for name in (*_WMR_C_FILES, *_WMR_H_FILES):
-                    zf.write(WMR_DIR / name, f"sources/{name}")
-                zf.writestr("sources/buildDescription.xml", _BUILD_DESCRIPTION)
-            os.replace(partial, target)
-        except BaseException:
-            Path(partial).unlink(missing_ok=True)
-            raise
-    return target
+    return _build_c_fmu(_WMR, out_dir)
 
 
 def build_wmr3(out_dir: Path) -> Path:
     """Compile the FMI 3.0 build of the plant and pack ``WMR3.fmu``.
 
-    Same equations as ``WMR`` (``fmus/wmr/model.c``, compiled with the FMI 3 glue
-    ``fmus/wmr3/fmu3.c``); the binary goes to ``binaries/<fmpy.platform_tuple>/WMR3.so``.
+    Same equations and instance logic as ``WMR`` (``fmus/wmr/model.c`` and
+    ``instance.c``, compiled with the FMI 3 glue ``fmus/wmr3/fmu3.c``); the binary goes to
+    ``binaries/<fmpy.platform_tuple>/WMR3.so``.
 
     Parameters
     ----------
@@ -224,28 +245,7 @@ def build_wmr3(out_dir: Path) -> Path:
     Path
         The written ``.fmu`` file.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / "WMR3.fmu"
-    with tempfile.TemporaryDirectory(prefix="wmr3-build-") as tmp:
-        so_path = Path(tmp) / "WMR3.so"
-        _compile("WMR3", [WMR3_DIR / "fmu3.c", WMR_DIR / "model.c"], _fmi_include_dir(3),
-                 so_path)
-        fd, partial = tempfile.mkstemp(prefix=".WMR3-", suffix=".fmu.part", dir=out_dir)
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-                zf.write(WMR3_DIR / "modelDescription.xml", "modelDescription.xml")
-                zf.write(so_path, f"binaries/{_fmi3_platform_folder()}/WMR3.so")
-                zf.write(WMR3_DIR / "fmu3.c", "sources/fmu3.c")
-                for name in ("model.c", "model.h"):
-                    zf.write(WMR_DIR / name, f"sources/{name}")
-                zf.writestr("sources/buildDescription.xml", _BUILD_DESCRIPTION3)
-            os.replace(partial, target)
-        except BaseException:
-            Path(partial).unlink(missing_ok=True)
-            raise
-    return target
+    return _build_c_fmu(_WMR3, out_dir)
 
 
 def _build_unicycle(out_dir: Path) -> Path:

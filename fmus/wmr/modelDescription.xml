@@ -10,6 +10,7 @@
     canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="fmu.c"/>
+      <File name="instance.c"/>
       <File name="model.c"/>
     </SourceFiles>
   </CoSimulation>

@@ -1,8 +1,8 @@
 /*
  * FMI 3.0 co-simulation interface of the plant FMU "WMR3": the same wheeled mobile robot
  * with DC motors as the FMI 2.0 FMU "WMR". The equations are those of ../wmr/model.c,
- * compiled together with this file (never copied); this file only maps FMI 3 calls onto
- * them.
+ * compiled together with this file (never copied), as is ../wmr/instance.c, the instance
+ * logic both builds share; this file only maps FMI 3 calls onto them.
  *
  * Design choices worth knowing (mirroring ../wmr/fmu.c):
  *  - Everything lives in the instance struct: several instances are independent.
@@ -20,40 +20,30 @@
  *    26..34 outputs, the same as WMR; 35 is the independent variable "time" that FMI 3
  *    requires (read-only). See modelDescription.xml.
  */
-#include <float.h>
-#include <math.h>
 #include <stdarg.h>
-#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "model.h"
+#include "instance.h"
 
 #define WMR3_TOKEN "{8e2d4b7a-3f61-4c09-a5d8-71b0c9e2f463}"
 
-#define VR_INPUT0 22
-#define VR_OUTPUT0 26
-#define N_INPUTS 4
-#define N_OUTPUTS 9
-#define N_VARIABLES (VR_OUTPUT0 + N_OUTPUTS)
-#define VR_TIME N_VARIABLES /* the independent variable */
-
-/* A doStep that needs more substeps than this would freeze the caller for minutes;
- * it is refused rather than run. */
-#define MAX_SUBSTEPS 100000000L
-
 #define INSTANCE_MAGIC 0x574d5233u /* "WMR3" */
-#define SNAPSHOT_MAGIC 0x574d3353u /* "WM3S" */
-#define SNAPSHOT_VERSION 1u
 
+static const WmrFlavour flavour = {
+    "WMR3", 0x574d3353u /* "WM3S" */, "FMUState", "fmi3ExitInitializationMode",
+    1, "fmi3EnterInitializationMode",
+};
+
+/* The FMI 3 co-simulation states WMR3 has, as the shared phases. */
 typedef enum {
-    ST_INSTANTIATED = 1,
-    ST_INIT = 2,
-    ST_STEP = 4,
-    ST_TERMINATED = 8,
-    ST_ERROR = 16
+    ST_INSTANTIATED = WMR_PHASE_INSTANTIATED,
+    ST_INIT = WMR_PHASE_INIT,
+    ST_STEP = WMR_PHASE_STEP,
+    ST_TERMINATED = WMR_PHASE_TERMINATED,
+    ST_ERROR = WMR_PHASE_ERROR
 } MachineState;
 
 #define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
@@ -69,82 +59,52 @@ static const char *state_name(int st) {
     }
 }
 
-/* Everything that fmi3GetFMUState saves; plain data so it serializes by memcpy. */
-typedef struct {
-    uint32_t magic;
-    uint32_t version;
-    uint32_t size;
-    int32_t machine;
-    WmrParams p;
-    WmrInputs u;
-    double s[WMR_NSTATES];
-    double time;
-    double start_time;
-} Snapshot;
-
 typedef struct {
     uint32_t magic;
     char *name;
     fmi3LogMessageCallback logger;
     fmi3InstanceEnvironment env;
-    int logging_on;
-    Snapshot cur; /* the live state of the instance, same layout as a snapshot */
+    WmrInstance w; /* parameters, inputs, state, time and phase (../wmr/instance.h) */
 } Instance;
-
-static const char *const log_categories[] = {"logStatusError", "logStatusWarning", "logCalls"};
-#define N_LOG_CATEGORIES (sizeof log_categories / sizeof log_categories[0])
 
 /* ---------------------------------------------------------------- logging */
 
-static void vlog(const Instance *inst, fmi3Status status, const char *category, const char *fmt,
-                 va_list ap) {
-    char msg[1024];
-    if (inst == NULL || inst->logger == NULL) return;
-    /* FMI 3 passes the message as plain text (FMI 2's logger is a printf format, which
-     * ../wmr/fmu.c must escape); the importer tells instances apart by its environment. */
-    vsnprintf(msg, sizeof msg, fmt, ap);
-    inst->logger(inst->env, status, category, msg);
-}
-
-static void log_debug(const Instance *inst, const char *fmt, ...) {
-    va_list ap;
-    if (inst == NULL || !inst->logging_on) return;
-    va_start(ap, fmt);
-    vlog(inst, fmi3OK, "logCalls", fmt, ap);
-    va_end(ap);
+/* The logger of the shared instance (../wmr/instance.h): FMI 3 passes the message as
+ * plain text (FMI 2's logger is a printf format, which ../wmr/fmu.c must escape); the
+ * importer tells instances apart by its environment. */
+static void emit(const void *ctx, int error, const char *category, const char *text) {
+    const Instance *inst = (const Instance *)ctx;
+    if (inst->logger == NULL) return;
+    inst->logger(inst->env, error ? fmi3Error : fmi3OK, category, text);
 }
 
 /* Logs the message, moves the instance to the error state and returns fmi3Error. */
 static fmi3Status fail(Instance *inst, const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
-    vlog(inst, fmi3Error, "logStatusError", fmt, ap);
+    wmr_vfail(&inst->w, fmt, ap);
     va_end(ap);
-    if (inst != NULL) inst->cur.machine = ST_ERROR;
     return fmi3Error;
 }
 
-/* Checks the handle and that the call is allowed in the current state. */
-static Instance *enter(fmi3Instance c, const char *fn, int allowed, fmi3Status *st) {
-    Instance *inst = (Instance *)c;
-    if (inst == NULL || inst->magic != INSTANCE_MAGIC) {
-        *st = fmi3Error; /* no logger is reachable without a valid instance */
-        return NULL;
-    }
-    if (!(inst->cur.machine & allowed)) {
-        *st = fail(inst, "%s: illegal call sequence: not allowed in state %s", fn,
-                   state_name(inst->cur.machine));
-        return NULL;
-    }
-    log_debug(inst, "%s", fn);
-    *st = fmi3OK;
-    return inst;
+/* The instance if the handle is valid and the call allowed in the current state. */
+static Instance *enter(fmi3Instance instance, const char *fn, int allowed) {
+    Instance *inst = (Instance *)instance;
+    if (inst == NULL || inst->magic != INSTANCE_MAGIC)
+        return NULL; /* no logger is reachable without a valid instance */
+    return wmr_enter(&inst->w, fn, allowed, state_name(inst->w.cur.phase)) ? inst : NULL;
 }
 
 #define BEGIN(fn, allowed)                                  \
-    fmi3Status status_;                                     \
-    Instance *inst = enter(instance, fn, (allowed), &status_); \
-    if (inst == NULL) return status_
+    Instance *inst = enter(instance, fn, (allowed));        \
+    if (inst == NULL) return fmi3Error
+
+/* A call of the shared instance (returning 1 or 0 with the reason in inst->w.msg): on
+ * refusal, fail with the reason prefixed by the FMI function's name. */
+#define CHECK(fn, call)                                                 \
+    do {                                                                \
+        if (!(call)) return fail(inst, "%s: %s", (fn), inst->w.msg);    \
+    } while (0)
 
 /* A function of fmi3Functions.h that WMR3 does not offer: fmi3Error with a message. */
 #define NOT_SUPPORTED(fn, why)                                          \
@@ -158,56 +118,6 @@ static Instance *enter(fmi3Instance c, const char *fn, int allowed, fmi3Status *
 #define WHY_EVENTS "WMR3 has no event mode (hasEventMode=\"false\")"
 #define WHY_CLOCKS "WMR3 has no clocks"
 
-/* ---------------------------------------------------------------- helpers */
-
-static void set_defaults(Instance *inst) {
-    memset(&inst->cur, 0, sizeof inst->cur);
-    inst->cur.magic = SNAPSHOT_MAGIC;
-    inst->cur.version = SNAPSHOT_VERSION;
-    inst->cur.size = (uint32_t)sizeof(Snapshot);
-    inst->cur.machine = ST_INSTANTIATED;
-    wmr_default_params(&inst->cur.p);
-    wmr_initial_state(&inst->cur.p, inst->cur.s);
-}
-
-static const char *input_name(int k) {
-    static const char *const names[N_INPUTS] = {"u_r", "u_l", "tau_d_v", "tau_d_w"};
-    return names[k];
-}
-
-static const char *output_name(int k) {
-    static const char *const names[N_OUTPUTS] = {"x", "y", "theta", "v", "omega",
-                                                 "i_r", "i_l", "w_r", "w_l"};
-    return names[k];
-}
-
-static double *input_ptr(WmrInputs *u, int k) {
-    switch (k) {
-    case 0: return &u->u_r;
-    case 1: return &u->u_l;
-    case 2: return &u->tau_d_v;
-    default: return &u->tau_d_w;
-    }
-}
-
-static double output_value(const WmrOutputs *y, int k) {
-    const double v[N_OUTPUTS] = {y->x, y->y, y->theta, y->v, y->omega,
-                                 y->i_r, y->i_l, y->w_r, y->w_l};
-    return v[k];
-}
-
-static int all_finite(const Snapshot *s) {
-    WmrParams p = s->p;
-    WmrInputs u = s->u;
-    for (int k = 0; k < WMR_NPARAMS; k++)
-        if (!isfinite(*wmr_param_ptr(&p, k))) return 0;
-    for (int k = 0; k < N_INPUTS; k++)
-        if (!isfinite(*input_ptr(&u, k))) return 0;
-    for (int k = 0; k < WMR_NSTATES; k++)
-        if (!isfinite(s->s[k])) return 0;
-    return isfinite(s->time) && isfinite(s->start_time);
-}
-
 /* --------------------------------------------- inquire version, debug logging */
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
@@ -215,19 +125,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
     BEGIN("fmi3SetDebugLogging", ST_ANY);
-    if (nCategories > 0 && categories == NULL)
-        return fail(inst, "fmi3SetDebugLogging: categories is NULL but nCategories = %zu",
-                    nCategories);
-    for (size_t i = 0; i < nCategories; i++) {
-        int known = 0;
-        if (categories[i] == NULL)
-            return fail(inst, "fmi3SetDebugLogging: categories[%zu] is NULL", i);
-        for (size_t k = 0; k < N_LOG_CATEGORIES; k++)
-            if (strcmp(categories[i], log_categories[k]) == 0) known = 1;
-        if (!known)
-            return fail(inst, "fmi3SetDebugLogging: unknown log category \"%s\"", categories[i]);
-    }
-    inst->logging_on = loggingOn ? 1 : 0;
+    CHECK("fmi3SetDebugLogging",
+          wmr_set_debug_logging(&inst->w, loggingOn, nCategories, categories));
     return fmi3OK;
 }
 
@@ -242,8 +141,9 @@ static void log_early(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env
     tmp.logger = logger;
     tmp.env = env;
     tmp.name = (char *)(name && name[0] ? name : "WMR3");
+    wmr_set_logger(&tmp.w, emit, &tmp, 0, 0);
     va_start(ap, fmt);
-    vlog(&tmp, fmi3Error, "logStatusError", fmt, ap);
+    wmr_vfail(&tmp.w, fmt, ap);
     va_end(ap);
 }
 
@@ -300,9 +200,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
     inst->magic = INSTANCE_MAGIC;
     inst->logger = logMessage;
     inst->env = instanceEnvironment;
-    inst->logging_on = loggingOn ? 1 : 0;
-    set_defaults(inst);
-    log_debug(inst, "fmi3InstantiateCoSimulation: instance \"%s\" created", instanceName);
+    wmr_instance_init(&inst->w, &flavour, NULL, NULL);
+    wmr_set_logger(&inst->w, emit, inst, 0, loggingOn ? 1 : 0);
+    wmr_log_call(&inst->w, "fmi3InstantiateCoSimulation: instance \"%s\" created", instanceName);
     return (fmi3Instance)inst;
 }
 
@@ -347,27 +247,17 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     BEGIN("fmi3EnterInitializationMode", ST_INSTANTIATED);
     (void)toleranceDefined; /* fixed-step RK4: the step is set by h_max, not a tolerance */
     (void)tolerance;
-    if (!isfinite(startTime))
-        return fail(inst, "fmi3EnterInitializationMode: startTime = %g is not finite",
-                    startTime);
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
-        return fail(inst, "fmi3EnterInitializationMode: stopTime = %g must be finite and >= "
-                    "startTime = %g", stopTime, startTime);
-    inst->cur.start_time = startTime;
-    inst->cur.time = startTime;
-    inst->cur.machine = ST_INIT;
+    CHECK("fmi3EnterInitializationMode",
+          wmr_set_start_time(&inst->w, startTime, stopTimeDefined, stopTime));
+    inst->w.cur.phase = ST_INIT;
     return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    char msg[256];
     BEGIN("fmi3ExitInitializationMode", ST_INIT);
-    if (!wmr_check_params(&inst->cur.p, msg, sizeof msg))
-        return fail(inst, "fmi3ExitInitializationMode: %s", msg);
-    wmr_initial_state(&inst->cur.p, inst->cur.s);
-    inst->cur.time = inst->cur.start_time;
+    CHECK("fmi3ExitInitializationMode", wmr_exit_initialization(&inst->w));
     /* Without event mode a co-simulation FMU goes straight to step mode. */
-    inst->cur.machine = ST_STEP;
+    inst->w.cur.phase = ST_STEP;
     return fmi3OK;
 }
 
@@ -377,13 +267,13 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     BEGIN("fmi3Terminate", ST_STEP);
-    inst->cur.machine = ST_TERMINATED;
+    inst->w.cur.phase = ST_TERMINATED;
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     BEGIN("fmi3Reset", ST_ANY);
-    set_defaults(inst);
+    wmr_reset(&inst->w);
     return fmi3OK;
 }
 
@@ -395,8 +285,6 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
     WmrOutputs y;
-    double s0[WMR_NSTATES];
-    const double *s;
     BEGIN("fmi3GetFloat64", GET_STATES);
     if (nValues != nValueReferences)
         return fail(inst, "fmi3GetFloat64: nValues = %zu differs from nValueReferences = %zu "
@@ -405,36 +293,16 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (valueReferences == NULL || values == NULL)
         return fail(inst, "fmi3GetFloat64: valueReferences or values is NULL with "
                     "nValueReferences = %zu", nValueReferences);
-    /* Before exiting initialization the state is the one x0..omega0 would give. */
-    if (inst->cur.machine == ST_INIT) {
-        wmr_initial_state(&inst->cur.p, s0);
-        s = s0;
-    } else {
-        s = inst->cur.s;
-    }
-    wmr_outputs(&inst->cur.p, s, &inst->cur.u, &y);
-    for (size_t i = 0; i < nValueReferences; i++) {
-        const fmi3ValueReference r = valueReferences[i];
-        if (r < WMR_NPARAMS) {
-            values[i] = *wmr_param_ptr(&inst->cur.p, (int)r);
-        } else if (r < VR_OUTPUT0) {
-            values[i] = *input_ptr(&inst->cur.u, (int)(r - VR_INPUT0));
-        } else if (r < N_VARIABLES) {
-            values[i] = output_value(&y, (int)(r - VR_OUTPUT0));
-        } else if (r == VR_TIME) {
-            values[i] = inst->cur.time;
-        } else {
-            return fail(inst, "fmi3GetFloat64: unknown value reference %u", (unsigned)r);
-        }
-    }
+    wmr_current_outputs(&inst->w, &y);
+    for (size_t i = 0; i < nValueReferences; i++)
+        CHECK("fmi3GetFloat64", wmr_get_real(&inst->w, &y, valueReferences[i], &values[i]));
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[],
                           size_t nValues) {
-    WmrParams p;
-    WmrInputs u;
+    WmrState staged;
     BEGIN("fmi3SetFloat64", SET_STATES);
     if (nValues != nValueReferences)
         return fail(inst, "fmi3SetFloat64: nValues = %zu differs from nValueReferences = %zu "
@@ -443,37 +311,10 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (valueReferences == NULL || values == NULL)
         return fail(inst, "fmi3SetFloat64: valueReferences or values is NULL with "
                     "nValueReferences = %zu", nValueReferences);
-    /* Work on copies so that a refused call leaves no half-applied values behind. */
-    p = inst->cur.p;
-    u = inst->cur.u;
-    for (size_t i = 0; i < nValueReferences; i++) {
-        const fmi3ValueReference r = valueReferences[i];
-        const double x = values[i];
-        if (r < WMR_NPARAMS) {
-            const char *name = wmr_param_table[r].name;
-            if (inst->cur.machine == ST_STEP)
-                return fail(inst, "fmi3SetFloat64: parameter %s has variability \"fixed\" and "
-                            "cannot be set after fmi3ExitInitializationMode", name);
-            if (!isfinite(x))
-                return fail(inst, "fmi3SetFloat64: parameter %s = %g is not finite", name, x);
-            *wmr_param_ptr(&p, (int)r) = x;
-        } else if (r < VR_OUTPUT0) {
-            const char *name = input_name((int)(r - VR_INPUT0));
-            if (!isfinite(x))
-                return fail(inst, "fmi3SetFloat64: input %s = %g is not finite", name, x);
-            *input_ptr(&u, (int)(r - VR_INPUT0)) = x;
-        } else if (r < N_VARIABLES) {
-            return fail(inst, "fmi3SetFloat64: %s is an output and cannot be set",
-                        output_name((int)(r - VR_OUTPUT0)));
-        } else if (r == VR_TIME) {
-            return fail(inst, "fmi3SetFloat64: time is the independent variable and cannot be "
-                        "set (the start time is an argument of fmi3EnterInitializationMode)");
-        } else {
-            return fail(inst, "fmi3SetFloat64: unknown value reference %u", (unsigned)r);
-        }
-    }
-    inst->cur.p = p;
-    inst->cur.u = u;
+    staged = inst->w.cur; /* committed only when every value is accepted */
+    for (size_t i = 0; i < nValueReferences; i++)
+        CHECK("fmi3SetFloat64", wmr_set_real(&inst->w, &staged, valueReferences[i], values[i]));
+    inst->w.cur = staged;
     return fmi3OK;
 }
 
@@ -583,108 +424,44 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 #define SNAP_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED)
 
-static int snapshot_ok(const Snapshot *s) {
-    char msg[256];
-    if (s->magic != SNAPSHOT_MAGIC || s->version != SNAPSHOT_VERSION
-        || s->size != (uint32_t)sizeof(Snapshot))
-        return 0;
-    if (s->machine != ST_INSTANTIATED && s->machine != ST_INIT && s->machine != ST_STEP
-        && s->machine != ST_TERMINATED)
-        return 0;
-    if (!all_finite(s)) return 0;
-    /* Parameters are only guaranteed valid once initialization has been left. */
-    if ((s->machine == ST_STEP || s->machine == ST_TERMINATED)
-        && !wmr_check_params(&s->p, msg, sizeof msg))
-        return 0;
-    return 1;
-}
-
-static void free_snapshot(Snapshot *s) {
-    if (s == NULL) return;
-    s->magic = 0;
-    free(s);
-}
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    Snapshot *snap;
     BEGIN("fmi3GetFMUState", SNAP_STATES);
-    if (FMUState == NULL) return fail(inst, "fmi3GetFMUState: FMUState is NULL");
-    snap = (Snapshot *)*FMUState;
-    /* The standard lets the caller pass a state to overwrite; reuse it if it is ours. */
-    if (snap == NULL || snap->magic != SNAPSHOT_MAGIC) {
-        snap = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (snap == NULL) return fail(inst, "fmi3GetFMUState: out of memory");
-    }
-    *snap = inst->cur;
-    *FMUState = (fmi3FMUState)snap;
+    CHECK("fmi3GetFMUState", wmr_state_get(&inst->w, FMUState));
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    const Snapshot *snap = (const Snapshot *)FMUState;
     BEGIN("fmi3SetFMUState", SNAP_STATES | ST_ERROR);
-    if (snap == NULL) return fail(inst, "fmi3SetFMUState: FMUState is NULL");
-    if (!snapshot_ok(snap))
-        return fail(inst, "fmi3SetFMUState: FMUState is not a valid WMR3 state");
-    inst->cur = *snap;
+    CHECK("fmi3SetFMUState", wmr_state_set(&inst->w, FMUState));
     return fmi3OK;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN("fmi3FreeFMUState", ST_ANY);
-    if (FMUState == NULL) return fmi3OK;
-    if (*FMUState != NULL) {
-        Snapshot *snap = (Snapshot *)*FMUState;
-        if (snap->magic != SNAPSHOT_MAGIC)
-            return fail(inst, "fmi3FreeFMUState: FMUState is not a WMR3 state");
-        free_snapshot(snap);
-    }
-    *FMUState = NULL;
+    CHECK("fmi3FreeFMUState", wmr_state_free(&inst->w, FMUState));
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
     BEGIN("fmi3SerializedFMUStateSize", ST_ANY);
-    if (size == NULL) return fail(inst, "fmi3SerializedFMUStateSize: size is NULL");
-    if (FMUState == NULL || ((Snapshot *)FMUState)->magic != SNAPSHOT_MAGIC)
-        return fail(inst, "fmi3SerializedFMUStateSize: FMUState is not a WMR3 state");
-    *size = sizeof(Snapshot);
+    CHECK("fmi3SerializedFMUStateSize", wmr_state_size(&inst->w, FMUState, size));
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
     BEGIN("fmi3SerializeFMUState", ST_ANY);
-    if (FMUState == NULL || ((Snapshot *)FMUState)->magic != SNAPSHOT_MAGIC)
-        return fail(inst, "fmi3SerializeFMUState: FMUState is not a WMR3 state");
-    if (serializedState == NULL || size < sizeof(Snapshot))
-        return fail(inst, "fmi3SerializeFMUState: buffer is NULL or smaller than %zu bytes",
-                    sizeof(Snapshot));
-    memcpy(serializedState, FMUState, sizeof(Snapshot));
+    CHECK("fmi3SerializeFMUState",
+          wmr_state_serialize(&inst->w, FMUState, serializedState, size));
     return fmi3OK;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    Snapshot tmp;
-    Snapshot *snap;
     BEGIN("fmi3DeserializeFMUState", ST_ANY);
-    if (FMUState == NULL || serializedState == NULL)
-        return fail(inst, "fmi3DeserializeFMUState: serializedState or FMUState is NULL");
-    if (size != sizeof(Snapshot))
-        return fail(inst, "fmi3DeserializeFMUState: size %zu differs from the %zu bytes of a "
-                    "serialized WMR3 state", size, sizeof(Snapshot));
-    memcpy(&tmp, serializedState, sizeof tmp);
-    if (!snapshot_ok(&tmp))
-        return fail(inst, "fmi3DeserializeFMUState: the bytes are not a valid WMR3 state");
-    snap = (Snapshot *)*FMUState;
-    if (snap == NULL || snap->magic != SNAPSHOT_MAGIC) {
-        snap = (Snapshot *)calloc(1, sizeof(Snapshot));
-        if (snap == NULL) return fail(inst, "fmi3DeserializeFMUState: out of memory");
-    }
-    *snap = tmp;
-    *FMUState = (fmi3FMUState)snap;
+    CHECK("fmi3DeserializeFMUState",
+          wmr_state_deserialize(&inst->w, serializedState, size, FMUState));
     return fmi3OK;
 }
 
@@ -882,43 +659,18 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    double s[WMR_NSTATES];
-    double t_now, tol;
     BEGIN("fmi3DoStep", ST_STEP);
     (void)noSetFMUStatePriorToCurrentPoint; /* states are small: nothing to release early */
-    t_now = inst->cur.time;
     /* The outputs are written first so that they are defined whatever happens below:
      * no events, no termination request, never an early return, and the last
      * successful time is the FMU time (advanced only on success). */
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = t_now;
-    if (!isfinite(currentCommunicationPoint))
-        return fail(inst, "fmi3DoStep: currentCommunicationPoint = %g is not finite",
-                    currentCommunicationPoint);
-    tol = 1e-9 * fmax(1.0, fabs(t_now));
-    if (fabs(currentCommunicationPoint - t_now) > tol)
-        return fail(inst, "fmi3DoStep: currentCommunicationPoint = %.17g differs from the FMU "
-                    "time %.17g", currentCommunicationPoint, t_now);
-    if (!(isfinite(communicationStepSize) && communicationStepSize > 0))
-        return fail(inst, "fmi3DoStep: communicationStepSize = %g must be finite and > 0",
-                    communicationStepSize);
-    if (communicationStepSize / inst->cur.p.h_max > (double)MAX_SUBSTEPS)
-        return fail(inst, "fmi3DoStep: communicationStepSize = %g with h_max = %g needs more "
-                    "than %ld RK4 substeps", communicationStepSize, inst->cur.p.h_max,
-                    MAX_SUBSTEPS);
-    /* Integrate a copy: on failure the instance keeps the last good state for rollback. */
-    memcpy(s, inst->cur.s, sizeof s);
-    wmr_integrate(&inst->cur.p, s, &inst->cur.u, communicationStepSize);
-    for (int j = 0; j < WMR_NSTATES; j++)
-        if (!isfinite(s[j]))
-            return fail(inst, "fmi3DoStep: the state became non-finite in the step from t = %g"
-                        " (h = %g)", t_now, communicationStepSize);
-    memcpy(inst->cur.s, s, sizeof s);
-    /* The master's own clock is the reference; following it avoids drift between both. */
-    inst->cur.time = currentCommunicationPoint + communicationStepSize;
-    if (lastSuccessfulTime) *lastSuccessfulTime = inst->cur.time;
+    if (lastSuccessfulTime) *lastSuccessfulTime = inst->w.cur.time;
+    CHECK("fmi3DoStep",
+          wmr_do_step(&inst->w, currentCommunicationPoint, communicationStepSize));
+    if (lastSuccessfulTime) *lastSuccessfulTime = inst->w.cur.time;
     return fmi3OK;
 }
 
