@@ -29,6 +29,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmus.validate import binary_folder
+
 __all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "build_wmr", "build_wmr3",
            "ensure_fmu", "wmr3_sources", "wmr_sources"]
 
@@ -42,7 +44,6 @@ WMR3_DIR = Path(__file__).resolve().parent / "wmr3"
 #: C sources and headers in :data:`WMR_DIR` that both C FMUs compile besides their glue.
 _SHARED_C_FILES = ("instance.c", "model.c")
 _SHARED_H_FILES = ("instance.h", "model.h")
-_PLATFORM = "linux64"
 
 _BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
@@ -54,13 +55,6 @@ _BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
   </BuildConfiguration>
 </fmiBuildDescription>
 """
-
-
-def _fmi3_platform_folder() -> str:
-    """The FMI 3 binary folder of this machine (``x86_64-linux`` here), as FMPy loads it."""
-    from fmpy import platform_tuple
-
-    return platform_tuple
 
 
 @dataclass(frozen=True)
@@ -89,9 +83,10 @@ class _CFmu:
         return _BUILD_DESCRIPTION.format(model=self.model, v=self.fmi_version, files=files)
 
 
-_WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", WMR_DIR / "modelDescription.xml", lambda: _PLATFORM)
+_WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", WMR_DIR / "modelDescription.xml",
+             lambda: binary_folder("2.0"))
 _WMR3 = _CFmu("WMR3", 3, WMR3_DIR / "fmu3.c", WMR3_DIR / "modelDescription.xml",
-              _fmi3_platform_folder)
+              lambda: binary_folder("3.0"))
 
 #: Builders whose FMU is compiled from C here: a failure of these is an error in
 #: :func:`build_all`, not a skip.
@@ -129,11 +124,6 @@ def _fmi_include_dir(version: int = 2) -> Path:
     if not (inc / f"fmi{version}Functions.h").is_file():
         raise BuildError(f"the FMI {version} headers were not found in the fmpy package ({inc})")
     return inc
-
-
-def _fmi2_include_dir() -> Path:
-    """The folder of ``fmi2Functions.h`` inside the installed fmpy package."""
-    return _fmi_include_dir(2)
 
 
 def _find_compiler() -> str:

@@ -11,14 +11,14 @@ import sys
 import zipfile
 from pathlib import Path
 
-__all__ = ["PLATFORM", "PLATFORM_TUPLE", "binary_folder", "main_validate",
+# The binary folders FMPy loads from here: PLATFORM for FMI 1.0/2.0 (linux64),
+# PLATFORM_TUPLE for FMI 3.0 (x86_64-linux).
+from fmpy import platform as PLATFORM
+from fmpy import platform_tuple as PLATFORM_TUPLE
+from fmpy import sharedLibraryExtension
+
+__all__ = ["PLATFORM", "PLATFORM_TUPLE", "binary_folder", "binary_path", "main_validate",
            "validate_fmu_file"]
-
-#: The binary folder an FMI 1.0/2.0 FMU needs to run here.
-PLATFORM = "linux64"
-
-#: The binary folder an FMI 3.0 FMU needs to run here: FMI 3 names it by platform tuple.
-PLATFORM_TUPLE = "x86_64-linux"
 
 #: Length of the smoke simulation (s).
 SMOKE_TIME = 1.0
@@ -27,23 +27,20 @@ SMOKE_TIME = 1.0
 def binary_folder(fmi_version: str) -> str:
     """The ``binaries/`` sub-folder FMPy loads an FMU of ``fmi_version`` from here:
     ``linux64`` for FMI 1.0/2.0, the platform tuple (``x86_64-linux``) for FMI 3.0."""
-    if str(fmi_version).startswith("3"):
-        try:
-            from fmpy import platform_tuple
-        except ImportError:  # pragma: no cover - fmpy is a hard dependency
-            return PLATFORM_TUPLE
-        return platform_tuple
-    try:
-        from fmpy import platform
-    except ImportError:  # pragma: no cover
-        return PLATFORM
-    return platform
+    return PLATFORM_TUPLE if str(fmi_version).startswith("3") else PLATFORM
 
 
-def _binary_names(names: list[str], model_identifier: str,
-                  folder: str = PLATFORM) -> tuple[bool, list[str]]:
+def binary_path(fmi_version: str, model_identifier: str) -> str:
+    """Path inside the FMU archive of the shared library this machine loads,
+    e.g. ``binaries/linux64/WMR.so``."""
+    return f"binaries/{binary_folder(fmi_version)}/{model_identifier}{sharedLibraryExtension}"
+
+
+def _binary_names(names: list[str], fmi_version: str,
+                  model_identifier: str) -> tuple[bool, list[str]]:
+    folder = binary_folder(fmi_version)
     binaries = [n for n in names if n.startswith(f"binaries/{folder}/")]
-    return f"binaries/{folder}/{model_identifier}.so" in names, binaries
+    return binary_path(fmi_version, model_identifier) in names, binaries
 
 
 def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[str]:
@@ -103,7 +100,7 @@ def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[
         return [f"{path}: the FMU has no CoSimulation interface (model exchange only); "
                 "this master runs co-simulation FMUs"]
     folder = binary_folder(md.fmiVersion)
-    has_binary, binaries = _binary_names(names, md.coSimulation.modelIdentifier, folder)
+    has_binary, binaries = _binary_names(names, md.fmiVersion, md.coSimulation.modelIdentifier)
     if not has_binary:
         found = ", ".join(binaries) if binaries else "none"
         others = sorted({n.split("/")[1] for n in names
@@ -114,8 +111,9 @@ def validate_fmu_file(path: str | Path, smoke_time: float = SMOKE_TIME) -> list[
             if str(md.fmiVersion).startswith("3") and PLATFORM in others:
                 hint += (f" (FMI {md.fmiVersion} names the folder by platform tuple, "
                          f"{folder}, not {PLATFORM})")
-        return [f"{path}: no binary for this platform: expected binaries/{folder}/"
-                f"{md.coSimulation.modelIdentifier}.so for FMI {md.fmiVersion} "
+        return [f"{path}: no binary for this platform: expected "
+                f"{binary_path(md.fmiVersion, md.coSimulation.modelIdentifier)} for FMI "
+                f"{md.fmiVersion} "
                 f"(found for {folder}: {found}){hint}"]
     if smoke_time > 0:
         from fmpy import simulate_fmu

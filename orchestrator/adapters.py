@@ -17,6 +17,7 @@ import math
 import shutil
 import tempfile
 import weakref
+from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,9 @@ from typing import Any
 from .errors import ComponentError, ScenarioError
 
 __all__ = ["FMUComponent", "load_python_component", "read_fmu_description"]
+
+#: FMU log messages kept per instance (the newest).
+LOG_KEEP = 200
 
 BUILTIN_FMUS = ("wmr", "wmr3", "unicycle")
 
@@ -98,7 +102,6 @@ class FMUComponent:
     def __init__(self, path: Path, name: str, parameters: Mapping[str, Any] | None = None,
                  mapping: Mapping[str, str] | None = None, source: str = "<scenario>",
                  retries: int = 0) -> None:
-        from fmpy import platform
 
         key = f"components.{name}.fmu"
         try:
@@ -130,7 +133,6 @@ class FMUComponent:
                                     f"the FMU {path.name} has no variable {theirs!r}")
         self._unzipdir: str | None = None
         self._fmu = None
-        self._platform = platform
         self.inputs = tuple(self._ours(v.name) for v in md.modelVariables
                             if v.causality == "input" and v.type in ("Real", "Float64"))
         self.outputs = tuple(self._ours(v.name) for v in md.modelVariables
@@ -148,11 +150,13 @@ class FMUComponent:
             if var.variability == "constant" or var.causality == "calculatedParameter":
                 raise ScenarioError(source, pkey, f"{pname!r} is {var.causality}/"
                                     f"{var.variability} in {path.name} and cannot be set")
-            if isinstance(value, (dict, list)):
-                raise ScenarioError(source, pkey, f"expected a scalar value, got {value!r}")
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ScenarioError(source, pkey, f"expected a finite number, got {value!r}")
-        self.log: list[str] = []
+            problem = _value_problem(var.type, value)
+            if problem:
+                raise ScenarioError(source, pkey, f"{pname!r} is a {var.type} variable of "
+                                    f"{path.name}; {problem}, got {value!r}")
+        # The newest messages only: an FMU logging every call would fill memory on a
+        # long run, and an error's explanation is among the last ones.
+        self.log: deque[str] = deque(maxlen=LOG_KEEP)
         self._in_vrs: list[int] = []
         self._out_vrs: list[int] = []
         self.time = 0.0
@@ -161,11 +165,9 @@ class FMUComponent:
     def _check_binary(path: Path, md, source: str, key: str) -> None:
         import zipfile
 
-        from fmpy import platform, platform_tuple, sharedLibraryExtension
+        from fmus.validate import binary_path
 
-        # FMI 3 names binary folders by platform tuple (x86_64-linux), FMI 2 by linux64.
-        folder = platform_tuple if md.fmiVersion.startswith("3") else platform
-        lib = f"binaries/{folder}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+        lib = binary_path(md.fmiVersion, md.coSimulation.modelIdentifier)
         with zipfile.ZipFile(path) as z:
             names = z.namelist()
         if lib not in names:
@@ -190,6 +192,8 @@ class FMUComponent:
         cs = md.coSimulation
         binary = Path(self.path)
         self._unzipdir = tempfile.mkdtemp(prefix=f"wmr-cosim-{self.name}-")
+        # A component dropped without terminate() must not leave its files behind.
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzipdir, True)
         extract(str(binary), self._unzipdir)
         kwargs = dict(guid=md.guid, unzipDirectory=self._unzipdir,
                       modelIdentifier=cs.modelIdentifier, instanceName=self.name)
@@ -238,7 +242,9 @@ class FMUComponent:
             var = self.variables[self.map.get(pname, pname)]
             vr = [var.valueReference]
             t = var.type
-            if t in ("Real", "Float64", "Float32"):
+            if t == "Float32":
+                self._fmu.setFloat32(vr, [float(value)])
+            elif t in ("Real", "Float64"):
                 if self.fmi_version.startswith("3"):
                     self._fmu.setFloat64(vr, [float(value)])
                 else:
@@ -435,14 +441,13 @@ class FMUComponent:
             except Exception:
                 pass
             self._fmu = None
+            # The bound library calls would now touch a freed instance: refuse instead.
+            self._set = self._get = self._step = _terminated
         if self._unzipdir:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
 
     # -- logging ---------------------------------------------------------------------
-    def _log2(self, env, instance, status, category, message):
-        self.log.append(_decode(message))
-
     def _log3(self, env, status, category, message):
         self.log.append(_decode(message))
 
@@ -490,6 +495,37 @@ def _register_log_sink(comp: FMUComponent) -> int:
     _LOG_SINKS[env] = sink
     weakref.finalize(comp, _LOG_SINKS.pop, env, None)
     return env
+
+
+_FLOAT_TYPES = ("Real", "Float64", "Float32")
+_INT_TYPES = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+              "UInt32", "Int64", "UInt64")
+
+
+def _value_problem(fmi_type: str, value: Any) -> str | None:
+    """What is wrong with ``value`` for a variable of ``fmi_type``, or None when it fits."""
+    is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if fmi_type in _FLOAT_TYPES:
+        if not is_number or not math.isfinite(float(value)):
+            return "expected a finite number"
+    elif fmi_type in _INT_TYPES:
+        if not (is_number and math.isfinite(float(value)) and float(value) == int(value)):
+            return "expected an integer"
+        if fmi_type.startswith("UInt") and value < 0:
+            return "expected an integer >= 0"
+    elif fmi_type == "Boolean":
+        if not isinstance(value, bool):
+            return "expected true or false"
+    elif fmi_type == "String":
+        if not isinstance(value, str):
+            return "expected a string"
+    else:
+        return "variables of this type cannot be set from a scenario"
+    return None
+
+
+def _terminated(*_args) -> None:
+    raise RuntimeError("the FMU instance is terminated")
 
 
 def _decode(message) -> str:

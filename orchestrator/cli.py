@@ -124,8 +124,11 @@ def _dispatch(args: argparse.Namespace) -> int:
         m = res.metrics
         for key in ("mse_position", "mse_velocity", "max_abs_u", "wall_time_s",
                     "controller_step_ms_median", "controller_step_ms_p99"):
-            if m.get(key) is not None:
-                print(f"{key:26s} {m[key]:.6g}")
+            value = m.get(key)
+            if isinstance(value, float):
+                print(f"{key:26s} {value:.6g}")
+            elif value is not None:  # "inf" or "nan", as metrics.json spells them
+                print(f"{key:26s} {value}")
         print(f"results in {res.out_dir}")
         if res.error is not None:
             print(f"error: {_one_line(res.error)}", file=sys.stderr)

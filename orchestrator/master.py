@@ -53,12 +53,19 @@ class Master:
         self.system = system
         sc = system.scenario
         self.scenario = sc
-        self.recorder = recorder if recorder is not None else Recorder(system.signals)
+        self.recorder = recorder if recorder is not None else \
+            Recorder(system.recorded_signals)
+        rec = system.recorded
+        if len(rec) == len(system.signals):
+            self._row = None  # record the whole bus as it is
+        else:
+            self._row = lambda values: [values[i] for i in rec]
         self.values: list[float] = [0.0] * len(system.signals)
         self.n = 0
         self.events: list[dict[str, Any]] = []
         self.error: BaseException | None = None
         self.initialized = False
+        self.closed = False
         self.finished = False
         self.wall_time = 0.0
         names = list(system.components)
@@ -101,10 +108,30 @@ class Master:
         return self.scenario.n_ticks
 
     # -- lifecycle -------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError("the simulation is closed (its components are terminated); "
+                               "load the scenario again to run it anew")
+        if self.error is not None:
+            raise RuntimeError(f"the run stopped at t = {self.time:.6g} s: {self.error}")
+
+    def _failed(self, exc: BaseException) -> None:
+        """Remember what stopped the run, once, as ``self.error`` and an event."""
+        if self.error is not None:
+            return
+        self.error = exc
+        if isinstance(exc, ComponentError):
+            self.events.append({"time": exc.time, "component": exc.component,
+                                "kind": "error", "message": exc.message})
+        else:
+            self.events.append({"time": self.time, "component": "master",
+                                "kind": "interrupted", "message": "interrupted by the user"})
+
     def initialize(self) -> None:
         """Initialise every component at the start time and publish initial outputs."""
         if self.initialized:
             return
+        self._check_open()
         t0 = self.time_of(0)
         for e in self._entries:
             try:
@@ -134,9 +161,14 @@ class Master:
         """Advance one base step (see the module docstring for the order of exchange)."""
         if not self.initialized:
             self.initialize()
+        self._check_open()
         if self.n >= self.n_ticks:
             raise RuntimeError(f"the run is over: t = {self.time} s is the stop time")
-        self._tick(final=False)
+        try:
+            self._tick(final=False)
+        except (ComponentError, KeyboardInterrupt) as exc:
+            self._failed(exc)
+            raise
 
     def _tick(self, final: bool) -> None:
         n = self.n
@@ -151,7 +183,8 @@ class Master:
                     e.comp.do_step(t, e.step)
                     self._publish(e, t)
             current = None
-            self.recorder.record(t, self.values)
+            row = self._row
+            self.recorder.record(t, self.values if row is None else row(self.values))
             if final:
                 return
             for e in self._continuous:
@@ -178,12 +211,16 @@ class Master:
                                         / self.scenario.base_step))
         if not self.initialized:
             self.initialize()
+        self._check_open()
         start = _time.perf_counter()
         try:
             while self.n < n_end:
                 self._tick(final=False)
                 if progress is not None and self.n % 50 == 0:
                     progress(self.time)
+        except (ComponentError, KeyboardInterrupt) as exc:
+            self._failed(exc)
+            raise
         finally:
             self.wall_time += _time.perf_counter() - start
 
@@ -194,29 +231,32 @@ class Master:
         (``kind = "error"``) and ``self.error``; what was recorded so far is kept.
         """
         try:
-            self.run_until(self.scenario.stop_time, progress)
-            self.finish()
-        except ComponentError as exc:
-            self.error = exc
-            self.events.append({"time": exc.time, "component": exc.component,
-                                "kind": "error", "message": exc.message})
-        except KeyboardInterrupt as exc:
-            self.error = exc
-            self.events.append({"time": self.time, "component": "master",
-                                "kind": "interrupted", "message": "interrupted by the user"})
+            if self.error is None:
+                self.run_until(self.scenario.stop_time, progress)
+                self.finish()
+        except (ComponentError, KeyboardInterrupt) as exc:
+            self._failed(exc)
         finally:
             self.close()
         return self.error is None
 
     def finish(self) -> None:
         """Run the sampled components at the stop time and record the last row."""
+        self._check_open()
         if self.n == self.n_ticks and not self._recorded_final:
-            self._tick(final=True)
+            try:
+                self._tick(final=True)
+            except ComponentError as exc:
+                self._failed(exc)
+                raise
             self._recorded_final = True
         self.finished = True
 
     def close(self) -> None:
-        """Flush the recorder and terminate every component."""
+        """Flush the recorder and terminate every component (once; later calls do nothing)."""
+        if self.closed:
+            return
+        self.closed = True
         self.recorder.close()
         self.system.terminate()
 

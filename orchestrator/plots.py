@@ -51,7 +51,7 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
 
     if get(plant, "x") is not None and get(plant, "y") is not None:
         fig, ax = plt.subplots(figsize=(6, 6))
-        if get(reference, "x") is not None:
+        if get(reference, "x") is not None and get(reference, "y") is not None:
             ax.plot(get(reference, "x"), get(reference, "y"), "k--", lw=1.2, label="desired")
         ax.plot(get(plant, "x"), get(plant, "y"), "C0", lw=1.5, label="actual")
         ax.plot(get(plant, "x")[:1], get(plant, "y")[:1], "C0o", label="start")
@@ -66,6 +66,8 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
     if get(plant, "v") is not None:
         fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
         for ax, var, unit in zip(axes, ("v", "omega"), ("m/s", "rad/s")):
+            if get(plant, var) is None:
+                continue
             if get(reference, var) is not None:
                 ax.plot(time, get(reference, var), "k--", lw=1.2, label="desired")
             ax.plot(time, get(plant, var), "C0", lw=1.2, label="actual")
@@ -79,6 +81,8 @@ def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
     if get(controller, "u_r") is not None:
         fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
         for ax, var, label in zip(axes, ("u_r", "u_l"), ("right wheel", "left wheel")):
+            if get(controller, var) is None:
+                continue
             ax.step(time, get(controller, var), "C1", where="post", lw=1.0, label=label)
             if u_bounds is not None:
                 for b in u_bounds:

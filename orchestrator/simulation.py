@@ -98,7 +98,7 @@ class Simulation:
                 self._made_out_dir = _prepare_out_dir(self.out_dir)
             csv_path = self.out_dir / "signals.csv" if self.out_dir is not None else None
             keep = keep_in_memory or csv_path is None
-            self.recorder = Recorder(self.system.signals, csv_path, keep=keep)
+            self.recorder = Recorder(self.system.recorded_signals, csv_path, keep=keep)
         except BaseException:
             self.system.terminate()
             raise
@@ -123,14 +123,34 @@ class Simulation:
             self.master.initialize()
 
     def step(self) -> float:
-        """Advance one base step; return the new time (s)."""
+        """Advance one base step; return the new time (s).
+
+        Raises :class:`ComponentError` when a component fails; the failure is kept
+        (``results()`` reports it) and the simulation cannot be stepped further.
+        """
+        self.initialize()
         self.master.step()
         return self.master.time
 
     def run_until(self, t: float) -> float:
-        """Advance to time ``t`` (s), at most the stop time; return the new time."""
+        """Advance to time ``t`` (s), at most the stop time; return the new time.
+
+        Failures as for :meth:`step`.
+        """
+        self.initialize()
         self.master.run_until(t)
         return self.master.time
+
+    def close(self) -> None:
+        """Terminate the components and flush ``signals.csv`` (also done by :meth:`run`
+        and :meth:`results`); stepping afterwards raises ``RuntimeError``."""
+        self.master.close()
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
     def get(self, signal: str) -> float:
         """Current value of ``component.variable``."""
@@ -163,8 +183,7 @@ class Simulation:
         if self._results is not None:
             return self._results
         m = self.master
-        if not m.finished and m.error is None:
-            m.close()
+        m.close()  # results are final: flush the CSV, terminate the components
         time, signals = self.recorder.arrays()
         sc = self.scenario
         roles = sc.metrics
@@ -215,9 +234,15 @@ class Simulation:
             from .plots import plot_run
 
             roles = self.scenario.metrics
-            files += plot_run(res.time, res.signals, out, plant=roles["plant"],
-                              reference=roles["reference"], controller=roles["controller"],
-                              title=self.scenario.name)
+            try:
+                files += plot_run(res.time, res.signals, out, plant=roles["plant"],
+                                  reference=roles["reference"],
+                                  controller=roles["controller"], title=self.scenario.name)
+            except Exception as exc:  # a plot is not worth the results already written
+                res.metrics["events"].append({
+                    "time": float(res.time[-1]), "component": "master",
+                    "kind": "plot_failed", "message": f"{type(exc).__name__}: {exc}"})
+                (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
         return files
 
 

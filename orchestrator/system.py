@@ -7,9 +7,7 @@ still runs before the first step, so every problem is a :class:`ScenarioError`.
 
 from __future__ import annotations
 
-import math
 import sys
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,10 +16,6 @@ from .errors import ScenarioError
 from .scenario import Scenario
 
 __all__ = ["System", "build_system"]
-
-# Messages an FMU logged that are kept for error reports (the newest ones). An FMU that
-# logs every call would otherwise grow its adapter's log by three strings per step.
-FMU_LOG_KEEP = 200
 
 
 @dataclass
@@ -34,8 +28,10 @@ class System:
     components : dict of str to component
         In exchange order.
     signals : list of str
-        Every published output as ``component.variable``: the bus, and the recorded
-        columns.
+        Every published output as ``component.variable``: the bus.
+    recorded : list of int
+        Bus indices of the recorded signals (every output unless a component's
+        ``record`` list names fewer), in bus order.
     index : dict of str to int
         Position of each signal on the bus.
     sources : dict of str to list of (str, int)
@@ -48,6 +44,12 @@ class System:
     index: dict[str, int] = field(default_factory=dict)
     sources: dict[str, list[tuple[str, int]]] = field(default_factory=dict)
     outputs: dict[str, list[str]] = field(default_factory=dict)
+    recorded: list[int] = field(default_factory=list)
+
+    @property
+    def recorded_signals(self) -> list[str]:
+        """Names of the recorded signals: the columns of ``signals.csv`` after ``time``."""
+        return [self.signals[i] for i in self.recorded]
 
     def terminate(self) -> None:
         """Terminate every component, ignoring failures of the ones already broken."""
@@ -81,9 +83,6 @@ def build_system(scenario: Scenario) -> System:
                 comp = FMUComponent(path, cname, spec.parameters, spec.map, src,
                                     retries=spec.retries)
                 built[cname] = comp
-                _check_fmu_parameter_types(comp, spec.parameters, src, cname)
-                if isinstance(getattr(comp, "log", None), list):
-                    comp.log = deque(comp.log, maxlen=FMU_LOG_KEEP)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
@@ -121,34 +120,6 @@ def _python_component(target: str, parameters: dict[str, Any], cname: str, src: 
         raise ScenarioError(src, key, f"{what} ({type(exc).__name__}: {exc})") from None
 
 
-def _check_fmu_parameter_types(comp: FMUComponent, parameters: dict[str, Any], src: str,
-                               cname: str) -> None:
-    """Refuse parameter values that do not fit the FMU variable's type (before the run)."""
-    for pname, value in parameters.items():
-        var = comp.variables.get(comp.map.get(pname, pname))
-        if var is None:
-            continue  # the adapter has refused unknown names already
-        key = f"components.{cname}.parameters.{pname}"
-        t = var.type
-        is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if t in ("Real", "Float64", "Float32"):
-            ok, expected = is_number, "a number"
-            if ok and not math.isfinite(float(value)):
-                ok, expected = False, "a finite number"
-        elif t in ("Integer", "Int32", "Int64", "Enumeration"):
-            ok = is_number and math.isfinite(float(value)) and float(value) == int(value)
-            expected = "an integer"
-        elif t == "Boolean":
-            ok, expected = isinstance(value, bool), "true or false"
-        elif t == "String":
-            ok, expected = isinstance(value, str), "a string"
-        else:
-            continue
-        if not ok:
-            raise ScenarioError(src, key, f"{pname!r} is a {t} variable of {comp.path.name}; "
-                                f"expected {expected}, got {value!r}")
-
-
 def _wire(system: System) -> None:
     sc = system.scenario
     src = sc.source
@@ -161,7 +132,10 @@ def _wire(system: System) -> None:
                     raise ScenarioError(src, f"components.{cname}.record[{i}]",
                                         f"{cname} has no output {r!r}; expected one of {outs}")
         system.outputs[cname] = outs
+        keep = set(outs if record is None else record)
         for var in outs:
+            if var in keep:
+                system.recorded.append(len(system.signals))
             system.index[f"{cname}.{var}"] = len(system.signals)
             system.signals.append(f"{cname}.{var}")
         system.sources[cname] = []

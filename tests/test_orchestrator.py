@@ -284,3 +284,69 @@ def test_no_progress_when_stderr_is_not_a_terminal(tmp_path, capfd):
     sim = Simulation.from_file(write(tmp_path, OPEN_LOOP.format(stop=1.0, driver_step=0.1)))
     sim.run()  # default: progress only on a terminal; pytest's stderr is not one
     assert capfd.readouterr().err == ""
+
+
+def test_failed_step_in_the_api_is_kept_and_stops_stepping(tmp_path):
+    from orchestrator import ComponentError
+
+    text = """
+connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"]]
+[simulation]
+stop_time = 2.0
+base_step = 0.02
+[components.probe]
+type = "probe_components:Probe"
+step = 0.1
+parameters = { fail_at = 0.5 }
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+parameters = { h_max = 0.01 }
+"""
+    sim = Simulation.from_file(write(tmp_path, text))
+    with pytest.raises(ComponentError, match="probe"):
+        sim.run_until(1.0)
+    with pytest.raises(RuntimeError, match="stopped at t = 0.5"):
+        sim.step()
+    res = sim.results()
+    assert not res.ok and "probe" in res.error
+    assert [e["kind"] for e in res.metrics["events"]] == ["error"]
+    with pytest.raises(RuntimeError, match="closed"):
+        sim.step()
+
+
+def test_record_limits_the_columns(tmp_path):
+    text = OPEN_LOOP.format(stop=0.5, driver_step=0.1).replace(
+        "parameters = { h_max = 0.005 }", 'parameters = { h_max = 0.005 }\nrecord = ["x", "v"]')
+    out = tmp_path / "out"
+    res = run_scenario(write(tmp_path, text), out, progress=False)
+    assert sorted(res.signals) == ["driver.u_l", "driver.u_r", "plant.v", "plant.x"]
+    header = (out / "signals.csv").read_text().splitlines()[0]
+    assert header == "time,driver.u_r,driver.u_l,plant.x,plant.v"
+
+
+def test_simulation_as_context_manager_terminates(tmp_path, wmr_fmu):
+    text = OPEN_LOOP.format(stop=1.0, driver_step=0.1).replace(
+        'type = "components.plants:PythonRobotPlant"', f'fmu = "{wmr_fmu}"')
+    with Simulation.from_file(write(tmp_path, text)) as sim:
+        sim.run_until(0.5)
+        unzip = Path(sim.system.components["plant"]._unzipdir)
+        assert unzip.is_dir()
+    assert not unzip.exists()
+    with pytest.raises(RuntimeError, match="closed"):
+        sim.step()
+
+
+def test_a_plot_failure_keeps_the_run(tmp_path, monkeypatch):
+    import orchestrator.plots as plots
+
+    def broken(*a, **k):
+        raise ValueError("no display for you")
+
+    monkeypatch.setattr(plots, "plot_run", broken)
+    out = tmp_path / "out"
+    res = run_scenario(write(tmp_path, OPEN_LOOP.format(stop=0.5, driver_step=0.1)), out,
+                       progress=False)
+    assert res.ok
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["events"][-1]["kind"] == "plot_failed" and "no display" in m["events"][-1]["message"]
