@@ -33,7 +33,22 @@ BUILTIN_FMUS = ("wmr", "wmr3", "unicycle")
 
 
 def resolve_fmu(target: str, base_dir: Path) -> Path:
-    """Path of the FMU a scenario names: a built-in name (built on demand) or a file path."""
+    """Path of the FMU a scenario names.
+
+    Parameters
+    ----------
+    target : str
+        A built-in name (``wmr``, ``wmr3``, ``unicycle``: built on demand into
+        ``build/fmus``) or a path to an ``.fmu`` file.
+    base_dir : Path
+        Folder a relative path is looked up in first (the scenario's), then the
+        working directory.
+
+    Returns
+    -------
+    Path
+        The file (which may not exist: the caller reports that).
+    """
     if target.lower() in BUILTIN_FMUS and not target.lower().endswith(".fmu"):
         from fmus.build import ensure_fmu
 
@@ -75,7 +90,8 @@ class FMUComponent:
         Instance name (the component's name in the scenario).
     parameters : mapping of str to float, int, bool or str
         Start values applied after instantiation, before initialisation mode is entered
-        (the only place FMI 2.0 allows setting fixed parameters), by our variable names.
+        (where FMI 2.0 and 3.0 allow setting every non-constant parameter, whatever its
+        ``initial`` attribute), by our variable names.
     mapping : mapping of str to str
         Our variable name -> the FMU's variable name, for FMUs that use other names.
     source : str

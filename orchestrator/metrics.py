@@ -34,6 +34,8 @@ def tracking_errors(time: np.ndarray, signals: dict[str, np.ndarray], plant: str
         Controller step (s): only rows on this grid count.
     settle_time : float
         Rows before this time (s) do not count.
+    start_time : float
+        Start of the run (s): the sampling grid is counted from here.
 
     Returns
     -------
@@ -69,10 +71,33 @@ def compute_metrics(time: np.ndarray, signals: dict[str, np.ndarray], *, plant: 
                     step_times_s: np.ndarray, events: list[dict[str, Any]]) -> dict[str, Any]:
     """All metrics of ``metrics.json``.
 
-    Keys: ``mse_position``, ``mse_velocity``, ``settle_time`` (s), ``max_abs_u`` (V),
-    ``wall_time_s``, ``controller_step_ms_median``, ``controller_step_ms_p99``,
-    ``real_time_factor`` (simulated seconds per wall second), ``n_samples``,
-    ``events``. A value that cannot be computed (no reference, no controller) is None.
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Recorded times (s).
+    signals : dict of str to ndarray, shape (n,)
+        Recorded columns ``component.variable``.
+    plant, reference, controller : str
+        Names of the components in these roles.
+    controller_step : float or None
+        The controller's step (s): tracking errors are sampled on its grid. None (no
+        controller in the scenario): every recorded row counts.
+    settle_time, start_time : float
+        Seconds; rows before ``settle_time`` do not count.
+    wall_time_s : float
+        Wall-clock duration of the run (s).
+    step_times_s : ndarray
+        Wall seconds of each controller step.
+    events : list of dict
+
+    Returns
+    -------
+    dict
+        ``mse_position`` (m^2), ``mse_velocity``, ``settle_time`` (s), ``max_abs_u`` (V),
+        ``wall_time_s``, ``simulated_time_s``, ``real_time_factor`` (simulated seconds
+        per wall second), ``controller_step_ms_median``, ``controller_step_ms_p99``,
+        ``n_samples``, ``events``. A value that cannot be computed (a signal missing,
+        no controller step times) is None.
     """
     step = controller_step if controller_step else (time[1] - time[0] if len(time) > 1 else 1.0)
     m: dict[str, Any] = tracking_errors(time, signals, plant, reference, step, settle_time,

@@ -39,9 +39,9 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     #  to = "controller.x")
 
 This module checks everything that can be checked without loading components; the
-variables themselves are checked when the components are built (``orchestrator.build``),
-still before the first step. Every problem raises :class:`ScenarioError` naming the
-file, the dotted key and what is expected.
+variables themselves are checked when the components are built
+(``orchestrator.system.build_system``), still before the first step. Every problem
+raises :class:`ScenarioError` naming the file, the dotted key and what is expected.
 """
 
 from __future__ import annotations
