@@ -3,10 +3,13 @@
 On the fuzzy predictor the paper's case 1 controller builds (its approximate model,
 ``alpha = 0.92``), at inputs from the operating range:
 
-- ``fuzzy_eval_grad_us``: one fuzzy system (45 rules, 3 inputs), output and input
-  gradient (:meth:`GaussianFuzzySystem.gradient`);
+- ``fuzzy_eval_grad_us``: one fuzzy system alone (45 rules, 3 inputs), output and input
+  gradient through the single-system path :meth:`GaussianFuzzySystem.gradient` (what
+  the prediction's fallback far from every rule and ``steady_voltages`` use, not the
+  prediction's fast path);
 - ``fuzzy_step_derivatives_us``: one step of the velocity model with its derivatives,
-  both systems (what each horizon step of a prediction with Jacobian costs);
+  both systems, through ``FuzzyPredictor._velocities(..., derivatives=True)``: the call
+  :meth:`FuzzyPredictor.predict` makes at each horizon step with the Jacobian;
 - ``fuzzy_adapt_us``: one adaptation step of one system (eqs. (23)-(25),
   :meth:`GaussianFuzzySystem.adapt`);
 - ``fuzzy_observe_us``: one :meth:`FuzzyPredictor.observe`, both systems adapted;
@@ -68,7 +71,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
     def step_deriv():
         k = next(it) & 63
-        pred._step_with_derivatives(1.5 * xs[k][0], 0.2, 6.0, 5.0)
+        pred._velocities(1.5 * xs[k][0], 0.2, 6.0, 5.0, True)
 
     work = s1.copy()
 

@@ -21,22 +21,16 @@ circle and the line); for the figure-eight a fixed gain is only an approximation
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Mapping
 
 import control
 import numpy as np
 
-from components.nmpc import (
-    STATE_NAMES,
-    _bounds,
-    _float,
-    _model,
-    _trajectory,
-    _vector,
-    wrap_angle,
-)
-from components.references import feedforward_voltages
+from components import checks
+from components.checks import StateFeedbackController
+from components.nmpc import wrap_angle
+from components.references import feedforward_float
 from components.robot_model import derivatives, steady_state_voltages
 
 __all__ = ["LQRBaseline", "error_model"]
@@ -89,7 +83,7 @@ def error_model(model, v_r: float, omega_r: float) -> tuple[np.ndarray, np.ndarr
     return A, B
 
 
-class LQRBaseline:
+class LQRBaseline(StateFeedbackController):
     """Discrete LQR tracking controller (sampled at ``T``); see the module docstring.
 
     Inputs ``x``, ``y`` (m), ``theta`` (rad), ``v`` (m/s), ``omega`` (rad/s); outputs
@@ -115,26 +109,23 @@ class LQRBaseline:
         ``t = 0``).
     """
 
-    inputs: tuple[str, ...] = STATE_NAMES
-    outputs: tuple[str, ...] = ("u_r", "u_l")
-    sampled = True
-    name = "controller"
+    _sample_time_name = "design sample time"
 
     def __init__(self, trajectory: dict | None = None, model: dict | None = None,
                  T: float = 0.1, Q=(10.0, 10.0, 10.0, 1.0, 1.0), R=(0.05, 0.05),
                  u_min=-12.0, u_max=12.0, design_point=None) -> None:
-        self.trajectory = _trajectory(trajectory)
-        self.model = _model("model", model)
-        self.T = _float("T", T, positive=True)
-        self.Q = _vector("Q", Q, 5, nonneg=True)
-        self.R = _vector("R", R, 2, nonneg=True)
+        self.trajectory = checks.trajectory(trajectory)
+        self.model = checks.robot_model("model", model)
+        self.T = checks.finite("T", T, positive=True)
+        self.Q = checks.vector("Q", Q, 5, nonneg=True)
+        self.R = checks.vector("R", R, 2, nonneg=True)
         if np.any(self.R <= 0):
             raise ValueError(f"R must be two numbers > 0 (1/V^2) for LQR, got {self.R.tolist()}")
-        self.u_min, self.u_max = _bounds(u_min, u_max)
+        self.u_min, self.u_max = checks.voltage_bounds(u_min, u_max)
         if design_point is None:
             r0 = self.trajectory.at(0.0)
             design_point = [float(r0["v"]), float(r0["omega"])]
-        v_r, w_r = _vector("design_point", design_point, 2)
+        v_r, w_r = checks.vector("design_point", design_point, 2)
         A, B = error_model(self.model, v_r, w_r)
         sys_c = control.ss(A, B, np.eye(5), np.zeros((5, 2)))
         self.sys_d = control.sample_system(sys_c, self.T, method="zoh")
@@ -153,43 +144,30 @@ class LQRBaseline:
 
     def initialize(self, t0: float, step: float) -> None:
         """Reset for a run; ``step`` (s) must equal ``T``."""
-        if abs(float(step) - self.T) > 1e-9 * max(1.0, self.T):
-            raise ValueError(f"LQRBaseline: component step {step} s differs from its design "
-                             f"sample time T = {self.T} s; set both to the same value")
+        self._check_step(step)
         self.events.clear()
         self.step_times.clear()
         self._u = np.zeros(2)
 
-    def set_inputs(self, values: Mapping[str, float]) -> None:
-        """Set measured states by name."""
-        for key, value in values.items():
-            try:
-                self._state[STATE_NAMES.index(key)] = value
-            except ValueError:
-                raise KeyError(f"LQRBaseline has no input {key!r}; "
-                               f"inputs are {list(STATE_NAMES)}") from None
-
     def error(self, state, t: float) -> np.ndarray:
         """Error state ``[e_x, e_y, e_theta, v - v_r, omega - omega_r]`` at ``t`` (s)."""
-        x, y, th, v, w = np.asarray(state, dtype=float)[:5]
-        r = self.trajectory.at(float(t))
-        dx, dy = float(r["x"]) - x, float(r["y"]) - y
-        c, s = np.cos(th), np.sin(th)
-        return np.array([c * dx + s * dy, -s * dx + c * dy,
-                         float(wrap_angle(float(r["theta"]) - th)),
-                         v - float(r["v"]), w - float(r["omega"])])
+        state = np.asarray(state, dtype=float)
+        return np.array(self._error(state, self.trajectory.at_float(float(t))))
+
+    def _error(self, state, r) -> list[float]:
+        """:meth:`error` for the reference values ``r`` (from ``at_float``), in floats."""
+        x, y, th, v, w = (float(c) for c in state[:5])
+        dx, dy = r["x"] - x, r["y"] - y
+        c, s = math.cos(th), math.sin(th)
+        return [c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(r["theta"] - th)),
+                v - r["v"], w - r["omega"]]
 
     def do_step(self, t: float, h: float) -> None:
         """Voltages for ``[t, t + h)`` from the state at ``t``."""
         start = time.perf_counter()
-        e = self.error(self._state, t)
-        u_ref = feedforward_voltages(self.trajectory.at(float(t)), self.model)
+        # Float arithmetic for one instant (numpy's per-call cost dominates on 0-d data).
+        r = self.trajectory.at_float(float(t))
+        e = np.array(self._error(self._state, r))
+        u_ref = np.array(feedforward_float(r, self.model))
         self._u = np.clip(u_ref - self.K @ e, self.u_min, self.u_max)
         self.step_times.append(time.perf_counter() - start)
-
-    def get_outputs(self) -> dict[str, float]:
-        """``u_r``, ``u_l`` (V)."""
-        return {"u_r": float(self._u[0]), "u_l": float(self._u[1])}
-
-    def terminate(self) -> None:
-        """Nothing to release."""

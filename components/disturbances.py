@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
+
+from components import checks
 
 __all__ = ["StepDisturbance"]
 
@@ -29,13 +30,9 @@ class StepDisturbance:
     sampled = True
 
     def __init__(self, t_on: float = 5.0, tau_d_v: float = 40.0, tau_d_w: float = 8.0) -> None:
-        for name, value in (("t_on", t_on), ("tau_d_v", tau_d_v), ("tau_d_w", tau_d_w)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise ValueError(f"StepDisturbance: {name} must be a finite number, "
-                                 f"got {value!r}")
-        self.t_on = float(t_on)
-        self.amplitude = (float(tau_d_v), float(tau_d_w))
+        self.t_on = checks.finite("StepDisturbance: t_on", t_on)
+        self.amplitude = (checks.finite("StepDisturbance: tau_d_v", tau_d_v),
+                          checks.finite("StepDisturbance: tau_d_w", tau_d_w))
         self._out = (0.0, 0.0)
 
     def value(self, t: float) -> tuple[float, float]:

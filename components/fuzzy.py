@@ -19,8 +19,10 @@ Normalisation (why and how)
 ---------------------------
 Every fuzzy system works in normalised coordinates: velocities are divided by the
 largest speed the controller's model reaches at the voltage bound (``v_scale``,
-``w_scale``, for the nominal model 7.5 m/s and 10 rad/s; the paper's plant reaches
-5 m/s and 6.7 rad/s, so it lies inside), voltage sums/differences by ``2 u_max`` (24 V).
+``w_scale``, see :func:`reachable_scales`: about 7.5 m/s and 10 rad/s for case 1's
+approximate controller model, 5 m/s and 6.7 rad/s for ``RobotParameters()``, Table 3's
+plant without friction, so the plant lies inside), voltage sums/differences by
+``2 u_max`` (24 V).
 Inputs and outputs are then within about ``[-1, 1]``, so one learning rate (the paper's
 ``alpha = 0.92``) means the same for both systems and every parameter kind, and the
 widths have a natural floor.
@@ -57,7 +59,7 @@ import math
 
 import numpy as np
 
-from . import fuzzy_rules
+from . import checks, fuzzy_rules
 from .kinematics import sinc
 from .robot_model import RobotParameters, integrate
 
@@ -394,12 +396,16 @@ class GaussianFuzzySystem:
         -------
         ndarray, shape (B, M)
         """
+        return self._batch(X)[1]
+
+    def _batch(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """``E = (x - xbar) / sigma``, shape (B, M, n), and :meth:`basis`, shape (B, M)."""
         X = np.asarray(X, dtype=float)
         E = (X[:, None, :] - self.xbar[None]) * self._inv_sigma[None]
         logz = -0.5 * np.einsum("bmi,bmi->bm", E, E)
         logz -= logz.max(axis=1, keepdims=True)
         z = np.exp(logz)
-        return z / z.sum(axis=1, keepdims=True)
+        return E, z / z.sum(axis=1, keepdims=True)
 
     def evaluate_batch(self, X, derivatives: bool = False):
         """Outputs (and optionally input gradients) of a batch of inputs.
@@ -415,13 +421,7 @@ class GaussianFuzzySystem:
         dfdx : ndarray, shape (B, n)
             Only with ``derivatives=True``.
         """
-        X = np.asarray(X, dtype=float)
-        D = X[:, None, :] - self.xbar[None]
-        E = D * self._inv_sigma[None]
-        logz = -0.5 * np.einsum("bmi,bmi->bm", E, E)
-        logz -= logz.max(axis=1, keepdims=True)
-        z = np.exp(logz)
-        phi = z / z.sum(axis=1, keepdims=True)
+        E, phi = self._batch(X)
         f = phi @ self.ybar
         if not derivatives:
             return f
@@ -435,12 +435,32 @@ def reachable_scales(model: RobotParameters, u_max: float = 12.0) -> tuple[float
     """Largest steady speeds of ``model`` at the voltage bound.
 
     ``v`` with both wheels at ``+u_max`` (then ``omega = 0``), ``omega`` with
-    ``+u_max / -u_max`` (then ``v = 0``); friction included, disturbances not.
+    ``+u_max / -u_max`` (then ``v = 0``); friction included, disturbances not. The fuzzy
+    predictor normalises the velocities by them.
+
+    Parameters
+    ----------
+    model : RobotParameters
+        The robot (the controller's approximate model, for the fuzzy predictor).
+    u_max : float
+        Voltage bound (V), > 0, the same for both wheels.
 
     Returns
     -------
-    (float, float)
-        ``(v_scale (m/s), w_scale (rad/s))``.
+    v_scale : float
+        Steady linear speed at ``u_r = u_l = u_max`` (m/s).
+    w_scale : float
+        Steady angular speed at ``u_r = -u_l = u_max`` (rad/s).
+
+    Raises
+    ------
+    ValueError
+        When the model cannot move at ``u_max`` (friction above the motor torque).
+
+    Examples
+    --------
+    ``RobotParameters()`` (Table 3 without friction) reaches 5 m/s and 6.67 rad/s at
+    12 V.
     """
     p = model
     v = (p.K1 * 2 * u_max / p.r - p.F_c_lin) / (2 * p.K2 / p.r**2 + p.F_v_lin)
@@ -594,10 +614,11 @@ class FuzzyPredictor:
         if unknown:
             raise ValueError(f"unknown FuzzyPredictor option(s) {unknown}; "
                              f"expected some of {sorted(self._OPTIONS)}")
-        if not T > 0:
-            raise ValueError(f"T must be > 0, got {T!r}")
-        if not 0 <= alpha < 2:
-            raise ValueError(f"alpha must be in [0, 2), got {alpha!r}")
+        T = checks.finite("T", T, positive=True)
+        if not (checks.is_real(alpha) and 0 <= alpha < 2):
+            # The one check of the learning rate (the NMPC passes it through).
+            raise ValueError(f"alpha: the learning rate must be a number in [0, 2) (the "
+                             f"update contracts for any alpha < 2), got {alpha!r}")
         if init not in ("data", "rules"):
             raise ValueError(f"init must be 'data' or 'rules', got {init!r}")
         opt = {**self._OPTIONS, **options}
@@ -667,10 +688,16 @@ class FuzzyPredictor:
         return tuple(systems)
 
     def reset(self) -> None:
-        """Forget the adaptation and the stored previous sample."""
+        """Back to the state after construction for a new run.
+
+        Forgets the adaptation (the systems become copies of the initial ones), the
+        stored previous sample, the last error, the events and the fast path's tables.
+        """
         self.systems = tuple(s.copy() for s in self._initial)
         self._prev = None
         self.last_error = np.full(2, np.nan)
+        self.events.clear()
+        self._pair_key = None
 
     # -------------------------------------------------------------- one step
     def one_step(self, v: float, w: float, u_r: float, u_l: float) -> tuple[float, float]:
@@ -688,11 +715,8 @@ class FuzzyPredictor:
         (float, float)
             ``v(k)`` (m/s), ``omega(k)`` (rad/s).
         """
-        vn, wn = v / self.v_scale, w / self.w_scale
-        us, ud = (u_r + u_l) / self.u_scale, (u_r - u_l) / self.u_scale
-        s1, s2 = self.systems
-        return (self.v_scale * s1.evaluate((vn, wn, us)),
-                self.w_scale * s2.evaluate((wn, vn, ud)))
+        v1, w1, _ = self._velocities(v, w, u_r, u_l, False)
+        return v1, w1
 
     def steady_voltages(self, v: float, w: float) -> tuple[float, float] | None:
         """Voltages that the adapted model says hold ``v`` (m/s), ``omega`` (rad/s) steady.
@@ -776,25 +800,6 @@ class FuzzyPredictor:
               ((t[23] - vn * t[17]) - f2 * (t[26] - vn * t[20])) / b2,
               ((t[24] - ud * t[18]) - f2 * (t[27] - ud * t[21])) / b2)
         return f1, f2, g1, g2
-
-    def _step_with_derivatives(self, v: float, w: float, u_r: float, u_l: float):
-        """Next velocities and their derivatives w.r.t. ``(v, w)`` and ``(u_r, u_l)``."""
-        vs, ws, us_ = self.v_scale, self.w_scale, self.u_scale
-        vn, wn = v / vs, w / ws
-        x1 = (vn, wn, (u_r + u_l) / us_)
-        x2 = (wn, vn, (u_r - u_l) / us_)
-        pair = self._pair(vn, wn, x1[2], x2[2])
-        if pair is None:
-            s1, s2 = self.systems
-            f1, g1 = s1.gradient(x1)
-            f2, g2 = s2.gradient(x2)
-        else:
-            f1, f2, g1, g2 = pair
-        dv_du = g1[2] * vs / us_
-        dw_du = g2[2] * ws / us_
-        A = np.array([[g1[0], g1[1] * vs / ws], [g2[1] * ws / vs, g2[0]]])
-        B = np.array([[dv_du, dv_du], [dw_du, -dw_du]])
-        return vs * f1, ws * f2, A, B
 
     def _velocities(self, v: float, w: float, u_r: float, u_l: float,
                     derivatives: bool):
@@ -881,10 +886,10 @@ class FuzzyPredictor:
         Notes
         -----
         The pose step of :func:`components.kinematics.pose_step` is written out in
-        float arithmetic, and the sensitivities are propagated as one 5 x 5 transition
-        per step, ``J_j = Phi_j J_{j-1}`` plus the direct effect ``Gamma_j`` of
-        ``u_seq[j]``: for five states numpy's per-call cost, not the arithmetic, is
-        what a step costs.
+        float arithmetic (``tests/test_fuzzy_consistency.py`` pins the two together),
+        and the sensitivities are propagated as one 5 x 5 transition per step,
+        ``J_j = Phi_j J_{j-1}`` plus the direct effect ``Gamma_j`` of ``u_seq[j]``: for
+        five states numpy's per-call cost, not the arithmetic, is what a step costs.
         """
         u_rows = np.asarray(u_seq, dtype=float).reshape(-1, 2).tolist()
         N = len(u_rows)

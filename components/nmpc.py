@@ -13,8 +13,10 @@ last voltage is held (move blocking), subject to bounds (14) ``u_min <= u <= u_m
 The minimisation is Gauss-Newton / SQP: the predictor's trajectory is linearised along
 the current plan, the quadratic model of ``J`` is minimised under the bounds as a QP
 (:mod:`components.qp`), and the step is accepted when it lowers the true nonlinear cost
-(otherwise halved a few times). It starts from the previous plan shifted by one sample
-and stops when the step is smaller than ``tolerance``.
+(otherwise halved a few times). The iterations start from the previous plan shifted by
+one sample, which is only the first linearisation point: every QP is solved from
+scratch by its solver (no primal or dual warm start). They stop when the step is smaller
+than ``tolerance``.
 
 When the QP solver fails or reports a non-optimal status, the controller applies the
 best feasible plan it has (the shifted plan or the last accepted iterate, clipped to the
@@ -25,88 +27,38 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 import numpy as np
 
+from components import checks
+from components.checks import STATE_NAMES, StateFeedbackController
 from components.predictors import PREDICTOR_KINDS, make_predictor
 from components.qp import QPSolver
-from components.references import feedforward_float, make_trajectory
-from components.robot_model import RobotParameters, steady_state_voltages_float
+from components.references import feedforward_float
+from components.robot_model import steady_state_voltages_float
 
-__all__ = ["NMPCController", "wrap_angle"]
-
-STATE_NAMES = ("x", "y", "theta", "v", "omega")
+__all__ = ["NMPCController", "STATE_NAMES", "wrap_angle"]
 
 
 def wrap_angle(a):
-    """Wrap angle(s) (rad) to ``(-pi, pi]``."""
+    """Wrap angles to ``(-pi, pi]``.
+
+    Parameters
+    ----------
+    a : float or array_like
+        Angle(s) (rad), any magnitude.
+
+    Returns
+    -------
+    ndarray
+        ``a`` shifted by whole turns into ``(-pi, pi]`` (rad), of the shape of ``a``
+        (0-d for a scalar; ``float()`` of it is the wrapped angle).
+    """
     return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
 
 
-# -- parameter validation (shared with the baseline) ----------------------------------
-def _int(name: str, value, low: int, high: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
-    if value < low or (high is not None and value > high):
-        rng = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ValueError(f"{name} must be an integer {rng}, got {value}")
-    return value
-
-
-def _float(name: str, value, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
-            or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonneg and value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return float(value)
-
-
-def _vector(name: str, value, n: int, nonneg: bool = False) -> np.ndarray:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value] * n
-    if not isinstance(value, (Sequence, np.ndarray)) or isinstance(value, str) \
-            or len(value) != n:
-        raise ValueError(f"{name} must be a list of {n} numbers, got {value!r}")
-    out = np.array([_float(f"{name}[{i}]", v, nonneg=nonneg) for i, v in enumerate(value)])
-    return out
-
-
-def _bounds(u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
-    lo = _vector("u_min", u_min, 2)
-    hi = _vector("u_max", u_max, 2)
-    if np.any(lo >= hi):
-        raise ValueError(f"u_min must be below u_max (V) for both wheels, "
-                         f"got u_min={lo.tolist()}, u_max={hi.tolist()}")
-    return lo, hi
-
-
-def _model(name: str, value) -> RobotParameters:
-    if isinstance(value, RobotParameters):
-        return value
-    if value is not None and not isinstance(value, Mapping):
-        raise ValueError(f"{name} must be a table of robot parameters, got {value!r}")
-    try:
-        return RobotParameters.from_dict(value)
-    except ValueError as exc:
-        raise ValueError(f"{name}: {exc}") from None
-
-
-def _trajectory(value):
-    try:
-        return make_trajectory(value if value is not None else {"kind": "circle"})
-    except ValueError as exc:
-        raise ValueError(f"trajectory: {exc}") from None
-
-
-class NMPCController:
+class NMPCController(StateFeedbackController):
     """NMPC co-simulation component (sampled at ``T``).
 
     Inputs ``x``, ``y`` (m), ``theta`` (rad), ``v`` (m/s), ``omega`` (rad/s): the plant's
@@ -164,15 +116,11 @@ class NMPCController:
     feedforward : bool
         Penalise ``u - u_ref`` (True, paper) or ``u`` itself (False).
     alpha : float
-        Learning rate of the adaptive fuzzy predictor (paper: 0.92).
+        Learning rate of the adaptive fuzzy predictor (paper: 0.92), in ``[0, 2)``
+        (checked by ``FuzzyPredictor``; ignored by the oracle).
     fuzzy : dict, optional
         Further ``FuzzyPredictor`` options (``init``, ``seed``, ...).
     """
-
-    inputs: tuple[str, ...] = STATE_NAMES
-    outputs: tuple[str, ...] = ("u_r", "u_l")
-    sampled = True
-    name = "controller"
 
     def __init__(self, trajectory: dict | None = None, model: dict | None = None,
                  predictor="fuzzy", oracle_model: dict | None = None,
@@ -183,16 +131,16 @@ class NMPCController:
                  feedforward: bool = True, alpha: float = 0.92,
                  fuzzy: dict | None = None, fast_path: bool = True,
                  reference_input: str = "predictor") -> None:
-        self.trajectory = _trajectory(trajectory)
-        self.model = _model("model", model)
-        self.Np = _int("Np", Np, 1)
-        self.Nc = _int("Nc", Nc, 1, self.Np)
-        self.Q = _vector("Q", Q, 3, nonneg=True)
-        self.R = _vector("R", R, 2, nonneg=True)
-        self.u_min, self.u_max = _bounds(u_min, u_max)
-        self.T = _float("T", T, positive=True)
-        self.max_iterations = _int("max_iterations", max_iterations, 1)
-        self.tolerance = _float("tolerance", tolerance, positive=True)
+        self.trajectory = checks.trajectory(trajectory)
+        self.model = checks.robot_model("model", model)
+        self.Np = checks.integer("Np", Np, 1)
+        self.Nc = checks.integer("Nc", Nc, 1, self.Np)
+        self.Q = checks.vector("Q", Q, 3, nonneg=True)
+        self.R = checks.vector("R", R, 2, nonneg=True)
+        self.u_min, self.u_max = checks.voltage_bounds(u_min, u_max)
+        self.T = checks.finite("T", T, positive=True)
+        self.max_iterations = checks.integer("max_iterations", max_iterations, 1)
+        self.tolerance = checks.finite("tolerance", tolerance, positive=True)
         if not isinstance(line_search, bool):
             raise ValueError(f"line_search must be true or false, got {line_search!r}")
         if not isinstance(feedforward, bool):
@@ -203,9 +151,6 @@ class NMPCController:
             raise ValueError("reference_input must be \"predictor\" or \"model\", "
                              f"got {reference_input!r}")
         self.reference_input = reference_input
-        alpha = _float("alpha", alpha)
-        if not 0.0 <= alpha <= 1.0:
-            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
         if solver_options is not None and not isinstance(solver_options, Mapping):
             raise ValueError(f"solver_options must be a table, got {solver_options!r}")
         try:
@@ -222,13 +167,15 @@ class NMPCController:
             if predictor == "oracle":
                 if oracle is not None and not isinstance(oracle, Mapping):
                     raise ValueError(f"oracle must be a table of options, got {oracle!r}")
-                true_model = (_model("oracle_model", oracle_model)
+                true_model = (checks.robot_model("oracle_model", oracle_model)
                               if oracle_model is not None else self.model)
                 self.predictor = make_predictor("oracle", true_model, self.T,
                                                 **dict(oracle or {}))
             else:
                 if fuzzy is not None and not isinstance(fuzzy, Mapping):
                     raise ValueError(f"fuzzy must be a table of options, got {fuzzy!r}")
+                # FuzzyPredictor checks alpha (its limits, [0, 2), are those of its update
+                # law; the message starts with "alpha: "); the oracle has no learning rate.
                 options = {"alpha": alpha, **dict(fuzzy or {})}
                 self.predictor = make_predictor(predictor, self.model, self.T, **options)
         elif hasattr(predictor, "predict") and hasattr(predictor, "observe"):
@@ -251,10 +198,9 @@ class NMPCController:
         self._Rdiag = np.diag(self._rw)
         self._lb = np.tile(self.u_min, Nc_)
         self._ub = np.tile(self.u_max, Nc_)
-        self._t_pred = self.T * np.arange(1, Np_ + 1)
-        self._t_ctrl = self.T * np.arange(Nc_)
-        self._t_pred_list = self._t_pred.tolist()
-        self._t_ctrl_list = self._t_ctrl.tolist()
+        # Offsets (s) of the predicted and the controlled samples from the sample instant.
+        self._t_pred = [self.T * k for k in range(1, Np_ + 1)]
+        self._t_ctrl = [self.T * k for k in range(Nc_)]
 
         self.events: list[dict] = []
         self.step_times: list[float] = []
@@ -262,37 +208,33 @@ class NMPCController:
         self._state = np.zeros(5)
         self._plan = np.zeros(2 * Nc_)
         self._u = np.zeros(2)
-        self._u_prev = np.zeros(2)
         self._started = False
 
     # -- component interface -------------------------------------------------------
     def initialize(self, t0: float, step: float) -> None:
-        """Reset for a run from ``t0`` (s); ``step`` (s) must equal ``T``."""
-        if abs(float(step) - self.T) > 1e-9 * max(1.0, self.T):
-            raise ValueError(f"NMPCController: component step {step} s differs from its "
-                             f"sample time T = {self.T} s; set both to the same value")
+        """Reset for a run from ``t0`` (s); ``step`` (s) must equal ``T``.
+
+        Clears the events, timings and plan, and resets the predictor when it has a
+        ``reset()`` (the fuzzy predictor forgets its adaptation and previous sample).
+        """
+        self._check_step(step)
+        reset = getattr(self.predictor, "reset", None)
+        if callable(reset):
+            reset()
         self.events.clear()
         self.step_times.clear()
         self.iterations.clear()
         self._plan = np.clip(self._uref(float(t0)), self._lb, self._ub)
         self._u = self._plan[:2].copy()
-        self._u_prev = np.zeros(2)
         self._started = False
-
-    def set_inputs(self, values: Mapping[str, float]) -> None:
-        """Set measured states by name (``x``, ``y``, ``theta``, ``v``, ``omega``)."""
-        for key, value in values.items():
-            try:
-                self._state[STATE_NAMES.index(key)] = value
-            except ValueError:
-                raise KeyError(f"NMPCController has no input {key!r}; "
-                               f"inputs are {list(STATE_NAMES)}") from None
 
     def do_step(self, t: float, h: float) -> None:
         """Compute the voltages for ``[t, t + h)`` from the state measured at ``t``."""
         start = time.perf_counter()
         state = self._state.copy()
-        self.predictor.observe(state, self._u_prev.copy())
+        # The voltages applied over [t - T, t): those of the previous sample (none before
+        # the first one).
+        self.predictor.observe(state, self._u.copy() if self._started else np.zeros(2))
         pending = getattr(self.predictor, "events", None)
         if pending:
             # The predictor does not know the time; report its notes as ours, then drop them.
@@ -305,16 +247,8 @@ class NMPCController:
         z, iters = self.solve(state, float(t), self._plan)
         self._plan = z
         self._u = z[:2].copy()
-        self._u_prev = self._u.copy()
         self.iterations.append(iters)
         self.step_times.append(time.perf_counter() - start)
-
-    def get_outputs(self) -> dict[str, float]:
-        """``u_r``, ``u_l`` (V) for the current sample."""
-        return {"u_r": float(self._u[0]), "u_l": float(self._u[1])}
-
-    def terminate(self) -> None:
-        """Nothing to release."""
 
     # -- optimisation --------------------------------------------------------------
     def _uref(self, t: float) -> np.ndarray:
@@ -326,7 +260,7 @@ class NMPCController:
         steady = (getattr(self.predictor, "steady_voltages", None)
                   if self.reference_input == "predictor" else None)
         out = []
-        for dt in self._t_ctrl_list:
+        for dt in self._t_ctrl:
             r = at(t + dt)
             u_r, u_l = feedforward_float(r, model)
             if steady is not None:
@@ -346,7 +280,7 @@ class NMPCController:
         """Reference poses at ``t + T .. t + Np T``, shape (Np, 3)."""
         at = self.trajectory.at_float
         rows = []
-        for dt in self._t_pred_list:
+        for dt in self._t_pred:
             r = at(t + dt)
             rows.append((r["x"], r["y"], r["theta"]))
         return np.array(rows)
@@ -411,10 +345,30 @@ class NMPCController:
         return P, q, G
 
     def solve(self, state, t: float, z0) -> tuple[np.ndarray, int]:
-        """Run the Gauss-Newton iterations from the plan ``z0`` (V, shape (2 Nc,)).
+        """Run the Gauss-Newton iterations of one sample from the plan ``z0``.
 
-        Returns the new plan (within the bounds) and the number of QPs solved. Solver
-        failures end the iterations with the best plan so far and add an event.
+        Parameters
+        ----------
+        state : array_like, shape (5,)
+            Measured ``[x (m), y (m), theta (rad), v (m/s), omega (rad/s)]`` at ``t``.
+        t : float
+            Sample instant (s).
+        z0 : array_like, shape (2 Nc,)
+            First linearisation point ``[u_r(k), u_l(k), ..., u_l(k+Nc-1)]`` (V), e.g.
+            the previous plan shifted by one sample; clipped to the bounds.
+
+        Returns
+        -------
+        z : ndarray, shape (2 Nc,)
+            The new plan (V), within ``[u_min, u_max]``.
+        iterations : int
+            Number of QPs solved (0 when the prediction at ``z0`` is not finite).
+
+        Notes
+        -----
+        A QP failure or a non-finite prediction ends the iterations with the best plan
+        so far and appends a ``solver_fallback`` or ``prediction_fallback`` event to
+        ``events``.
         """
         lb, ub = self._lb, self._ub
         z = np.clip(np.asarray(z0, dtype=float), lb, ub)

@@ -9,11 +9,11 @@ build and is handy for debugging and for checking the FMU against the Python mod
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 import numpy as np
 
+from components import checks
 from components.robot_model import RobotParameters, integrate, wheel_speeds
 
 __all__ = ["PythonRobotPlant", "WMR_DEFAULTS"]
@@ -189,11 +189,4 @@ class PythonRobotPlant:
 
 def _as_finite_float(name: str, value: object) -> float:
     """``value`` as a float, or ``ValueError`` naming ``name`` if it is not a finite real."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(
-            f"PythonRobotPlant: {name!r} must be a finite real number, got {value!r}"
-        )
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"PythonRobotPlant: {name!r} must be a finite real number, got {value!r}")
-    return value
+    return checks.finite(f"PythonRobotPlant: {name!r}", value, what="a finite real number")

@@ -23,11 +23,19 @@ import math
 
 import numpy as np
 
+from components import checks
 from components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["OraclePredictor", "make_predictor", "PREDICTOR_KINDS"]
 
 PREDICTOR_KINDS = ("fuzzy", "fuzzy-fixed", "oracle")
+
+
+def _seconds(name: str, value) -> float:
+    """A duration (s): a finite number > 0."""
+    if not (checks.is_real(value) and value > 0):
+        raise ValueError(f"OraclePredictor: {name} must be a number > 0 (s), got {value!r}")
+    return float(value)
 
 
 class OraclePredictor:
@@ -69,18 +77,13 @@ class OraclePredictor:
         p = model if model is not None else RobotParameters()
         if not isinstance(p, RobotParameters):
             p = RobotParameters.from_dict(p)
-        if not (isinstance(T, (int, float)) and T > 0):
-            raise ValueError(f"OraclePredictor: T must be a number > 0 (s), got {T!r}")
-        if not (isinstance(h_max, (int, float)) and h_max > 0):
-            raise ValueError(f"OraclePredictor: h_max must be a number > 0 (s), got {h_max!r}")
+        T, h_max, jac_h_max = (_seconds(n, x) for n, x in
+                               (("T", T), ("h_max", h_max), ("jac_h_max", jac_h_max)))
         self.model = p
-        self.T = float(T)
-        self.n_sub = max(1, math.ceil(self.T / float(h_max) - 1e-9))
+        self.T = T
+        self.n_sub = max(1, math.ceil(self.T / h_max - 1e-9))
         self.h = self.T / self.n_sub
-        if not (isinstance(jac_h_max, (int, float)) and jac_h_max > 0):
-            raise ValueError(f"OraclePredictor: jac_h_max must be a number > 0 (s), "
-                             f"got {jac_h_max!r}")
-        self.n_jac = max(1, math.ceil(self.T / float(jac_h_max) - 1e-9))
+        self.n_jac = max(1, math.ceil(self.T / jac_h_max - 1e-9))
         self.h_jac = self.T / self.n_jac
         self.tau_d = tuple(float(x) for x in tau_d)
         m, inertia = p.mass, p.inertia

@@ -9,10 +9,12 @@ with ``z`` of a fixed size ``n``. Two back ends:
 
 - any solver known to ``qpsolvers`` (default ``"clarabel"``): the problem is passed as
   ``scipy.sparse`` CSC matrices to :func:`qpsolvers.solve_problem` on every call;
-- ``"clarabel-persistent"``: one :class:`clarabel.DefaultSolver` is built for the fixed
+- ``"clarabel-persistent"`` (through :class:`QPSolver` or :class:`PersistentClarabel`,
+  not :func:`solve_qp`): one :class:`clarabel.DefaultSolver` is built for the fixed
   sparsity pattern (dense upper triangle of ``P``, ``[G; I; -I]``) and its data are
   updated in place on every call, which skips the set-up and symbolic factorisation
-  (tens of microseconds instead of hundreds).
+  (tens of microseconds instead of hundreds). Each solve still starts the interior-point
+  iterations afresh (no warm start).
 
 :class:`QPSolver` with ``"clarabel"`` uses the second as a checked fast path for the
 first (see its docstring). Both report a :class:`QPResult` with a success flag and the
@@ -101,6 +103,7 @@ def solve_qp(P, q, lb=None, ub=None, G=None, h=None, solver: str = "clarabel",
     h : array_like, shape (m,), optional
     solver : str
         A ``qpsolvers`` solver name (``qpsolvers.available_solvers``).
+        ``"clarabel-persistent"`` is refused: use :class:`QPSolver`.
     **options
         Passed to the solver (e.g. ``max_iter``, ``tol_feas`` for Clarabel).
 
@@ -113,9 +116,12 @@ def solve_qp(P, q, lb=None, ub=None, G=None, h=None, solver: str = "clarabel",
 
     solver = _check_solver(solver)
     if solver == PERSISTENT:
-        n = np.asarray(q).shape[0]
-        m = 0 if G is None else np.asarray(G.todense() if sp.issparse(G) else G).shape[0]
-        return PersistentClarabel(n, m, **options).solve(P, q, lb, ub, G, h)
+        # A persistent solver pays off only when it is kept between calls; one built per
+        # call would be a slower qpsolvers.
+        raise ValueError(f"solve_qp: {PERSISTENT!r} keeps a solver alive between calls, "
+                         f"which a one-shot function cannot; use "
+                         f"QPSolver(n, {PERSISTENT!r}) or PersistentClarabel(n) and call its "
+                         f"solve() repeatedly")
     P = sp.csc_matrix(P, dtype=float)
     q = np.asarray(q, dtype=float)
     Gs = None if G is None else sp.csc_matrix(G, dtype=float)

@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from components import checks
 from components.robot_model import (
     RobotParameters,
     steady_state_voltages,
@@ -153,24 +154,12 @@ def feedforward_float(ref: Mapping[str, float], model: RobotParameters | None = 
 
 def _number(spec: Mapping, key: str, default: float, where: str, positive: bool = False,
             nonzero: bool = False) -> float:
-    value = spec.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{where}: {key!r} must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{where}: {key!r} must be > 0, got {value!r}")
-    if nonzero and value == 0:
-        raise ValueError(f"{where}: {key!r} must be non-zero, got {value!r}")
-    return float(value)
+    return checks.finite(f"{where}: {key!r}", spec.get(key, default), positive=positive,
+                         nonzero=nonzero)
 
 
 def _point(spec: Mapping, key: str, default, where: str) -> tuple[float, float]:
-    value = spec.get(key, default)
-    if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                       and math.isfinite(c) for c in value)):
-        raise ValueError(f"{where}: {key!r} must be a list of two finite numbers [x, y] (m), "
-                         f"got {value!r}")
-    return float(value[0]), float(value[1])
+    return checks.point(f"{where}: {key!r}", spec.get(key, default))
 
 
 class Circle(Trajectory):

@@ -218,7 +218,7 @@ def test_fallback_clips_an_infeasible_warm_start(monkeypatch):
     ({"model": {"mass": 3}}, ["model", "mass"]),
     ({"trajectory": {"kind": "spiral"}}, ["trajectory", "spiral"]),
     ({"predictor": "oracle", "oracle": {"h": 1}}, ["oracle", "h"]),
-    ({"alpha": 1.5}, ["alpha"]),
+    ({"predictor": "fuzzy", "fuzzy": {"init": "rules"}, "alpha": 2.5}, ["alpha", "[0, 2)"]),
 ])
 def test_bad_parameters_are_refused(kwargs, words):
     kwargs = {"predictor": "oracle", **kwargs}
