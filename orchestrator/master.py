@@ -66,6 +66,9 @@ class Master:
         self.error: BaseException | None = None
         self.initialized = False
         self.closed = False
+        #: Set (to a reason) by a signal handler to stop the run at the next tick
+        #: boundary, where the recorded rows are consistent.
+        self.stop_requested: str | None = None
         self.finished = False
         self.wall_time = 0.0
         names = list(system.components)
@@ -124,8 +127,9 @@ class Master:
             self.events.append({"time": exc.time, "component": exc.component,
                                 "kind": "error", "message": exc.message})
         else:
+            why = str(exc) or "interrupted by the user"
             self.events.append({"time": self.time, "component": "master",
-                                "kind": "interrupted", "message": "interrupted by the user"})
+                                "kind": "interrupted", "message": why})
 
     def initialize(self) -> None:
         """Initialise every component at the start time and publish initial outputs."""
@@ -215,6 +219,8 @@ class Master:
         start = _time.perf_counter()
         try:
             while self.n < n_end:
+                if self.stop_requested:
+                    raise KeyboardInterrupt(self.stop_requested)
                 self._tick(final=False)
                 if progress is not None and self.n % 50 == 0:
                     progress(self.time)

@@ -16,7 +16,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -172,7 +174,7 @@ class Simulation:
         """
         show = sys.stderr.isatty() if progress is None else progress
         reporter = _Progress(self.scenario) if show else None
-        with _keep_cwd():
+        with _keep_cwd(), _stop_on_signals(self.master):
             self.master.run(reporter)
         if reporter is not None:
             reporter.done()
@@ -275,6 +277,27 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
         raise ScenarioError(scenario.source, key, f"component {exc.component!r} could not be "
                             f"initialised: {exc.message}") from None
     return sim.run(progress)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(master: Master):
+    """Turn Ctrl-C and SIGTERM into a stop at the next tick boundary while the master
+    runs, so that no row is half-recorded; a second signal interrupts at once."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if master.stop_requested:
+            raise KeyboardInterrupt(master.stop_requested)
+        master.stop_requested = f"interrupted by {signal.Signals(signum).name}"
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 @contextlib.contextmanager
