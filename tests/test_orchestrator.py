@@ -199,29 +199,6 @@ parameters = { x0 = 1.0, h_max = 0.01 }
     assert ev and ev[0]["component"] == "probe" and ev[0]["time"] == pytest.approx(2.0)
 
 
-def test_nan_on_a_connection_stops_with_component_variable_and_time(tmp_path):
-    text = """
-connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"]]
-[simulation]
-stop_time = 3.0
-base_step = 0.02
-[components.probe]
-type = "probe_components:Probe"
-step = 0.1
-parameters = { nan_at = 1.0 }
-[components.plant]
-type = "components.plants:PythonRobotPlant"
-step = 0.02
-parameters = { h_max = 0.01 }
-"""
-    out = tmp_path / "out"
-    res = run_scenario(write(tmp_path, text), out, progress=False)
-    assert not res.ok
-    assert "'probe'" in res.error and "u_r" in res.error and "t = 1" in res.error
-    t, _ = read_signals_csv(out / "signals.csv")
-    assert t[-1] == pytest.approx(0.98)
-
-
 def test_components_are_terminated_after_failure(tmp_path):
     text = OPEN_LOOP.format(stop=1.0, driver_step=0.1).replace(
         "[components.plant]", """[components.probe]

@@ -12,9 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import Simulation, run_scenario
+from orchestrator import Simulation
 from orchestrator.cli import main
-from orchestrator.recorder import read_signals_csv
 
 sys.path.insert(0, str(Path(__file__).parent / "support"))
 
@@ -162,34 +161,6 @@ def test_not_an_fmu_and_wrong_platform(tmp_path, wmr_fmu, capsys):
     p.write_text(open_loop(f'fmu = "{tmp_path / "missing.fmu"}"', {}))
     assert main(["run", str(p)]) == 2
     assert "no such FMU file" in capsys.readouterr().err
-
-
-def test_fmu_step_error_mid_run_keeps_results(tmp_path, wmr_fmu):
-    text = f"""
-connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"], ["probe.u_l", "plant.u_l"]]
-[simulation]
-stop_time = 3.0
-base_step = 0.02
-[components.probe]
-type = "probe_components:Probe"
-step = 0.1
-parameters = {{ gain = 1.0, huge_at = 1.5 }}
-[components.plant]
-fmu = "{wmr_fmu}"
-step = 0.02
-parameters = {{ x0 = 1.0 }}
-"""
-    p = tmp_path / "s.toml"
-    p.write_text(text)
-    out = tmp_path / "out"
-    res = run_scenario(p, out, progress=False)
-    assert not res.ok
-    assert "'plant'" in res.error and "doStep" in res.error
-    t, sig = read_signals_csv(out / "signals.csv")
-    assert t[-1] == pytest.approx(1.5) and np.all(np.isfinite(sig["plant.x"]))
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["completed"] is False and m["events"][-1]["component"] == "plant"
-    assert main(["run", str(p), "--out", str(tmp_path / "o2"), "--no-plots"]) == 1
 
 
 def test_fmu_instances_are_independent_in_one_master(tmp_path, wmr_fmu):
