@@ -11,7 +11,6 @@ import json
 import math
 import os
 import re
-import subprocess
 import sys
 import textwrap
 import zipfile
@@ -19,6 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "support"))
+from child_cases import run_cases  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -425,22 +427,7 @@ NULL_INSTANCE = {"wrong_token", "event_mode_used", "model_exchange"}
 @pytest.fixture(scope="module")
 def misuse_results(wmr3_fmu) -> dict:
     """Every case in its own child process (a crash fails one case), all started at once."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    procs = {
-        case: subprocess.Popen([sys.executable, "-c", CHILD, str(wmr3_fmu), case],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=env)
-        for case in EXPECTED
-    }
-    out = {}
-    for case, p in procs.items():
-        try:
-            stdout, stderr = p.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            stdout, stderr = p.communicate()
-        out[case] = (p.returncode, stdout, stderr)
-    return out
+    return run_cases(CHILD, wmr3_fmu, EXPECTED)
 
 
 @pytest.mark.parametrize("case", sorted(EXPECTED))

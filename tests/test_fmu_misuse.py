@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "support"))
+from child_cases import run_cases  # noqa: E402
 
 # The child: builds an FMU2Slave with a logger that records every message, runs the
 # named case, and prints {"status": <FMI status or null>, "messages": [...]} as JSON.
@@ -164,23 +165,8 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def results(wmr_fmu) -> dict:
-    """Run every case in its own child process, all at once; collect their outputs."""
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    procs = {
-        case: subprocess.Popen([sys.executable, "-c", CHILD, str(wmr_fmu), case],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=env)
-        for case in EXPECTED
-    }
-    out = {}
-    for case, p in procs.items():
-        try:
-            stdout, stderr = p.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            stdout, stderr = p.communicate()
-        out[case] = (p.returncode, stdout, stderr)
-    return out
+    """Every case in its own child process (a crash fails one case), all started at once."""
+    return run_cases(CHILD, wmr_fmu, EXPECTED)
 
 
 @pytest.mark.parametrize("case", sorted(EXPECTED))
