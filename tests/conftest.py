@@ -23,6 +23,14 @@ def wmr_fmu(tmp_path_factory) -> Path:
     return ensure_fmu("wmr", tmp_path_factory.mktemp("fmus"))
 
 
+@pytest.fixture(scope="session")
+def wmr3_fmu(tmp_path_factory) -> Path:
+    """Path of ``WMR3.fmu`` (the FMI 3.0 build), built once per session."""
+    from fmus.build import ensure_fmu
+
+    return ensure_fmu("wmr3", tmp_path_factory.mktemp("fmus3"))
+
+
 class WMRDriver:
     """Drive one ``WMR`` instance through FMPy's low-level ``FMU2Slave`` API.
 

@@ -31,14 +31,6 @@ H = 0.02
 
 
 @pytest.fixture(scope="module")
-def wmr3_fmu(tmp_path_factory) -> Path:
-    """``WMR3.fmu`` built once for this module into a temporary folder."""
-    from fmus.build import ensure_fmu
-
-    return ensure_fmu("wmr3", tmp_path_factory.mktemp("fmus3"))
-
-
-@pytest.fixture(scope="module")
 def wmr3_unzipped(wmr3_fmu, tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("wmr3-unzip")
     with zipfile.ZipFile(wmr3_fmu) as zf:
@@ -491,29 +483,6 @@ def test_validate_fmu_file_refuses_fmi3_binary_in_fmi2_folder(wmr3_fmu, tmp_path
     assert len(problems) == 1, problems
     assert "binaries/x86_64-linux/WMR3.so" in problems[0]
     assert "platform tuple" in problems[0] and "linux64" in problems[0]
-
-
-def test_source_fmu_rebuilds_with_fmpy(wmr3_fmu, tmp_path):
-    """The sources/ folder with its FMI 3 buildDescription.xml is complete."""
-    import shutil
-
-    if shutil.which("cmake") is None:
-        pytest.skip("cmake is not installed")
-    from fmpy import simulate_fmu
-    from fmpy.build import build_platform_binary
-
-    unzip = tmp_path / "src"
-    with zipfile.ZipFile(wmr3_fmu) as zf:
-        zf.extractall(unzip)
-    shutil.rmtree(unzip / "binaries")
-    (tmp_path / "cmake").mkdir()
-    build_platform_binary(unzip, build_dir=tmp_path / "cmake")
-    assert (unzip / "binaries" / "x86_64-linux" / "WMR3.so").is_file()
-    start = {"v0": 1.0, "omega0": 0.2}
-    rebuilt = simulate_fmu(str(unzip), stop_time=1.0, start_values=start)
-    original = simulate_fmu(str(wmr3_fmu), stop_time=1.0, start_values=start)
-    for name in ("x", "y", "v", "omega"):
-        np.testing.assert_allclose(rebuilt[name], original[name], rtol=1e-12, atol=1e-12)
 
 
 # ------------------------------------------------------------------ through the orchestrator

@@ -289,8 +289,12 @@ def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
     assert len(problems) == 1 and "CoSimulation" in problems[0], problems
 
 
-def test_source_fmu_rebuilds_with_fmpy(wmr_fmu, tmp_path):
-    """The sources/ folder is complete: FMPy's CMake build of it gives a working binary."""
+@pytest.mark.parametrize("fixture, binary", [("wmr_fmu", "linux64/WMR.so"),
+                                              ("wmr3_fmu", "x86_64-linux/WMR3.so")],
+                         ids=["fmi2", "fmi3"])
+def test_source_fmu_rebuilds_with_fmpy(fixture, binary, tmp_path, request):
+    """The sources/ folder (with its buildDescription.xml) is complete: FMPy's CMake
+    build of it gives a working binary, for the FMI 2.0 and the FMI 3.0 build."""
     import shutil
 
     if shutil.which("cmake") is None:
@@ -298,15 +302,16 @@ def test_source_fmu_rebuilds_with_fmpy(wmr_fmu, tmp_path):
     from fmpy import simulate_fmu
     from fmpy.build import build_platform_binary
 
+    fmu = request.getfixturevalue(fixture)
     unzip = tmp_path / "src"
-    with zipfile.ZipFile(wmr_fmu) as zf:
+    with zipfile.ZipFile(fmu) as zf:
         zf.extractall(unzip)
     shutil.rmtree(unzip / "binaries")
     (tmp_path / "cmake").mkdir()
     build_platform_binary(unzip, build_dir=tmp_path / "cmake")
-    assert (unzip / "binaries" / "linux64" / "WMR.so").is_file()
+    assert (unzip / "binaries" / binary).is_file()
     start = {"v0": 1.0, "omega0": 0.2}
     rebuilt = simulate_fmu(str(unzip), stop_time=1.0, start_values=start)
-    original = simulate_fmu(str(wmr_fmu), stop_time=1.0, start_values=start)
+    original = simulate_fmu(str(fmu), stop_time=1.0, start_values=start)
     for name in ("x", "y", "v", "omega"):
         np.testing.assert_allclose(rebuilt[name], original[name], rtol=1e-12, atol=1e-12)
