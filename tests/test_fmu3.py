@@ -11,20 +11,14 @@ import json
 import math
 import os
 import re
-import sys
 import textwrap
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent / "support"))
-from child_cases import run_cases  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from test_orchestrator_fmu import OUTPUTS, PARAMS, SCHEDULE, open_loop  # noqa: E402
+from child_cases import run_cases
+from test_orchestrator_fmu import OUTPUTS, PARAMS, SCHEDULE, open_loop
 
 REPO = Path(__file__).resolve().parents[1]
 H = 0.02

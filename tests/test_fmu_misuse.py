@@ -10,14 +10,10 @@ from __future__ import annotations
 import json
 import math
 import re
-import sys
 import textwrap
-from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent / "support"))
-from child_cases import run_cases  # noqa: E402
+from child_cases import run_cases
 
 # The child: builds an FMU2Slave with a logger that records every message, runs the
 # named case, and prints {"status": <FMI status or null>, "messages": [...]} as JSON.

@@ -111,7 +111,7 @@ def test_fmu_matches_independent_scipy_solution(wmr_driver, case):
 
 def test_fmu_matches_numpy_reference_to_rounding(wmr_driver):
     """Same RK4 with the same substeps as components/robot_model.integrate()."""
-    rm = pytest.importorskip("components.robot_model")
+    import components.robot_model as rm
     extra = dict(F_v_lin=0.5, F_c_lin=2.0, F_v_ang=0.3, F_c_ang=1.0, eps_sgn=0.01, d=0.3)
     for la in (0.0, 0.01):
         params = {**DEFAULTS, **extra, "L_a": la, "h_max": 0.0005}

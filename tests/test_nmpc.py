@@ -244,7 +244,6 @@ def test_component_attributes():
 
 
 def test_fuzzy_predictor_plugs_in():
-    pytest.importorskip("components.fuzzy")
     ctrl = NMPCController(predictor="fuzzy", solver="clarabel-persistent")
     res = run_closed_loop(ctrl, stop_time=3.0, settle_time=0.0)
     assert np.all(np.isfinite(res.u[:-1]))
@@ -255,7 +254,6 @@ def test_fuzzy_predictor_plugs_in():
 @pytest.mark.slow
 @pytest.mark.parametrize("predictor", ["fuzzy", "fuzzy-fixed"])
 def test_fuzzy_nmpc_paper_case1(predictor):
-    pytest.importorskip("components.fuzzy")
     ctrl = NMPCController(predictor=predictor, model={"m_c": 30.0, "I_c": 12.0})
     res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=60.0)
     assert res.mse_position < 0.05

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +10,6 @@ import pytest
 
 from orchestrator import Simulation, load_scenario, run_scenario
 from orchestrator.recorder import read_signals_csv
-
-sys.path.insert(0, str(Path(__file__).parent / "support"))
 
 OPEN_LOOP = """
 name = "open"

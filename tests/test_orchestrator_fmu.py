@@ -15,8 +15,6 @@ import pytest
 from orchestrator import Simulation
 from orchestrator.cli import main
 
-sys.path.insert(0, str(Path(__file__).parent / "support"))
-
 # (number of 0.02 s steps, u_r, u_l)
 SCHEDULE = [(25, 3.92, 3.29), (40, 8.0, -4.0), (30, -6.0, 6.0), (50, 12.0, 11.0), (30, 0.0, 0.0)]
 N_STEPS = sum(n for n, _, _ in SCHEDULE)

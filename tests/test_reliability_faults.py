@@ -24,8 +24,6 @@ from orchestrator import Simulation, run_scenario
 from orchestrator.cli import main
 from orchestrator.recorder import read_signals_csv
 
-sys.path.insert(0, str(Path(__file__).parent / "support"))
-
 REPO = Path(__file__).resolve().parents[1]
 CASE1 = REPO / "scenarios" / "paper_case1.toml"
 

@@ -23,11 +23,9 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from toml_writer import dumps
 
 from orchestrator.cli import main
-
-sys.path.insert(0, str(Path(__file__).parent / "support"))
-from toml_writer import dumps  # noqa: E402
 
 BASE = {
     "name": "base",

@@ -115,7 +115,6 @@ type = "probe_components:Probe"
 step = 0.1
 
 [components.plant]""")
-    sys.path.insert(0, str(Path(__file__).parent / "support"))
     err = refuse(tmp_path, capsys, text)
     assert "'probe'" in err and "not connected" in err and "x" in err
 
