@@ -1,8 +1,9 @@
 """In-process Python plants, interchangeable with the plant FMUs.
 
-:class:`PythonRobotPlant` is the WMR of ``DESIGN.md`` (eqs. (9)-(11), (26)) integrated by
-:func:`components.robot_model.integrate`, with exactly the variable names, parameters
-and defaults of the C plant FMU ``WMR``. A scenario uses it with
+:class:`PythonRobotPlant` is the WMR (eqs. (9)-(11), (26)) integrated by
+:func:`components.robot_model.integrate`, with exactly the variable names, parameters,
+defaults and bounds of the C plant FMU ``WMR``: all read from the plant's variable table
+(:mod:`fmus.plant_table`). A scenario uses it with
 ``type = "components.plants:PythonRobotPlant"`` instead of ``fmu = "wmr"``; it needs no
 build and is handy for debugging and for checking the FMU against the Python model.
 """
@@ -15,23 +16,17 @@ import numpy as np
 
 from components import checks
 from components.robot_model import RobotParameters, integrate, wheel_speeds
+from fmus.plant_table import table
 
 __all__ = ["PythonRobotPlant", "WMR_DEFAULTS"]
 
-#: Parameters of the plant FMU ``WMR`` with their defaults (SI units, see DESIGN.md).
-WMR_DEFAULTS: dict[str, float] = {
-    **RobotParameters().as_dict(),
-    "x0": 0.0,
-    "y0": 0.0,
-    "theta0": 0.0,
-    "v0": 0.0,
-    "omega0": 0.0,
-    "h_max": 0.001,
-}
+_TABLE = table()
+#: Parameters of the plant FMU ``WMR`` with their defaults (SI units), from its table.
+WMR_DEFAULTS: dict[str, float] = _TABLE.defaults()
 
-_INPUTS = ("u_r", "u_l", "tau_d_v", "tau_d_w")
-_OUTPUTS = ("x", "y", "theta", "v", "omega", "i_r", "i_l", "w_r", "w_l")
-_INITIAL = ("x0", "y0", "theta0", "v0", "omega0")
+_INPUTS = tuple(v.name for v in _TABLE.inputs)
+_OUTPUTS = tuple(v.name for v in _TABLE.outputs)
+_INITIAL = _TABLE.names("initial")
 
 
 class PythonRobotPlant:
@@ -77,13 +72,12 @@ class PythonRobotPlant:
                     f"{sorted(WMR_DEFAULTS)}"
                 )
             values[name] = _as_finite_float(name, value)
-        if not values["h_max"] > 0.0:
-            raise ValueError(
-                f"PythonRobotPlant: parameter 'h_max' must be > 0 (s), got {values['h_max']!r}"
-            )
+            problem = _TABLE.check(name, values[name])
+            if problem is not None:
+                raise ValueError(f"PythonRobotPlant: {problem}")
         try:
             self.robot = RobotParameters.from_dict(
-                {k: v for k, v in values.items() if k not in ("h_max", *_INITIAL)}
+                {k: v for k, v in values.items() if k in _TABLE.names("physical")}
             )
         except ValueError as exc:
             raise ValueError(f"PythonRobotPlant: {exc}") from None

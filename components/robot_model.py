@@ -1,9 +1,10 @@
 """The differential-drive robot with DC motors, as numpy functions.
 
-These are the equations of the plant FMU ``WMR`` (``../shared/DESIGN.md``; eqs. (9)-(11)
-and (26) of Sinaeefar & Farrokhi) written once in Python for the controller side: the
+These are the equations of the plant FMU ``WMR`` (eqs. (9)-(11) and (26) of Sinaeefar &
+Farrokhi; ``docs/equations.md``) written once in Python for the controller side: the
 exact-model oracle predictor, the sampling of the nominal model that initialises the
-fuzzy model, and the linear baseline all use them.
+fuzzy model, and the linear baseline all use them. Their parameters' defaults and bounds
+are the plant's variable table (:mod:`fmus.plant_table`), the same the FMU is built from.
 
 State vector (SI units), shape ``(..., 5)`` without armature inductance::
 
@@ -24,6 +25,12 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
+
+from fmus.plant_table import table
+
+_TABLE = table()
+#: Start values of the plant's physical parameters (SI units), from the variable table.
+_DEFAULT = _TABLE.defaults("physical")
 
 __all__ = [
     "RobotParameters",
@@ -61,37 +68,35 @@ class RobotParameters:
         Smoothing of ``sgn(s)`` as ``tanh(s / eps_sgn)`` (same unit as s).
     """
 
-    r: float = 0.15
-    b: float = 0.75
-    d: float = 0.3
-    m_c: float = 36.0
-    m_w: float = 1.0
-    I_c: float = 15.625
-    I_m: float = 0.0025
-    K1: float = 7.2
-    K2: float = 2.592
-    R_a: float = 1.0
-    L_a: float = 0.0
-    F_v_lin: float = 0.0
-    F_c_lin: float = 0.0
-    F_v_ang: float = 0.0
-    F_c_ang: float = 0.0
-    eps_sgn: float = 0.001
+    r: float = _DEFAULT["r"]
+    b: float = _DEFAULT["b"]
+    d: float = _DEFAULT["d"]
+    m_c: float = _DEFAULT["m_c"]
+    m_w: float = _DEFAULT["m_w"]
+    I_c: float = _DEFAULT["I_c"]
+    I_m: float = _DEFAULT["I_m"]
+    K1: float = _DEFAULT["K1"]
+    K2: float = _DEFAULT["K2"]
+    R_a: float = _DEFAULT["R_a"]
+    L_a: float = _DEFAULT["L_a"]
+    F_v_lin: float = _DEFAULT["F_v_lin"]
+    F_c_lin: float = _DEFAULT["F_c_lin"]
+    F_v_ang: float = _DEFAULT["F_v_ang"]
+    F_c_ang: float = _DEFAULT["F_c_ang"]
+    eps_sgn: float = _DEFAULT["eps_sgn"]
 
     def __post_init__(self) -> None:
+        # The bounds of the variable table, which the C model checks too.
         for f in fields(self):
             value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
                 raise ValueError(f"robot parameter {f.name!r} must be a finite number, "
                                  f"got {value!r}")
-        for name in ("r", "b", "m_c", "m_w", "I_c", "R_a", "eps_sgn"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"robot parameter {name!r} must be > 0, "
-                                 f"got {getattr(self, name)!r}")
-        for name in ("I_m", "L_a", "K1", "K2", "d"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"robot parameter {name!r} must be >= 0, "
-                                 f"got {getattr(self, name)!r}")
+            bound = _TABLE.parameter(f.name).bound
+            if _TABLE.check(f.name, float(value)) is not None:
+                raise ValueError(f"robot parameter {f.name!r} must be {bound}, "
+                                 f"got {value!r}")
 
     @classmethod
     def from_dict(cls, values: dict | None) -> RobotParameters:
@@ -102,7 +107,7 @@ class RobotParameters:
         """
         values = dict(values or {})
         known = {f.name for f in fields(cls)}
-        ignored = {"x0", "y0", "theta0", "v0", "omega0", "h_max"}
+        ignored = set(_TABLE.names()) - known
         unknown = sorted(set(values) - known - ignored)
         if unknown:
             raise ValueError(

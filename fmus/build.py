@@ -4,7 +4,9 @@ The plant FMU ``WMR`` is compiled from the C sources in ``fmus/wmr`` with the sy
 compiler and the FMI 2.0 headers shipped inside the installed ``fmpy`` package, then
 packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` and
 ``sources/`` (so that it is also a source FMU): the FMI 2 glue ``fmu.c``, the
-FMI-independent instance logic ``instance.c`` and the equations ``model.c``.
+FMI-independent instance logic ``instance.c``, the equations ``model.c`` and the header
+``config.h``. ``modelDescription.xml`` and ``config.h`` are generated here, at build time,
+from the variable table ``fmus/wmr/variables.toml`` (:mod:`fmus.generate`).
 
 ``WMR3`` is the FMI 3.0 co-simulation build of the same plant: the FMI 3 glue in
 ``fmus/wmr3/fmu3.c`` compiled together with the same ``fmus/wmr/instance.c`` and
@@ -29,6 +31,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmus import generate
+from fmus.plant_table import TABLE_PATH
 from fmus.validate import binary_folder
 
 __all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "build_wmr", "build_wmr3",
@@ -62,10 +66,13 @@ class _CFmu:
     """What tells the C FMUs apart; the rest of their build is the same."""
 
     model: str  #: model identifier: names the shared library and the ``.fmu``
-    fmi_version: int  #: 2 or 3: which ``fmpy`` headers, and the build description text
+    fmi_version: int  #: 2 or 3: which ``fmpy`` headers, which model description
     glue: Path  #: the FMI glue C file
-    model_description: Path
     binary_folder: Callable[[], str]  #: the folder below ``binaries/``
+
+    def model_description(self) -> str:
+        """``modelDescription.xml``, generated from the variable table."""
+        return generate.model_description(self.fmi_version)
 
     @property
     def c_files(self) -> list[Path]:
@@ -74,8 +81,16 @@ class _CFmu:
 
     @property
     def sources(self) -> list[Path]:
-        """The files packed into ``sources/``: the C files and their headers."""
+        """The files packed into ``sources/`` besides the generated ``config.h``: the C
+        files and their headers."""
         return [*self.c_files, *(WMR_DIR / n for n in _SHARED_H_FILES)]
+
+    @property
+    def inputs(self) -> list[Path]:
+        """Every file the FMU is made from: a newer one makes :func:`ensure_fmu` rebuild."""
+        here = Path(__file__).resolve().parent
+        return [*self.sources, TABLE_PATH, here / "generate.py", here / "plant_table.py",
+                Path(__file__).resolve()]
 
     def build_description(self) -> str:
         """``sources/buildDescription.xml``: how an importer compiles :attr:`sources`."""
@@ -83,10 +98,8 @@ class _CFmu:
         return _BUILD_DESCRIPTION.format(model=self.model, v=self.fmi_version, files=files)
 
 
-_WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", WMR_DIR / "modelDescription.xml",
-             lambda: binary_folder("2.0"))
-_WMR3 = _CFmu("WMR3", 3, WMR3_DIR / "fmu3.c", WMR3_DIR / "modelDescription.xml",
-              lambda: binary_folder("3.0"))
+_WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", lambda: binary_folder("2.0"))
+_WMR3 = _CFmu("WMR3", 3, WMR3_DIR / "fmu3.c", lambda: binary_folder("3.0"))
 
 #: Builders whose FMU is compiled from C here: a failure of these is an error in
 #: :func:`build_all`, not a skip.
@@ -103,14 +116,14 @@ def default_out_dir() -> Path:
 
 
 def wmr_sources() -> list[Path]:
-    """The source files of ``WMR.fmu`` (C, headers, model description)."""
-    return [*_WMR.sources, _WMR.model_description]
+    """The files ``WMR.fmu`` is made from (C, headers, the variable table, generators)."""
+    return _WMR.inputs
 
 
 def wmr3_sources() -> list[Path]:
-    """The source files of ``WMR3.fmu``: its FMI 3 glue and model description, and the
-    instance logic and equations shared with ``WMR``."""
-    return [*_WMR3.sources, _WMR3.model_description]
+    """The files ``WMR3.fmu`` is made from: its FMI 3 glue, and the instance logic,
+    equations, variable table and generators shared with ``WMR``."""
+    return _WMR3.inputs
 
 
 def _fmi_include_dir(version: int = 2) -> Path:
@@ -144,8 +157,10 @@ def _find_compiler() -> str:
     )
 
 
-def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path) -> None:
-    """Compile ``c_files`` into the shared library ``so_path`` of FMU ``model``."""
+def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path,
+             config_dir: Path) -> None:
+    """Compile ``c_files`` into the shared library ``so_path`` of FMU ``model``; the
+    generated ``config.h`` is in ``config_dir``."""
     cc = _find_compiler()
     cmd = [
         *cc.split(),
@@ -158,6 +173,8 @@ def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path) 
         "-fvisibility=hidden",
         "-I",
         str(fmi_include),
+        "-I",
+        str(config_dir),
         "-I",
         str(WMR_DIR),
         *(str(f) for f in c_files),
@@ -182,7 +199,10 @@ def _build_c_fmu(spec: _CFmu, out_dir: Path) -> Path:
     target = out_dir / f"{spec.model}.fmu"
     with tempfile.TemporaryDirectory(prefix=f"{spec.model.lower()}-build-") as tmp:
         so_path = Path(tmp) / f"{spec.model}.so"
-        _compile(spec.model, spec.c_files, _fmi_include_dir(spec.fmi_version), so_path)
+        config = Path(tmp) / "config.h"
+        config.write_text(generate.config_header(), encoding="utf-8")
+        _compile(spec.model, spec.c_files, _fmi_include_dir(spec.fmi_version), so_path,
+                 Path(tmp))
         # Write next to the target and rename, so that a concurrent reader (another test
         # process, the orchestrator) never sees a half-written zip.
         fd, partial = tempfile.mkstemp(prefix=f".{spec.model}-", suffix=".fmu.part",
@@ -190,10 +210,11 @@ def _build_c_fmu(spec: _CFmu, out_dir: Path) -> Path:
         os.close(fd)
         try:
             with zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-                zf.write(spec.model_description, "modelDescription.xml")
+                zf.writestr("modelDescription.xml", spec.model_description())
                 zf.write(so_path, f"binaries/{spec.binary_folder()}/{spec.model}.so")
                 for path in spec.sources:
                     zf.write(path, f"sources/{path.name}")
+                zf.write(config, "sources/config.h")
                 zf.writestr("sources/buildDescription.xml", spec.build_description())
             os.replace(partial, target)
         except BaseException:

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from fmus.plant_table import table
+
 from .recorder import read_signals_csv
 from .scenario import load_scenario, parse_scenario
 
@@ -44,9 +46,6 @@ PAPER_TABLE4 = {
     "adaptive": {"mse_position": 0.0019, "mse_velocity": 0.099},
     "non_adaptive": {"mse_position": 0.0453, "mse_velocity": 0.3445},
 }
-# Fields of RobotParameters that a plant's parameter table may carry.
-_PHYSICAL = ("r", "b", "d", "m_c", "m_w", "I_c", "I_m", "K1", "K2", "R_a", "L_a",
-             "F_v_lin", "F_c_lin", "F_v_ang", "F_c_ang", "eps_sgn")
 
 
 def scenario_variant(data: dict[str, Any], controller: str) -> dict[str, Any]:
@@ -72,7 +71,8 @@ def scenario_variant(data: dict[str, Any], controller: str) -> dict[str, Any]:
     elif controller == "oracle":
         plant = d["components"]["plant"].get("parameters", {})
         params["predictor"] = "oracle"
-        params["oracle_model"] = {k: v for k, v in plant.items() if k in _PHYSICAL}
+        physical = table().names("physical")
+        params["oracle_model"] = {k: v for k, v in plant.items() if k in physical}
         dist = d["components"].get("disturbance")
         if dist is not None:
             dp = dist.get("parameters", {})

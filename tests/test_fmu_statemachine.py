@@ -32,11 +32,16 @@ from hypothesis.stateful import (
     rule,
 )
 
+from fmus.plant_table import table
+
 OK, ERROR = 0, 3
 INSTANTIATED, INIT, STEP, TERMINATED, FAILED = ("instantiated", "init", "stepComplete",
                                                 "terminated", "error")
-DEFAULTS = dict(r=0.15, b=0.75, m_c=36.0, R_a=1.0, L_a=0.0, h_max=0.001, eps_sgn=0.001)
-MUST_BE_POSITIVE = {"r", "b", "m_c", "R_a", "h_max", "eps_sgn"}
+# A few parameters, fixed and tunable, with and without bounds; values from the table.
+TABLE = table()
+DEFAULTS = {n: TABLE.parameter(n).start
+            for n in ("r", "b", "m_c", "R_a", "L_a", "h_max", "eps_sgn", "x0")}
+MUST_BE_POSITIVE = {n for n in DEFAULTS if TABLE.parameter(n).bound == "> 0"}
 OUTPUTS = ["x", "y", "theta", "v", "omega", "i_r", "i_l", "w_r", "w_l"]
 
 # The child: executes one JSON command per stdin line on one FMU instance and prints one
@@ -254,15 +259,20 @@ def make_machine(child: Child):
             if ok:
                 self.t += h
 
-        # After initialization every parameter write is an error; fmi_call covers that, so
-        # this rule waits for the states where writes can succeed.
-        @precondition(lambda self: self.state in (INSTANTIATED, INIT))
+        # After initialization only tunable parameters can be written (fmi_call's
+        # late_parameter covers a fixed one), so this rule waits for the states where
+        # writes can succeed.
+        @precondition(lambda self: self.state in (INSTANTIATED, INIT, STEP))
         @rule(name=st.sampled_from(sorted(DEFAULTS)), value=PARAM_VALUES)
         def set_parameter(self, name, value):
             self.write_parameter(name, value)
 
         def write_parameter(self, name, value):
-            ok = self.state in (INSTANTIATED, INIT) and math.isfinite(value)
+            # Before initialization ends any finite value is taken (checked at the end);
+            # afterwards only a tunable parameter, and only a value within its bound.
+            ok = (self.state in (INSTANTIATED, INIT) and math.isfinite(value)) or (
+                self.state == STEP and TABLE.parameter(name).tunable
+                and TABLE.check(name, value) is None)
             self.send(ok, "fmi2SetReal", op="set", name=name, value=value)
             if ok:
                 self.params[name] = value
@@ -285,7 +295,7 @@ def make_machine(child: Child):
             if call == "step":
                 self.do_step(h, off)
             elif call == "late_parameter":
-                self.write_parameter("r", 0.2)
+                self.write_parameter("x0", 0.2)
             else:
                 getattr(self, call)()
 

@@ -94,11 +94,13 @@ def test_zero_step_is_a_no_op():
 @pytest.mark.parametrize(
     ("params", "words"),
     [
-        ({"r": 0.0}, ["'r'", "> 0"]),
-        ({"m_c": -1.0}, ["'m_c'", "> 0"]),
-        ({"L_a": -0.1}, ["'L_a'", ">= 0"]),
-        ({"h_max": 0.0}, ["'h_max'", "> 0"]),
-        ({"h_max": -1e-3}, ["'h_max'", "> 0"]),
+        ({"r": 0.0}, ["parameter r = 0", "> 0"]),
+        ({"m_c": -1.0}, ["parameter m_c = -1", "> 0"]),
+        ({"L_a": -0.1}, ["parameter L_a = -0.1", ">= 0"]),
+        ({"F_v_lin": -1.0}, ["parameter F_v_lin = -1", ">= 0"]),
+        ({"K1": 0.0}, ["parameter K1 = 0", "> 0"]),
+        ({"h_max": 0.0}, ["parameter h_max = 0", "> 0"]),
+        ({"h_max": -1e-3}, ["parameter h_max = -0.001", "> 0"]),
         ({"x0": math.nan}, ["'x0'", "finite"]),
         ({"K1": math.inf}, ["'K1'", "finite"]),
         ({"b": "0.75"}, ["'b'", "real number"]),

@@ -12,8 +12,9 @@
  *    and fmi2FreeInstance are accepted.
  *  - Errors are always reported through the logger (category "logStatusError"), even
  *    with loggingOn = false, because a silent fmi2Error is useless to the user.
- *  - Value references: 0..21 parameters (order of WmrParams), 22..25 inputs,
- *    26..34 outputs; see modelDescription.xml.
+ *  - Value references: parameters, then inputs, then outputs, as the variable table
+ *    fmus/wmr/variables.toml says (config.h and modelDescription.xml are generated from
+ *    it); tunable parameters may be set after initialization, fixed ones may not.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -22,8 +23,6 @@
 
 #include "fmi2Functions.h"
 #include "instance.h"
-
-#define WMR_GUID "{5b0c6f1e-8d7a-4a52-9c1b-2f4e6d8a3c71}"
 
 #define INSTANCE_MAGIC 0x574d5231u /* "WMR1" */
 

@@ -6,9 +6,17 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const char *const input_names[WMR_N_INPUTS] = {"u_r", "u_l", "tau_d_v", "tau_d_w"};
-static const char *const output_names[WMR_N_OUTPUTS] = {"x", "y", "theta", "v", "omega",
-                                                         "i_r", "i_l", "w_r", "w_l"};
+#define WMR_NAME(name, ...) #name,
+static const char *const input_names[WMR_N_INPUTS] = {WMR_INPUTS(WMR_NAME)};
+static const char *const output_names[WMR_N_OUTPUTS] = {WMR_OUTPUTS(WMR_NAME)};
+#undef WMR_NAME
+
+#define WMR_INPUT_OFFSET(name, ...) offsetof(WmrInputs, name),
+#define WMR_OUTPUT_OFFSET(name, ...) offsetof(WmrOutputs, name),
+static const size_t input_offsets[WMR_N_INPUTS] = {WMR_INPUTS(WMR_INPUT_OFFSET)};
+static const size_t output_offsets[WMR_N_OUTPUTS] = {WMR_OUTPUTS(WMR_OUTPUT_OFFSET)};
+#undef WMR_INPUT_OFFSET
+#undef WMR_OUTPUT_OFFSET
 static const char *const log_categories[] = {"logStatusError", "logStatusWarning", "logCalls"};
 #define N_LOG_CATEGORIES (sizeof log_categories / sizeof log_categories[0])
 
@@ -42,18 +50,11 @@ WmrVariable wmr_variable(const WmrFlavour *fl, uint32_t vr) {
 }
 
 static double *input_ptr(WmrInputs *u, int k) {
-    switch (k) {
-    case 0: return &u->u_r;
-    case 1: return &u->u_l;
-    case 2: return &u->tau_d_v;
-    default: return &u->tau_d_w;
-    }
+    return (double *)((char *)u + input_offsets[k]);
 }
 
 static double output_value(const WmrOutputs *y, int k) {
-    const double v[WMR_N_OUTPUTS] = {y->x, y->y, y->theta, y->v, y->omega,
-                                     y->i_r, y->i_l, y->w_r, y->w_l};
-    return v[k];
+    return *(const double *)((const char *)y + output_offsets[k]);
 }
 
 /* ---------------------------------------------------------------- life cycle */
@@ -133,9 +134,14 @@ int wmr_set_real(WmrInstance *w, WmrState *staged, uint32_t vr, double x) {
     const WmrVariable v = wmr_variable(w->flavour, vr);
     switch (v.causality) {
     case WMR_PARAMETER:
-        if (staged->phase == WMR_PHASE_STEP)
-            return refuse(w, "parameter %s has variability \"fixed\" and cannot be set after "
-                          "%s", v.name, w->flavour->exit_init_call);
+        if (staged->phase == WMR_PHASE_STEP) {
+            /* A tunable parameter takes effect from the next step, so it must be valid now;
+             * the others are checked together when initialization ends. */
+            if (!wmr_param_table[vr].tunable)
+                return refuse(w, "parameter %s has variability \"fixed\" and cannot be set "
+                              "after %s", v.name, w->flavour->exit_init_call);
+            if (!wmr_check_param((int)vr, x, w->msg, sizeof w->msg)) return 0;
+        }
         if (!isfinite(x)) return refuse(w, "parameter %s = %g is not finite", v.name, x);
         *wmr_param_ptr(&staged->p, (int)vr) = x;
         return 1;

@@ -21,13 +21,9 @@
 
 #include "model.h"
 
-/* Value references: 0..WMR_NPARAMS-1 parameters (order of WmrParams), then the inputs,
- * then the outputs (see modelDescription.xml). WMR_VR_TIME is the independent variable
- * "time", a variable only of the FMUs whose flavour says so (FMI 3). */
-#define WMR_VR_INPUT0 WMR_NPARAMS
-#define WMR_N_INPUTS 4
-#define WMR_VR_OUTPUT0 (WMR_VR_INPUT0 + WMR_N_INPUTS)
-#define WMR_N_OUTPUTS 9
+/* Value references (config.h, from the variable table): 0..WMR_NPARAMS-1 parameters
+ * (order of WmrParams), then the inputs, then the outputs. WMR_VR_TIME is the independent
+ * variable "time", a variable only of the FMUs whose flavour says so (FMI 3). */
 #define WMR_N_VARIABLES (WMR_VR_OUTPUT0 + WMR_N_OUTPUTS)
 #define WMR_VR_TIME WMR_N_VARIABLES
 

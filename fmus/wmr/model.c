@@ -3,69 +3,46 @@
 
 #include <math.h>
 #include <stdio.h>
-#include <string.h>
 
 void wmr_default_params(WmrParams *p) {
-    p->r = 0.15; p->b = 0.75; p->d = 0.3;
-    p->m_c = 36.0; p->m_w = 1.0;
-    p->I_c = 15.625; p->I_m = 0.0025;
-    p->K1 = 7.2; p->K2 = 2.592;
-    p->R_a = 1.0; p->L_a = 0.0;
-    p->F_v_lin = 0.0; p->F_c_lin = 0.0; p->F_v_ang = 0.0; p->F_c_ang = 0.0;
-    p->eps_sgn = 0.001;
-    p->x0 = 0.0; p->y0 = 0.0; p->theta0 = 0.0; p->v0 = 0.0; p->omega0 = 0.0;
-    p->h_max = 0.001;
+#define WMR_SET_DEFAULT(name, vr, start, bound, tunable) p->name = start;
+    WMR_PARAMETERS(WMR_SET_DEFAULT)
+#undef WMR_SET_DEFAULT
 }
 
 const WmrParamInfo wmr_param_table[WMR_NPARAMS] = {
-    {"r", offsetof(WmrParams, r)},           {"b", offsetof(WmrParams, b)},
-    {"d", offsetof(WmrParams, d)},           {"m_c", offsetof(WmrParams, m_c)},
-    {"m_w", offsetof(WmrParams, m_w)},       {"I_c", offsetof(WmrParams, I_c)},
-    {"I_m", offsetof(WmrParams, I_m)},       {"K1", offsetof(WmrParams, K1)},
-    {"K2", offsetof(WmrParams, K2)},         {"R_a", offsetof(WmrParams, R_a)},
-    {"L_a", offsetof(WmrParams, L_a)},       {"F_v_lin", offsetof(WmrParams, F_v_lin)},
-    {"F_c_lin", offsetof(WmrParams, F_c_lin)}, {"F_v_ang", offsetof(WmrParams, F_v_ang)},
-    {"F_c_ang", offsetof(WmrParams, F_c_ang)}, {"eps_sgn", offsetof(WmrParams, eps_sgn)},
-    {"x0", offsetof(WmrParams, x0)},         {"y0", offsetof(WmrParams, y0)},
-    {"theta0", offsetof(WmrParams, theta0)}, {"v0", offsetof(WmrParams, v0)},
-    {"omega0", offsetof(WmrParams, omega0)}, {"h_max", offsetof(WmrParams, h_max)},
+#define WMR_PARAM_INFO(name, vr, start, bound, tunable) \
+    {#name, offsetof(WmrParams, name), bound, tunable},
+    WMR_PARAMETERS(WMR_PARAM_INFO)
+#undef WMR_PARAM_INFO
 };
 
 double *wmr_param_ptr(WmrParams *p, int k) {
     return (double *)((char *)p + wmr_param_table[k].offset);
 }
 
-/* Parameters that must be > 0 (they divide or are physical sizes) and >= 0. */
-static const char *const positive[] = {"r", "b", "m_c", "m_w", "I_c", "R_a", "eps_sgn", "h_max"};
-static const char *const nonnegative[] = {"d", "I_m", "K1", "K2", "L_a",
-                                          "F_v_lin", "F_c_lin", "F_v_ang", "F_c_ang"};
-
-static int in_list(const char *name, const char *const *list, size_t n) {
-    for (size_t k = 0; k < n; k++)
-        if (strcmp(name, list[k]) == 0) return 1;
-    return 0;
+int wmr_check_param(int k, double x, char *msg, size_t msg_size) {
+    const char *name = wmr_param_table[k].name;
+    /* A NaN passes no comparison, so finiteness is checked first and separately. */
+    if (!isfinite(x)) {
+        snprintf(msg, msg_size, "parameter %s = %g is not finite", name, x);
+        return 0;
+    }
+    if (wmr_param_table[k].bound == WMR_BOUND_POSITIVE && !(x > 0)) {
+        snprintf(msg, msg_size, "parameter %s = %g must be > 0", name, x);
+        return 0;
+    }
+    if (wmr_param_table[k].bound == WMR_BOUND_NONNEGATIVE && !(x >= 0)) {
+        snprintf(msg, msg_size, "parameter %s = %g must be >= 0", name, x);
+        return 0;
+    }
+    return 1;
 }
 
 int wmr_check_params(const WmrParams *p, char *msg, size_t msg_size) {
     WmrParams copy = *p;
-    for (int k = 0; k < WMR_NPARAMS; k++) {
-        const char *name = wmr_param_table[k].name;
-        const double value = *wmr_param_ptr(&copy, k);
-        /* A NaN passes no comparison, so finiteness is checked first and separately. */
-        if (!isfinite(value)) {
-            snprintf(msg, msg_size, "parameter %s = %g is not finite", name, value);
-            return 0;
-        }
-        if (in_list(name, positive, sizeof positive / sizeof positive[0]) && !(value > 0)) {
-            snprintf(msg, msg_size, "parameter %s = %g must be > 0", name, value);
-            return 0;
-        }
-        if (in_list(name, nonnegative, sizeof nonnegative / sizeof nonnegative[0])
-            && !(value >= 0)) {
-            snprintf(msg, msg_size, "parameter %s = %g must be >= 0", name, value);
-            return 0;
-        }
-    }
+    for (int k = 0; k < WMR_NPARAMS; k++)
+        if (!wmr_check_param(k, *wmr_param_ptr(&copy, k), msg, msg_size)) return 0;
     if (msg_size > 0) msg[0] = '\0';
     return 1;
 }
@@ -86,7 +63,8 @@ static double inertia(const WmrParams *p) {
     return p->I_c + 2.0 * p->I_m + p->m_c * p->d * p->d + 2.0 * p->m_w * p->b * p->b;
 }
 
-/* K2/K1 converts wheel speed to back-EMF; K1 == 0 means a motor with no torque. */
+/* K2/K1 converts wheel speed to back-EMF. K1 > 0 is checked when initialization ends;
+ * the guard keeps outputs read during initialization (parameters not yet checked) finite. */
 static double emf_ratio(const WmrParams *p) { return p->K1 > 0 ? p->K2 / p->K1 : 0.0; }
 
 void wmr_derivatives(const WmrParams *p, const double s[WMR_NSTATES], const WmrInputs *u,

@@ -1,7 +1,7 @@
 /*
  * Equations of the wheeled mobile robot with DC motors (plant FMU "WMR").
  *
- * Paper eqs. (2)-(11) with the matrices of eq. (26); see DESIGN.md. This file knows
+ * Paper eqs. (2)-(11) with the matrices of eq. (26); see docs/equations.md. This file knows
  * nothing about FMI so that the same equations can be compiled and tested alone.
  * All quantities are SI: m, rad, s, kg, kg m^2, V, A, ohm, H, N, N m.
  */
@@ -10,44 +10,40 @@
 
 #include <stddef.h>
 
-/* Physical parameters plus the initial state and the largest RK4 step. */
+/* Value references, start values and bounds: generated from fmus/wmr/variables.toml. */
+#include "config.h"
+
+#define WMR_DOUBLE_FIELD(name, ...) double name;
+
+/* Physical parameters, the initial state and the largest RK4 step, in the order (and with
+ * the value references 0..WMR_NPARAMS-1) of the table; units in the table. */
 typedef struct {
-    double r, b, d;               /* wheel radius, half axle, axle-to-CoM distance (m) */
-    double m_c, m_w;              /* platform mass, one wheel mass (kg) */
-    double I_c, I_m;              /* platform yaw inertia, wheel diameter inertia (kg m^2) */
-    double K1, K2;                /* motor constants: tau = K1 u - K2 w (N m/V, N m s/rad) */
-    double R_a, L_a;              /* armature resistance (ohm) and inductance (H) */
-    double F_v_lin, F_c_lin;      /* viscous (N s/m) and Coulomb (N) linear friction */
-    double F_v_ang, F_c_ang;      /* viscous (N m s/rad) and Coulomb (N m) angular friction */
-    double eps_sgn;               /* sgn(s) ~ tanh(s/eps_sgn) */
-    double x0, y0, theta0, v0, omega0; /* initial pose (m, m, rad) and velocities */
-    double h_max;                 /* largest internal RK4 step (s) */
+    WMR_PARAMETERS(WMR_DOUBLE_FIELD)
 } WmrParams;
 
 /* Indices into the state vector. With L_a == 0 the currents are not integrated. */
 enum { WMR_X, WMR_Y, WMR_THETA, WMR_V, WMR_OMEGA, WMR_IR, WMR_IL, WMR_NSTATES };
 
-/* Inputs held over one communication step. */
+/* Inputs held over one communication step: u_r, u_l (V), tau_d_v (N), tau_d_w (N m). */
 typedef struct {
-    double u_r, u_l;       /* motor voltages (V) */
-    double tau_d_v;        /* disturbance force on v (N) */
-    double tau_d_w;        /* disturbance torque on omega (N m) */
+    WMR_INPUTS(WMR_DOUBLE_FIELD)
 } WmrInputs;
 
 /* Outputs: pose, velocities, motor currents and wheel speeds. */
 typedef struct {
-    double x, y, theta, v, omega, i_r, i_l, w_r, w_l;
+    WMR_OUTPUTS(WMR_DOUBLE_FIELD)
 } WmrOutputs;
 
-/* Defaults of DESIGN.md (Table 3 of the paper). */
+/* The start values of the table (Table 3 of the paper). */
 void wmr_default_params(WmrParams *p);
 
-/* Name and position of each parameter, in the order of WmrParams (and of the value
- * references 0..WMR_NPARAMS-1 of the FMU). */
-#define WMR_NPARAMS 22
+/* Name, position, bound (WMR_BOUND_*) and tunability of each parameter, in the order of
+ * WmrParams (and of the value references 0..WMR_NPARAMS-1 of the FMU). */
 typedef struct {
     const char *name;
     size_t offset;
+    int bound;
+    int tunable;
 } WmrParamInfo;
 extern const WmrParamInfo wmr_param_table[WMR_NPARAMS];
 
@@ -57,6 +53,9 @@ double *wmr_param_ptr(WmrParams *p, int k);
 /* Returns 1 when p is usable; otherwise 0 with a message naming the offending
  * parameter and the requirement written into msg (caller's buffer, so no globals). */
 int wmr_check_params(const WmrParams *p, char *msg, size_t msg_size);
+
+/* wmr_check_params for parameter k with value x alone. */
+int wmr_check_param(int k, double x, char *msg, size_t msg_size);
 
 /* Initial state from x0..omega0; currents start at 0. */
 void wmr_initial_state(const WmrParams *p, double s[WMR_NSTATES]);

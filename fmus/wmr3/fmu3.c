@@ -16,9 +16,9 @@
  *    with loggingOn = false, because a silent fmi3Error is useless to the user.
  *  - Every function of fmi3Functions.h is exported (importers such as FMPy resolve all
  *    of them); those WMR3 does not support log "not supported" and return fmi3Error.
- *  - Value references: 0..21 parameters (order of WmrParams), 22..25 inputs,
- *    26..34 outputs, the same as WMR; 35 is the independent variable "time" that FMI 3
- *    requires (read-only). See modelDescription.xml.
+ *  - Value references: those of WMR (from the variable table fmus/wmr/variables.toml,
+ *    through the generated config.h and modelDescription.xml); the one after the last
+ *    output is the independent variable "time" that FMI 3 requires (read-only).
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -27,8 +27,6 @@
 
 #include "fmi3Functions.h"
 #include "instance.h"
-
-#define WMR3_TOKEN "{8e2d4b7a-3f61-4c09-a5d8-71b0c9e2f463}"
 
 #define INSTANCE_MAGIC 0x574d5233u /* "WMR3" */
 
