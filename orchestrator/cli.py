@@ -118,7 +118,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         previous = _on_sigterm(_raise_interrupt)
         try:
             res = run_scenario(args.scenario, args.out, args.overrides,
-                               plots=not args.no_plots)
+                               plots=not args.no_plots, keep_in_memory=False)
         finally:
             _on_sigterm(previous)
         m = res.metrics

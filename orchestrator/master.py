@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ComponentError
-from .recorder import Recorder
+from .observers import Observer
 from .system import System
 
 __all__ = ["Master"]
@@ -45,21 +45,18 @@ class Master:
     Parameters
     ----------
     system : System
-    recorder : Recorder, optional
-        Default: an in-memory recorder of every signal.
+    observers : sequence of Observer
+        What each row goes to (:mod:`orchestrator.observers`): every observer gets the
+        whole signal bus once per base step.
     """
 
-    def __init__(self, system: System, recorder: Recorder | None = None) -> None:
+    def __init__(self, system: System, observers: list[Observer] | tuple = ()) -> None:
         self.system = system
         sc = system.scenario
         self.scenario = sc
-        self.recorder = recorder if recorder is not None else \
-            Recorder(system.recorded_signals)
-        rec = system.recorded
-        if len(rec) == len(system.signals):
-            self._row = None  # record the whole bus as it is
-        else:
-            self._row = lambda values: [values[i] for i in rec]
+        self.observers = list(observers)
+        #: Time (s) of the last recorded row, None before the first.
+        self.last_recorded: float | None = None
         self.values: list[float] = [0.0] * len(system.signals)
         self.n = 0
         self.events: list[dict[str, Any]] = []
@@ -145,6 +142,8 @@ class Master:
                 raise
             except Exception as exc:
                 raise ComponentError(e.name, t0, f"initialisation failed: {exc}") from exc
+        for o in self.observers:
+            o.start(self.system.signals, self.system.kinds, t0)
         self.initialized = True
 
     def _publish(self, e: _Entry, t: float) -> None:
@@ -187,8 +186,10 @@ class Master:
                     e.comp.do_step(t, e.step)
                     self._publish(e, t)
             current = None
-            row = self._row
-            self.recorder.record(t, self.values if row is None else row(self.values))
+            values = self.values
+            for o in self.observers:
+                o.record(n, t, values)
+            self.last_recorded = t
             if final:
                 return
             for e in self._continuous:
@@ -259,11 +260,16 @@ class Master:
         self.finished = True
 
     def close(self) -> None:
-        """Flush the recorder and terminate every component (once; later calls do nothing)."""
+        """Close the observers and terminate every component (once; later calls do
+        nothing)."""
         if self.closed:
             return
         self.closed = True
-        self.recorder.close()
+        for o in self.observers:
+            try:
+                o.close()
+            except Exception:  # closing one observer must not keep the others open
+                pass
         self.system.terminate()
 
     # -- reading -------------------------------------------------------------------

@@ -1,129 +1,197 @@
-"""Metrics of a run, as the contract (``DESIGN.md``) defines them.
+"""Tracking metrics, accumulated while the run goes (an observer of the master).
 
-Tracking errors are sampled at the controller instants (the ticks that are multiples of
-the controller's step) with ``t >= settle_time``::
+Tracking errors are sampled at the controller instants (ticks that are multiples of the
+controller's step) with ``t >= settle_time`` (the metric window)::
 
     mse_position = mean((x - x_r)^2 + (y - y_r)^2)              (m^2)
     mse_velocity = mean((v - v_r)^2 + (omega - omega_r)^2)      ((m/s)^2 + (rad/s)^2)
+    mse_heading  = mean(wrap(theta - theta_r)^2)                (rad^2)
+    max_position_error, p95_position_error                      (m), of |(x, y) - (x_r, y_r)|
+    iae_position = sum |e| T                                    (m s), T the controller step
+    control_effort = sum (u_r^2 + u_l^2) T                      (V^2 s)
+    saturation_fraction = share of samples with |u_r| or |u_l| >= u_limit (1 - 1e-9)
+    reverse_fraction = share of samples with v * v_r < 0 (driving against the reference)
+
+``x, y, theta, v, omega`` are the plant's outputs, ``x_r ... omega_r`` the reference's,
+``u_r, u_l`` the controller's; the scenario's ``[metrics]`` table names the three
+components (default ``plant``, ``reference``, ``controller``) and ``u_limit`` (V).
+Further windows (``[metrics] windows = { onset = 5.0 }``) repeat the tracking metrics
+from their own start time, with the window's name as a suffix (``mse_position_onset``).
+``max_abs_u`` is the largest |voltage| over every row. A metric whose signals are
+missing is None.
+
+The metrics read the whole signal bus, so a ``record`` list that leaves a signal out of
+``signals.csv`` never starves them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["compute_metrics", "tracking_errors"]
+__all__ = ["TRACKING_KEYS", "TrackingMetrics", "jsonable"]
+
+#: Keys of one window's tracking metrics.
+TRACKING_KEYS = ("mse_position", "mse_velocity", "mse_heading", "max_position_error",
+                 "p95_position_error", "iae_position", "control_effort",
+                 "saturation_fraction", "reverse_fraction", "n_samples")
+
+_TWO_PI = 2.0 * math.pi
 
 
-def tracking_errors(time: np.ndarray, signals: dict[str, np.ndarray], plant: str,
-                    reference: str, sample_step: float, settle_time: float,
-                    start_time: float = 0.0) -> dict[str, float | None]:
-    """``mse_position`` and ``mse_velocity`` of a recorded run.
+class _Window:
+    """The samples of one metric window.
+
+    Squared errors are kept per sample (one float per controller instant) and averaged
+    by numpy at the end: the same numbers, to the last bit, as the mean over the recorded
+    arrays, and bounded by the run's length, which is checked before the run.
+    """
+
+    __slots__ = ("start", "n", "pos2", "vel2", "head2", "effort", "saturated", "reverse",
+                 "u_n")
+
+    def __init__(self, start: float) -> None:
+        self.start = start
+        self.n = self.u_n = 0
+        self.pos2: list[float] = []
+        self.vel2: list[float] = []
+        self.head2: list[float] = []
+        self.effort = 0.0
+        self.saturated = self.reverse = 0
+
+
+class TrackingMetrics:
+    """Observer that accumulates the tracking metrics of the module docstring.
 
     Parameters
     ----------
-    time : ndarray, shape (n,)
-        Seconds.
-    signals : dict of str to ndarray, shape (n,)
-        Recorded columns, ``component.variable``.
-    plant, reference : str
-        Component names whose ``x, y, v, omega`` are compared.
+    plant, reference, controller : str
+        Component names whose signals are compared.
+    sample_ticks : int
+        The controller step in base steps: only ticks that are multiples count.
     sample_step : float
-        Controller step (s): only rows on this grid count.
+        The controller step (s), the ``T`` of the integrals.
     settle_time : float
-        Rows before this time (s) do not count.
-    start_time : float
-        Start of the run (s): the sampling grid is counted from here.
-
-    Returns
-    -------
-    dict
-        ``mse_position``, ``mse_velocity`` (None where a signal or a sample is missing)
-        and ``n_samples``.
+        Start of the main window (s).
+    windows : mapping of str to float, optional
+        Further windows: name -> start time (s).
+    u_limit : float, optional
+        Voltage bound (V) for ``saturation_fraction``; None: not computed.
     """
-    k = np.round((time - start_time) / sample_step)
-    on_grid = np.abs((time - start_time) - k * sample_step) <= 1e-9 * np.maximum(1.0, time)
-    mask = on_grid & (time >= settle_time - 1e-12)
-    out: dict[str, float | None] = {"mse_position": None, "mse_velocity": None,
-                                    "n_samples": int(mask.sum())}
-    if not mask.any():
+
+    def __init__(self, plant: str = "plant", reference: str = "reference",
+                 controller: str = "controller", sample_ticks: int = 1,
+                 sample_step: float = 1.0, settle_time: float = 0.0,
+                 windows: Mapping[str, float] | None = None,
+                 u_limit: float | None = None) -> None:
+        self.roles = (plant, reference, controller)
+        self.k = max(1, int(sample_ticks))
+        self.T = float(sample_step)
+        self.u_limit = None if u_limit is None else float(u_limit) * (1.0 - 1e-9)
+        self.windows: dict[str, _Window] = {"": _Window(float(settle_time))}
+        for name, start in (windows or {}).items():
+            self.windows[f"_{name}"] = _Window(float(start))
+        self.max_abs_u: float | None = None
+        self._idx: dict[str, int | None] = {}
+
+    def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
+        """Find the compared signals on the bus (missing ones give None metrics)."""
+        index = {s: i for i, s in enumerate(signals) if kinds[i] in ("real", "integer")}
+        plant, ref, ctrl = self.roles
+        for var in ("x", "y", "theta", "v", "omega"):
+            self._idx[var] = index.get(f"{plant}.{var}")
+            self._idx[f"{var}_r"] = index.get(f"{ref}.{var}")
+        self._idx["u_r"] = index.get(f"{ctrl}.u_r")
+        self._idx["u_l"] = index.get(f"{ctrl}.u_l")
+        i = self._idx
+        self._has_pos = None not in (i["x"], i["y"], i["x_r"], i["y_r"])
+        self._has_vel = None not in (i["v"], i["omega"], i["v_r"], i["omega_r"])
+        self._has_head = None not in (i["theta"], i["theta_r"])
+        self._u = [j for j in (i["u_r"], i["u_l"]) if j is not None]
+
+    def record(self, n: int, t: float, values: Sequence[Any]) -> None:
+        """Accumulate the row (the tracking sums only on the controller's grid)."""
+        if self._u:
+            m = max(abs(values[j]) for j in self._u)
+            if self.max_abs_u is None or m > self.max_abs_u:
+                self.max_abs_u = float(m)
+        if n % self.k:
+            return
+        i = self._idx
+        e2 = v2 = h2 = None
+        if self._has_pos:
+            dx, dy = values[i["x"]] - values[i["x_r"]], values[i["y"]] - values[i["y_r"]]
+            e2 = dx * dx + dy * dy
+        if self._has_vel:
+            dv, dw = values[i["v"]] - values[i["v_r"]], values[i["omega"]] - values[i["omega_r"]]
+            v2 = dv * dv + dw * dw
+            reverse = values[i["v"]] * values[i["v_r"]] < 0
+        if self._has_head:
+            d = values[i["theta"]] - values[i["theta_r"]]
+            d = math.pi - (math.pi - d) % _TWO_PI  # wrapped to (-pi, pi]
+            h2 = d * d
+        for w in self.windows.values():
+            if t < w.start - 1e-12:
+                continue
+            w.n += 1
+            if e2 is not None:
+                w.pos2.append(e2)
+            if v2 is not None:
+                w.vel2.append(v2)
+                w.reverse += reverse
+            if h2 is not None:
+                w.head2.append(h2)
+            if self._u:
+                w.effort += sum(values[j] * values[j] for j in self._u) * self.T
+                w.u_n += 1
+                if self.u_limit is not None and any(abs(values[j]) >= self.u_limit
+                                                    for j in self._u):
+                    w.saturated += 1
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def result(self) -> dict[str, Any]:
+        """The metrics so far: every window's :data:`TRACKING_KEYS` and ``max_abs_u``."""
+        out: dict[str, Any] = {}
+        for suffix, w in self.windows.items():
+            errs = np.sqrt(np.asarray(w.pos2))
+            vals = {
+                "mse_position": float(np.mean(w.pos2)) if w.pos2 else None,
+                "mse_velocity": float(np.mean(w.vel2)) if w.vel2 else None,
+                "mse_heading": float(np.mean(w.head2)) if w.head2 else None,
+                "max_position_error": float(errs.max()) if len(errs) else None,
+                "p95_position_error": float(np.percentile(errs, 95)) if len(errs) else None,
+                "iae_position": float(errs.sum() * self.T) if len(errs) else None,
+                "control_effort": w.effort if w.u_n else None,
+                "saturation_fraction": (w.saturated / w.u_n
+                                        if w.u_n and self.u_limit is not None else None),
+                "reverse_fraction": w.reverse / len(w.vel2) if w.vel2 else None,
+                "n_samples": w.n,
+            }
+            for k in TRACKING_KEYS:
+                out[f"{k}{suffix}"] = vals[k]
+            if suffix:
+                out[f"window_start{suffix}"] = w.start
+        out["max_abs_u"] = self.max_abs_u
         return out
 
-    def col(c: str, v: str):
-        return signals.get(f"{c}.{v}")
 
-    pos = [col(plant, "x"), col(plant, "y"), col(reference, "x"), col(reference, "y")]
-    if all(p is not None for p in pos):
-        x, y, xr, yr = (p[mask] for p in pos)
-        out["mse_position"] = float(np.mean((x - xr) ** 2 + (y - yr) ** 2))
-    vel = [col(plant, "v"), col(plant, "omega"), col(reference, "v"), col(reference, "omega")]
-    if all(p is not None for p in vel):
-        v, w, vr, wr = (p[mask] for p in vel)
-        out["mse_velocity"] = float(np.mean((v - vr) ** 2 + (w - wr) ** 2))
-    return out
-
-
-def compute_metrics(time: np.ndarray, signals: dict[str, np.ndarray], *, plant: str,
-                    reference: str, controller: str, controller_step: float | None,
-                    settle_time: float, start_time: float, wall_time_s: float,
-                    step_times_s: np.ndarray, events: list[dict[str, Any]]) -> dict[str, Any]:
-    """All metrics of ``metrics.json``.
-
-    Parameters
-    ----------
-    time : ndarray, shape (n,)
-        Recorded times (s).
-    signals : dict of str to ndarray, shape (n,)
-        Recorded columns ``component.variable``.
-    plant, reference, controller : str
-        Names of the components in these roles.
-    controller_step : float or None
-        The controller's step (s): tracking errors are sampled on its grid. None (no
-        controller in the scenario): every recorded row counts.
-    settle_time, start_time : float
-        Seconds; rows before ``settle_time`` do not count.
-    wall_time_s : float
-        Wall-clock duration of the run (s).
-    step_times_s : ndarray
-        Wall seconds of each controller step.
-    events : list of dict
-
-    Returns
-    -------
-    dict
-        ``mse_position`` (m^2), ``mse_velocity``, ``settle_time`` (s), ``max_abs_u`` (V),
-        ``wall_time_s``, ``simulated_time_s``, ``real_time_factor`` (simulated seconds
-        per wall second), ``controller_step_ms_median``, ``controller_step_ms_p99``,
-        ``n_samples``, ``events``. A value that cannot be computed (a signal missing,
-        no controller step times) is None.
-    """
-    step = controller_step if controller_step else (time[1] - time[0] if len(time) > 1 else 1.0)
-    m: dict[str, Any] = tracking_errors(time, signals, plant, reference, step, settle_time,
-                                        start_time)
-    m["settle_time"] = settle_time
-    us = [signals[c] for c in (f"{controller}.u_r", f"{controller}.u_l") if c in signals]
-    m["max_abs_u"] = float(max(np.max(np.abs(u)) for u in us)) if us and len(time) else None
-    m["wall_time_s"] = wall_time_s
-    simulated = float(time[-1] - time[0]) if len(time) > 1 else 0.0
-    m["simulated_time_s"] = simulated
-    m["real_time_factor"] = simulated / wall_time_s if wall_time_s > 0 else None
-    st = np.asarray(step_times_s, dtype=float)
-    m["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size else None
-    m["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) if st.size else None
-    m["events"] = [_jsonable(e) for e in events]
-    return {k: _jsonable(v) for k, v in m.items()}
-
-
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars as Python numbers and non-finite floats as strings
+    (``"inf"``, ``"nan"``), so that ``json.dumps`` writes standard JSON."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, (np.floating, float)):
         f = float(value)
         return f if math.isfinite(f) else str(f)
     if isinstance(value, np.integer):
         return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
     return value

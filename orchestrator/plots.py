@@ -6,7 +6,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_run", "pyplot", "save_figure"]
+__all__ = ["plot_columns", "plot_run", "pyplot", "save_figure"]
+
+
+def plot_columns(plant: str = "plant", reference: str = "reference",
+                 controller: str = "controller") -> list[str]:
+    """The signals :func:`plot_run` draws, for the thinned buffer that feeds it."""
+    return [f"{plant}.{v}" for v in ("x", "y", "v", "omega")] + \
+        [f"{reference}.{v}" for v in ("x", "y", "v", "omega")] + \
+        [f"{controller}.{v}" for v in ("u_r", "u_l")]
 
 
 def pyplot():

@@ -27,7 +27,6 @@ import numpy as np
 
 from fmus.plant_table import table
 
-from .recorder import read_signals_csv
 from .scenario import load_scenario, parse_scenario
 
 __all__ = ["CONTROLLERS", "PAPER_TABLE4", "make_report", "scenario_variant"]
@@ -94,7 +93,7 @@ def _run_one(args: tuple[dict[str, Any], str, str, float | None]) -> dict[str, A
         data["simulation"]["stop_time"] = stop_time
     sim = Simulation(parse_scenario(data, source), out_dir, keep_in_memory=False)
     res = sim.run(progress=False)
-    return res.metrics
+    return res.metrics, res.plot_data
 
 
 def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
@@ -135,15 +134,17 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
     jobs = jobs or os.cpu_count() or 1
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            metrics = list(pool.map(_run_one, tasks))
+            outcomes = list(pool.map(_run_one, tasks))
     else:
-        metrics = [_run_one(t) for t in tasks]
+        outcomes = [_run_one(t) for t in tasks]
     results: dict[str, dict[str, Any]] = {}
-    for (case, ctrl), m in zip(keys, metrics):
+    data: dict[tuple[str, str], Any] = {}
+    for (case, ctrl), (m, plot_data) in zip(keys, outcomes):
         results.setdefault(case, {})[ctrl] = m
+        data[case, ctrl] = plot_data
     (out / "report.json").write_text(json.dumps(results, indent=2) + "\n")
     write_table4(results, out)
-    write_figures(out, results)
+    write_figures(out, results, data)
     return results
 
 
@@ -184,13 +185,17 @@ def write_table4(results: dict[str, dict[str, Any]], out: Path) -> None:
     (out / "table4.md").write_text("\n".join(lines) + "\n")
 
 
-def _load(out: Path, case: str, ctrl: str):
-    path = out / case / ctrl / "signals.csv"
-    return read_signals_csv(path) if path.exists() else None
+def write_figures(out: Path, results: dict[str, dict[str, Any]],
+                  data: dict[tuple[str, str], Any]) -> list[Path]:
+    """Figs. 4-7 of the paper as PNG files in ``out``.
 
+    ``data[case, controller]`` is the ``(time, signals)`` plot data of each run (the
+    thinned buffer its :class:`~orchestrator.simulation.Results` carries).
+    """
 
-def write_figures(out: Path, results: dict[str, dict[str, Any]]) -> list[Path]:
-    """Figs. 4-7 of the paper as PNG files in ``out``."""
+    def _load(_out, case, ctrl):
+        return data.get((case, ctrl))
+
     from .plots import pyplot, save_figure
 
     plt = pyplot()

@@ -68,7 +68,8 @@ TOP_KEYS = {"name", "description", "simulation", "components", "connections", "m
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order"}
 COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries"}
 MAX_RETRIES = 10
-METRIC_KEYS = {"plant", "reference", "controller"}
+METRIC_KEYS = {"plant", "reference", "controller", "u_limit", "windows"}
+METRIC_ROLES = ("plant", "reference", "controller")
 ALGORITHMS = ("gauss-seidel", "jacobi")
 # Steps must be integer multiples of the base step up to this relative slack, because
 # decimal step sizes such as 0.1 / 0.02 are not exact in binary floating point.
@@ -148,6 +149,10 @@ class Scenario:
         ``(from_component, from_variable, to_component, to_variable)``.
     metrics : dict[str, str]
         Roles ``plant``, ``reference``, ``controller`` -> component names.
+    metric_windows : dict[str, float]
+        Further metric windows: name -> start time (s).
+    u_limit : float or None
+        Voltage bound (V) for the saturation metric.
     data : dict
         The raw TOML data after overrides, for writing next to the results.
     """
@@ -165,6 +170,8 @@ class Scenario:
     connections: list[tuple[str, str, str, str]]
     metrics: dict[str, str]
     data: dict[str, Any]
+    metric_windows: dict[str, float] = field(default_factory=dict)
+    u_limit: float | None = None
 
     @property
     def base_dir(self) -> Path:
@@ -361,17 +368,32 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
 
     metrics_raw = _table(source, "metrics", data.get("metrics", {}))
     _unknown(source, "metrics.", metrics_raw, METRIC_KEYS)
-    metrics = {role: role for role in METRIC_KEYS}
-    for role, cname in metrics_raw.items():
+    metrics = {role: role for role in METRIC_ROLES}
+    for role in METRIC_ROLES:
+        if role not in metrics_raw:
+            continue
+        cname = metrics_raw[role]
         if not isinstance(cname, str) or cname not in components:
             raise ScenarioError(source, f"metrics.{role}", f"names no component; expected one "
                                 f"of {list(components)}, got {cname!r}")
         metrics[role] = cname
+    u_limit = None
+    if "u_limit" in metrics_raw:
+        u_limit = _number(source, "metrics.u_limit", metrics_raw["u_limit"], positive=True)
+    windows_raw = _table(source, "metrics.windows", metrics_raw.get("windows", {}))
+    windows = {}
+    for wname, wstart in windows_raw.items():
+        key = dotted("metrics.windows", wname)
+        if not _BARE_KEY.match(str(wname)):
+            raise ScenarioError(source, key, "a window name is a bare key (letters, digits, "
+                                "_ and -): it becomes a suffix of the metric names")
+        windows[wname] = _number(source, key, wstart, nonnegative=True)
 
     return Scenario(
         name=name, source=source, start_time=start, stop_time=stop, base_step=base,
         n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
         components=components, connections=connections, metrics=metrics, data=data,
+        metric_windows=windows, u_limit=u_limit,
     )
 
 

@@ -28,8 +28,8 @@ import numpy as np
 
 from .errors import ComponentError, ScenarioError
 from .master import Master
-from .metrics import compute_metrics
-from .recorder import Recorder
+from .metrics import TrackingMetrics, jsonable
+from .observers import CsvWriter, MemoryRecorder, PlotBuffer
 from .scenario import Scenario, load_scenario
 from .system import build_system
 
@@ -59,6 +59,9 @@ class Results:
     error: str | None = None
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
+    #: ``(time, signals)`` of the thinned plot buffer (at most a few thousand evenly
+    #: spaced rows of the plotted signals), None when the run made no plots.
+    plot_data: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
 
     def __getitem__(self, signal: str) -> np.ndarray:
         try:
@@ -82,8 +85,9 @@ class Simulation:
         Where ``signals.csv`` is streamed during the run and where :meth:`run` writes
         ``metrics.json`` and the plots. None keeps everything in memory.
     keep_in_memory : bool
-        Keep the rows in memory too (default True; the CLI turns it off so that long
-        runs keep memory flat, and reads the CSV back at the end).
+        Keep every recorded row in memory for :meth:`results` (default True; the command
+        line turns it off, so that a long run's memory stays flat: its metrics and plots
+        come from observers that keep only what they need).
     plots : bool
         Write PNG plots at the end of :meth:`run` (only with ``out_dir``).
     """
@@ -98,14 +102,35 @@ class Simulation:
         try:
             if self.out_dir is not None:
                 self._made_out_dir = _prepare_out_dir(self.out_dir)
-            csv_path = self.out_dir / "signals.csv" if self.out_dir is not None else None
-            keep = keep_in_memory or csv_path is None
-            self.recorder = Recorder(self.system.recorded_signals, csv_path, keep=keep)
+            self.observers = self._observers(keep_in_memory or self.out_dir is None)
         except BaseException:
             self.system.terminate()
             raise
-        self.master = Master(self.system, self.recorder)
+        self.master = Master(self.system, list(self.observers.values()))
         self._results: Results | None = None
+
+    def _observers(self, keep: bool) -> dict[str, object]:
+        """The observers of this run: metrics always; the CSV, the plot buffer and the
+        in-memory rows as asked."""
+        sc, system = self.scenario, self.system
+        roles = sc.metrics
+        ctrl = sc.components.get(roles["controller"])
+        obs: dict[str, object] = {"metrics": TrackingMetrics(
+            roles["plant"], roles["reference"], roles["controller"],
+            sample_ticks=ctrl.ticks if ctrl else 1,
+            sample_step=ctrl.step if ctrl else sc.base_step,
+            settle_time=sc.settle_time, windows=sc.metric_windows, u_limit=sc.u_limit)}
+        recorded = system.recorded_signals
+        if self.out_dir is not None:
+            obs["csv"] = CsvWriter(self.out_dir / "signals.csv", recorded)
+            if self.plots:
+                from .plots import plot_columns
+
+                obs["plots"] = PlotBuffer(plot_columns(roles["plant"], roles["reference"],
+                                                       roles["controller"]))
+        if keep:
+            obs["memory"] = MemoryRecorder(sc.n_ticks + 1, recorded)
+        return obs
 
     @classmethod
     def from_file(cls, path: str | Path, overrides: list[str] | None = None,
@@ -185,29 +210,41 @@ class Simulation:
         if self._results is not None:
             return self._results
         m = self.master
-        m.close()  # results are final: flush the CSV, terminate the components
-        time, signals = self.recorder.arrays()
+        m.close()  # results are final: close the CSV, terminate the components
         sc = self.scenario
-        roles = sc.metrics
-        ctrl = sc.components.get(roles["controller"])
+        memory = self.observers.get("memory")
+        if memory is not None:
+            time, signals = memory.arrays()
+        else:
+            time, signals = np.zeros(0), {}
         events = m.all_events()
+        roles = sc.metrics
+        metrics: dict[str, Any] = {}
         try:
-            metrics = compute_metrics(
-                time, signals, plant=roles["plant"], reference=roles["reference"],
-                controller=roles["controller"],
-                controller_step=ctrl.step if ctrl else None, settle_time=sc.settle_time,
-                start_time=sc.start_time, wall_time_s=m.wall_time,
-                step_times_s=m.step_times(roles["controller"]), events=events)
+            metrics.update(self.observers["metrics"].result())
         except Exception as exc:  # the results on disk matter more than a statistic
-            metrics = {"wall_time_s": m.wall_time, "events": events,
-                       "metrics_error": f"{type(exc).__name__}: {exc}"}
+            metrics["metrics_error"] = f"{type(exc).__name__}: {exc}"
+        metrics["settle_time"] = sc.settle_time
+        metrics["wall_time_s"] = m.wall_time
+        start = sc.start_time
+        end = m.last_recorded if m.last_recorded is not None else start
+        metrics["simulated_time_s"] = end - start
+        metrics["real_time_factor"] = (end - start) / m.wall_time if m.wall_time > 0 else None
+        st = m.step_times(roles["controller"])
+        metrics["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size else None
+        metrics["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) \
+            if st.size else None
+        metrics["events"] = events
         metrics["scenario"] = sc.name
         metrics["stop_time"] = sc.stop_time
-        metrics["end_time"] = float(time[-1]) if len(time) else sc.start_time
+        metrics["end_time"] = end
         metrics["completed"] = m.error is None and m.finished
         metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
+        metrics = jsonable(metrics)
+        buffer = self.observers.get("plots")
         res = Results(time=time, signals=signals, metrics=metrics,
-                      error=metrics["error"], out_dir=self.out_dir)
+                      error=metrics["error"], out_dir=self.out_dir,
+                      plot_data=buffer.arrays() if buffer is not None else None)
         if self.out_dir is not None:
             res.files = self._write(res)
         self._results = res
@@ -217,8 +254,8 @@ class Simulation:
         """Give up before running: terminate the components and remove ``signals.csv``
         (and the output folder, if this simulation created it and it is empty)."""
         self.master.close()
-        csv_path = self.recorder.csv_path
-        if csv_path is not None:
+        if self.out_dir is not None:
+            csv_path = self.out_dir / "signals.csv"
             csv_path.unlink(missing_ok=True)
             if self._made_out_dir:
                 try:
@@ -232,17 +269,19 @@ class Simulation:
         files = [out / "signals.csv"]
         (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
         files.append(out / "metrics.json")
-        if self.plots and len(res.time) > 1:
+        if res.plot_data is not None:
             from .plots import plot_run
 
+            time, signals = res.plot_data
             roles = self.scenario.metrics
             try:
-                files += plot_run(res.time, res.signals, out, plant=roles["plant"],
-                                  reference=roles["reference"],
-                                  controller=roles["controller"], title=self.scenario.name)
+                if len(time) > 1:
+                    files += plot_run(time, signals, out, plant=roles["plant"],
+                                      reference=roles["reference"],
+                                      controller=roles["controller"], title=self.scenario.name)
             except Exception as exc:  # a plot is not worth the results already written
                 res.metrics["events"].append({
-                    "time": float(res.time[-1]), "component": "master",
+                    "time": res.metrics["end_time"], "component": "master",
                     "kind": "plot_failed", "message": f"{type(exc).__name__}: {exc}"})
                 (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
         return files
@@ -250,7 +289,7 @@ class Simulation:
 
 def run_scenario(path: str | Path, out_dir: str | Path | None = None,
                  overrides: list[str] | None = None, progress: bool | None = None,
-                 keep_in_memory: bool = False, plots: bool = True) -> Results:
+                 keep_in_memory: bool = True, plots: bool = True) -> Results:
     """Load, run and write one scenario; the function behind ``wmr-cosim run``.
 
     ``out_dir`` defaults to ``results/<scenario name>``.

@@ -29,6 +29,8 @@ class System:
         In exchange order.
     signals : list of str
         Every published output as ``component.variable``: the bus.
+    kinds : list of str
+        Value kind of each signal: ``real``, ``integer``, ``boolean`` or ``string``.
     recorded : list of int
         Bus indices of the recorded signals (every output unless a component's
         ``record`` list names fewer), in bus order.
@@ -45,6 +47,7 @@ class System:
     sources: dict[str, list[tuple[str, int]]] = field(default_factory=dict)
     outputs: dict[str, list[str]] = field(default_factory=dict)
     recorded: list[int] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
 
     @property
     def recorded_signals(self) -> list[str]:
@@ -138,6 +141,7 @@ def _wire(system: System) -> None:
                 system.recorded.append(len(system.signals))
             system.index[f"{cname}.{var}"] = len(system.signals)
             system.signals.append(f"{cname}.{var}")
+            system.kinds.append("real")
         system.sources[cname] = []
     for i, (fc, fv, tc, tv) in enumerate(sc.connections):
         key = f"connections[{i}]"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from orchestrator import Simulation, load_scenario, run_scenario
-from orchestrator.recorder import read_signals_csv
+from orchestrator.observers import read_signals_csv
 
 OPEN_LOOP = """
 name = "open"

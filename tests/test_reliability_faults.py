@@ -22,7 +22,7 @@ import pytest
 
 from orchestrator import Simulation, run_scenario
 from orchestrator.cli import main
-from orchestrator.recorder import read_signals_csv
+from orchestrator.observers import read_signals_csv
 
 REPO = Path(__file__).resolve().parents[1]
 CASE1 = REPO / "scenarios" / "paper_case1.toml"

@@ -1,0 +1,128 @@
+"""Observers: the CSV writer, the in-memory rows, the plot buffer and the metrics
+accumulator, each on its own and against an independent computation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator.metrics import TrackingMetrics
+from orchestrator.observers import CsvWriter, MemoryRecorder, PlotBuffer, read_signals_csv
+
+ODD = ["c.pos[1,1]", 'c.say "hi"', "c.x,y", "c. lead", "c.ünï"]
+
+
+def test_csv_round_trip_of_odd_names_and_every_kind(tmp_path):
+    signals = [*ODD, "c.n", "c.flag", "c.label"]
+    kinds = ["real"] * len(ODD) + ["integer", "boolean", "string"]
+    w = CsvWriter(tmp_path / "s.csv")
+    w.start(signals, kinds, 0.0)
+    rows = []
+    for n in range(5):
+        vals = [0.1 * n + k / 3 for k in range(len(ODD))] + [n - 2, n % 2 == 0,
+                                                             f'a, "b" {n}']
+        rows.append(vals)
+        w.record(n, 0.02 * n, vals)
+    w.close()
+    t, sig = read_signals_csv(tmp_path / "s.csv")
+    assert list(sig) == signals
+    assert t.tolist() == [0.02 * n for n in range(5)]
+    for j, name in enumerate(ODD):
+        assert sig[name].tolist() == [r[j] for r in rows]  # bit-exact through repr
+    assert sig["c.n"].tolist() == [-2, -1, 0, 1, 2]
+    assert sig["c.flag"].tolist() == [1, 0, 1, 0, 1]
+    assert sig["c.label"].tolist() == [r[-1] for r in rows]
+
+
+def test_csv_rows_are_on_disk_as_soon_as_recorded(tmp_path):
+    w = CsvWriter(tmp_path / "s.csv", columns=["a"])
+    w.start(["a", "b"], ["real", "real"], 0.0)
+    w.record(0, 0.0, [1.5, 2.5])
+    # Not closed: a reader (or a crash of this process) sees the row already.
+    t, sig = read_signals_csv(tmp_path / "s.csv")
+    assert t.tolist() == [0.0] and sig == {"a": pytest.approx(np.array([1.5]))}
+    w.close()
+    w.close()
+
+
+def test_memory_recorder_keeps_types_and_refuses_overflow():
+    m = MemoryRecorder(3, columns=["r", "i", "b", "s"])
+    m.start(["r", "i", "b", "s", "unused"], ["real", "integer", "boolean", "string", "real"],
+            0.0)
+    big = 2**64 - 1
+    for n, (i, s) in enumerate([(1, "x"), (big, "y"), (-3, "z")]):
+        m.record(n, float(n), [n * 0.5, i, n == 1, s, 9.0])
+    with pytest.raises(RuntimeError, match="3 rows"):
+        m.record(3, 3.0, [0.0, 0, False, "", 0.0])
+    t, sig = m.arrays()
+    assert list(sig) == ["r", "i", "b", "s"]
+    assert sig["r"].dtype == float and sig["b"].dtype == bool
+    assert sig["i"].tolist() == [1, big, -3]  # exact, beyond int64
+    assert sig["s"].tolist() == ["x", "y", "z"]
+
+
+def test_plot_buffer_is_bounded_and_evenly_spaced():
+    b = PlotBuffer(["a", "missing", "s"], max_rows=64)
+    b.start(["a", "s"], ["real", "string"], 0.0)
+    n_rows = 10_001
+    for n in range(n_rows):
+        b.record(n, n * 0.01, [math.sin(n), "text"])
+    t, sig = b.arrays()
+    assert list(sig) == ["a"]  # missing and non-real signals are left out
+    assert len(t) <= 65
+    assert t[0] == 0.0 and t[-1] == pytest.approx((n_rows - 1) * 0.01)
+    steps = np.diff(t[:-1])
+    assert np.allclose(steps, steps[0])
+    assert sig["a"] == pytest.approx(np.sin(np.round(t / 0.01)))
+
+
+def test_tracking_metrics_against_arrays():
+    """The accumulator against the definitions evaluated on whole arrays."""
+    rng = np.random.default_rng(3)
+    names = [f"plant.{v}" for v in ("x", "y", "theta", "v", "omega")] + \
+            [f"ref.{v}" for v in ("x", "y", "theta", "v", "omega")] + ["ctl.u_r", "ctl.u_l"]
+    n = 501
+    data = rng.normal(size=(n, len(names)))
+    data[:, 10:] *= 10
+    time = np.arange(n) * 0.02
+    m = TrackingMetrics("plant", "ref", "ctl", sample_ticks=5, sample_step=0.1,
+                        settle_time=2.0, windows={"late": 6.0}, u_limit=12.0)
+    m.start(names, ["real"] * len(names), 0.0)
+    for k in range(n):
+        m.record(k, time[k], list(data[k]))
+    r = m.result()
+    col = {name: data[:, j] for j, name in enumerate(names)}
+    for suffix, start in (("", 2.0), ("_late", 6.0)):
+        mask = (np.arange(n) % 5 == 0) & (time >= start - 1e-12)
+        ex = col["plant.x"][mask] - col["ref.x"][mask]
+        ey = col["plant.y"][mask] - col["ref.y"][mask]
+        e = np.hypot(ex, ey)
+        dth = (col["plant.theta"] - col["ref.theta"])[mask]
+        dth = np.angle(np.exp(1j * dth))
+        u = np.stack([col["ctl.u_r"][mask], col["ctl.u_l"][mask]], axis=1)
+        assert r[f"mse_position{suffix}"] == np.mean(ex**2 + ey**2)
+        assert r[f"mse_velocity{suffix}"] == pytest.approx(np.mean(
+            (col["plant.v"] - col["ref.v"])[mask] ** 2
+            + (col["plant.omega"] - col["ref.omega"])[mask] ** 2), rel=1e-14)
+        assert r[f"mse_heading{suffix}"] == pytest.approx(np.mean(dth**2), rel=1e-12)
+        assert r[f"max_position_error{suffix}"] == pytest.approx(e.max(), rel=1e-14)
+        assert r[f"p95_position_error{suffix}"] == pytest.approx(np.percentile(e, 95), rel=1e-14)
+        assert r[f"iae_position{suffix}"] == pytest.approx(e.sum() * 0.1, rel=1e-12)
+        assert r[f"control_effort{suffix}"] == pytest.approx((u**2).sum() * 0.1, rel=1e-12)
+        assert r[f"saturation_fraction{suffix}"] == pytest.approx(
+            np.mean(np.any(np.abs(u) >= 12.0 * (1 - 1e-9), axis=1)))
+        assert r[f"reverse_fraction{suffix}"] == pytest.approx(
+            np.mean(col["plant.v"][mask] * col["ref.v"][mask] < 0))
+        assert r[f"n_samples{suffix}"] == mask.sum()
+    assert r["max_abs_u"] == np.abs(data[:, 10:]).max()
+
+
+def test_tracking_metrics_missing_signals_are_none():
+    m = TrackingMetrics("plant", "reference", "controller", sample_ticks=1, sample_step=0.1)
+    m.start(["plant.x", "reference.x"], ["real", "real"], 0.0)
+    m.record(0, 0.0, [1.0, 2.0])
+    r = m.result()
+    assert r["mse_position"] is None and r["mse_velocity"] is None and r["max_abs_u"] is None
+    assert r["n_samples"] == 1
