@@ -10,7 +10,7 @@ Python script would. Reported per run, then the median over the repetitions:
 - the controller's ``do_step`` latency (median and 99th percentile, ms) over the run's
   samples, which the controller times itself (``step_times``).
 
-Run alone: ``python -m benchmarks.bench_case1 [--repeat N] [--quick]``.
+Run alone: ``python -m wmr_benchmarks.bench_case1 [--repeat N] [--quick]``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from benchmarks.common import SCENARIO_DIR, figure, main_for, median, percentile
+from .common import figure, main_for, median, percentile, scenario_path
 
 TARGET_RTF = 60.0           # at least 60x faster than real time
 TARGET_STEP_P99_MS = 2.0    # controller step p99 <= 2 ms
@@ -42,7 +42,7 @@ def run_once(stop_time: float | None = None) -> dict[str, Any]:
 
     overrides = [f"simulation.stop_time={stop_time!r}"] if stop_time is not None else None
     t0 = time.perf_counter()
-    sim = Simulation(load_scenario(SCENARIO_DIR / "paper_case1.toml", overrides), plots=False)
+    sim = Simulation(load_scenario(scenario_path("paper_case1"), overrides), plots=False)
     sim.initialize()
     setup = time.perf_counter() - t0
     res = sim.run(progress=False)
@@ -75,7 +75,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``figures`` (name -> :func:`benchmarks.common.figure`), ``runs`` (list of
+        ``figures`` (name -> :func:`wmr_benchmarks.common.figure`), ``runs`` (list of
         :func:`run_once` results).
     """
     stop = 10.0 if quick else None
@@ -95,7 +95,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line of ``python -m benchmarks.bench_case1``."""
+    """Command line of ``python -m wmr_benchmarks.bench_case1``."""
     main_for("bench_case1", run, argv)
 
 

@@ -18,7 +18,7 @@ On the fuzzy predictor the paper's case 1 controller builds (its approximate mod
 
 Each figure is the median over ``repeat`` rounds of the mean over a batch of calls.
 
-Run alone: ``python -m benchmarks.bench_fuzzy [--repeat N] [--quick]``.
+Run alone: ``python -m wmr_benchmarks.bench_fuzzy [--repeat N] [--quick]``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import figure, main_for, median, time_per_call
+from .common import figure, main_for, median, time_per_call
 
 # The controller's approximate model in paper case 1.
 MODEL = {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
@@ -109,7 +109,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line of ``python -m benchmarks.bench_fuzzy``."""
+    """Command line of ``python -m wmr_benchmarks.bench_fuzzy``."""
     main_for("bench_fuzzy", run, argv)
 
 

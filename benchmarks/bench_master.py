@@ -21,7 +21,7 @@ Only the stepping loop is timed (instantiation and initialisation are not). The
 repetitions of all peers are interleaved so that a slow phase of a shared machine hits
 them alike; ratios are ``orchestrator / peer`` of the medians.
 
-Run alone: ``python -m benchmarks.bench_master [--repeat N] [--quick]``.
+Run alone: ``python -m wmr_benchmarks.bench_master [--repeat N] [--quick]``.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import REPO, figure, main_for, median
+from .common import figure, main_for, median
 
 TARGET_OVERHEAD = 1.3       # orchestrator <= 1.3x a bare FMPy loop
 H = 0.02
@@ -66,7 +66,7 @@ def schedule(n_steps: int) -> list[tuple[int, float, float]]:
 def _fmu() -> Path:
     from fmus.build import ensure_fmu
 
-    return Path(ensure_fmu("wmr", REPO / "build" / "fmus"))
+    return Path(ensure_fmu("wmr"))
 
 
 # -- orchestrator ------------------------------------------------------------------
@@ -340,7 +340,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line of ``python -m benchmarks.bench_master``."""
+    """Command line of ``python -m wmr_benchmarks.bench_master``."""
     main_for("bench_master", run, argv)
 
 

@@ -18,7 +18,7 @@ difference of each solver's solution from the reference's (V). Then how the solv
 grows with the horizons: QPs from :meth:`components.nmpc.NMPCController.linearise` at
 states of the same run, for ``Np`` from 5 to 40 and ``Nc`` from 1 to 10.
 
-Run alone: ``python -m benchmarks.bench_qp [--repeat N] [--quick]``.
+Run alone: ``python -m wmr_benchmarks.bench_qp [--repeat N] [--quick]``.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import SCENARIO_DIR, figure, main_for, median
+from .common import figure, main_for, median, scenario_path
 
 REFERENCE = "qpsolvers_clarabel"
 OTHER_QPSOLVERS = ("osqp", "daqp", "proxqp")
@@ -50,7 +50,7 @@ def capture(stop_time: float) -> tuple[list[tuple[np.ndarray, ...]], dict[str, A
     """
     from orchestrator import Simulation, load_scenario
 
-    sc = load_scenario(SCENARIO_DIR / "paper_case1.toml",
+    sc = load_scenario(scenario_path("paper_case1"),
                        [f"simulation.stop_time={stop_time!r}"])
     sim = Simulation(sc, plots=False)
     ctrl = sim.system.components["controller"]
@@ -221,7 +221,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line of ``python -m benchmarks.bench_qp``."""
+    """Command line of ``python -m wmr_benchmarks.bench_qp``."""
     main_for("bench_qp", run, argv)
 
 

@@ -14,8 +14,15 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = REPO / "scenarios"
+
+def scenario_path(name: str) -> Path:
+    """The file of a shipped scenario (``paper_case1``), wherever the project is installed."""
+    from orchestrator.scenario import find_scenario
+
+    path = find_scenario(name)
+    if not path.exists():
+        raise FileNotFoundError(f"no shipped scenario {name!r}")
+    return path
 
 #: Distributions whose versions decide the figures; missing ones are reported as None.
 VERSIONED = ("numpy", "scipy", "fmpy", "clarabel", "qpsolvers", "osqp", "daqp", "proxsuite",
@@ -106,20 +113,20 @@ def figure(value: float, unit: str, target: tuple[str, float] | None = None,
 
 
 def dump(result: dict[str, Any]) -> None:
-    """Print a module's result as JSON (for ``python -m benchmarks.bench_x``)."""
+    """Print a module's result as JSON (for ``python -m wmr_benchmarks.bench_x``)."""
     print(json.dumps(result, indent=2, default=float))
 
 
 def main_for(module: str, run: Callable[[int, bool], dict[str, Any]],
              argv: list[str] | None = None) -> None:
-    """Command line shared by the ``python -m benchmarks.<module>`` entry points.
+    """Command line shared by the ``python -m wmr_benchmarks.<module>`` entry points.
 
     Parses ``--repeat N`` and ``--quick``, runs ``run(repeat, quick)`` and prints the
     result as JSON.
     """
     import argparse
 
-    p = argparse.ArgumentParser(prog=f"python -m benchmarks.{module}")
+    p = argparse.ArgumentParser(prog=f"python -m wmr_benchmarks.{module}")
     p.add_argument("--repeat", type=int, default=5, help="repetitions per measurement")
     p.add_argument("--quick", action="store_true", help="fewer repetitions, shorter runs")
     a = p.parse_args(argv)

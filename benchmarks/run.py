@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks import bench_case1, bench_fuzzy, bench_master, bench_qp
-from benchmarks.common import machine
+from . import bench_case1, bench_fuzzy, bench_master, bench_qp
+from .common import machine
 
 __all__ = ["run_benchmarks", "markdown"]
 

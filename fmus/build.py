@@ -35,8 +35,8 @@ from fmus import generate
 from fmus.plant_table import TABLE_PATH
 from fmus.validate import binary_folder
 
-__all__ = ["BUILDERS", "BuildError", "build_all", "build_fmu", "build_wmr", "build_wmr3",
-           "ensure_fmu", "wmr3_sources", "wmr_sources"]
+__all__ = ["BUILDERS", "BuildError", "MissingBuilder", "build_all", "build_fmu", "build_wmr",
+           "build_wmr3", "ensure_fmu", "wmr3_sources", "wmr_sources"]
 
 #: Folder of the C sources of ``WMR``; next to this file both in the repository and in an
 #: installed package (the sources are package data).
@@ -101,13 +101,13 @@ class _CFmu:
 _WMR = _CFmu("WMR", 2, WMR_DIR / "fmu.c", lambda: binary_folder("2.0"))
 _WMR3 = _CFmu("WMR3", 3, WMR3_DIR / "fmu3.c", lambda: binary_folder("3.0"))
 
-#: Builders whose FMU is compiled from C here: a failure of these is an error in
-#: :func:`build_all`, not a skip.
-_C_FMUS = ("wmr", "wmr3")
-
 
 class BuildError(RuntimeError):
     """An FMU could not be built (missing compiler, compile error, missing builder)."""
+
+
+class MissingBuilder(BuildError):
+    """An optional builder's tool is not installed (the message says how to get it)."""
 
 
 def default_out_dir() -> Path:
@@ -261,12 +261,17 @@ def build_wmr3(out_dir: Path) -> Path:
 
 def _build_unicycle(out_dir: Path) -> Path:
     try:
-        from fmus.unicycle.build import build
-    except ImportError as exc:
-        raise BuildError(
-            f"the unicycle FMU builder (fmus.unicycle.build) is not available: {exc}"
-        ) from exc
-    return Path(build(Path(out_dir)))
+        import pythonfmu  # noqa: F401  (only to tell a missing tool from a failing build)
+    except ImportError:
+        raise MissingBuilder("Unicycle.fmu is built with PythonFMU, which is not installed; "
+                             "get it with: pip install 'wmr-cosim[interop]' (or pip install "
+                             "pythonfmu)") from None
+    from fmus.unicycle.build import build
+
+    try:
+        return Path(build(Path(out_dir)))
+    except RuntimeError as exc:
+        raise BuildError(f"building Unicycle.fmu failed: {exc}") from exc
 
 
 #: Builders by FMU name: each takes the output folder and returns the written ``.fmu``.
@@ -314,8 +319,9 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
 def build_all(out_dir: Path | None = None) -> list[Path]:
     """Build every registered FMU (``WMR.fmu``, ``WMR3.fmu``, ``Unicycle.fmu``).
 
-    A failure of the C plants is raised; a Python builder whose module is missing is
-    skipped with a message.
+    A failure is raised, except that of an optional builder whose tool is not installed
+    (:class:`MissingBuilder`): that FMU is skipped with one line on stderr saying how to
+    get the tool.
 
     Parameters
     ----------
@@ -332,10 +338,8 @@ def build_all(out_dir: Path | None = None) -> list[Path]:
     for name in BUILDERS:
         try:
             built.append(build_fmu(name, out_dir))
-        except BuildError as exc:
-            if name in _C_FMUS:
-                raise
-            print(f"skipping FMU {name!r}: {exc}", file=sys.stderr)
+        except MissingBuilder as exc:
+            print(f"skipped: {exc}", file=sys.stderr)
     return built
 
 

@@ -62,7 +62,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
-__all__ = ["ComponentSpec", "Scenario", "apply_overrides", "load_scenario", "parse_scenario"]
+__all__ = ["ComponentSpec", "SCENARIO_GROUP", "Scenario", "apply_overrides", "find_scenario",
+           "load_scenario", "parse_scenario", "shipped_scenarios"]
+
+#: Entry-point group of the packages whose scenario folders ``run NAME`` searches.
+SCENARIO_GROUP = "wmr_cosim.scenarios"
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order"}
@@ -180,13 +184,46 @@ class Scenario:
         return p.parent if p.suffix else Path.cwd()
 
 
+def shipped_scenarios() -> dict[str, Path]:
+    """Scenarios that installed packages ship: name (file stem) -> file.
+
+    Each entry point of :data:`SCENARIO_GROUP` names a package whose ``*.toml`` files
+    are scenarios (``wmr_experiments.scenarios``: the paper's and the studies' ones).
+    """
+    from importlib import metadata, resources
+
+    found: dict[str, Path] = {}
+    for ep in metadata.entry_points(group=SCENARIO_GROUP):
+        try:
+            folder = resources.files(ep.value)
+        except (ImportError, TypeError):  # a broken registration: its scenarios are absent
+            continue
+        for item in folder.iterdir():
+            if item.name.endswith(".toml"):
+                found.setdefault(item.name[:-5], Path(str(item)))
+    return found
+
+
+def find_scenario(target: str | Path) -> Path:
+    """The scenario file ``target`` names: a path, or else a shipped scenario's name.
+
+    ``paper_case1`` (or ``paper_case1.toml``) finds the file an installed package ships
+    when no such file exists here, so ``wmr-cosim run paper_case1`` works from any folder.
+    """
+    path = Path(target)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    name = path.name[:-5] if path.name.endswith(".toml") else path.name
+    return shipped_scenarios().get(name, path)
+
+
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read, override and check a scenario file.
 
     Parameters
     ----------
     path : str or Path
-        The TOML file.
+        The TOML file, or the name of a shipped scenario (:func:`find_scenario`).
     overrides : list of str, optional
         ``"dotted.key=value"`` strings as given to ``--set``; a value is read as TOML
         (``40``, ``true``, ``[1, 2]``, ``"text"``) and otherwise taken as a bare string.
@@ -200,10 +237,12 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     ScenarioError
         On any problem, naming the file, the key and what is expected.
     """
-    path = Path(path)
+    path = find_scenario(path)
     source = str(path)
     if not path.exists():
-        raise ScenarioError(source, "", "no such scenario file")
+        known = sorted(shipped_scenarios())
+        raise ScenarioError(source, "", "no such scenario file (nor a shipped scenario of "
+                            f"that name; shipped: {', '.join(known) or 'none'})")
     if not path.is_file():
         raise ScenarioError(source, "", "is not a file; expected a TOML scenario file")
     try:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 
-from benchmarks.run import run_benchmarks
+from wmr_benchmarks.run import run_benchmarks
 
 EXPECTED = {
     "case1": ("case1_wall_s", "case1_realtime_factor", "controller_step_ms_median",

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from orchestrator import Simulation, load_scenario
-from orchestrator.report import make_report, scenario_variant
 from orchestrator.scenario import parse_scenario
+from wmr_experiments.report import make_report, scenario_variant
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CASE1 = SCENARIOS / "paper_case1.toml"

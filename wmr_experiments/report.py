@@ -26,12 +26,10 @@ from typing import Any
 import numpy as np
 
 from fmus.plant_table import table
-
-from .scenario import load_scenario, parse_scenario
+from orchestrator.scenario import find_scenario, load_scenario, parse_scenario
 
 __all__ = ["CONTROLLERS", "PAPER_TABLE4", "make_report", "scenario_variant"]
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 CASES = ("paper_case1", "paper_case2")
 CONTROLLERS = ("adaptive", "non_adaptive", "baseline", "oracle")
 LABELS = {
@@ -85,7 +83,7 @@ def scenario_variant(data: dict[str, Any], controller: str) -> dict[str, Any]:
 
 
 def _run_one(args: tuple[dict[str, Any], str, str, float | None]) -> dict[str, Any]:
-    from .simulation import Simulation
+    from orchestrator.simulation import Simulation
 
     data, source, out_dir, stop_time = args
     if stop_time is not None:
@@ -124,7 +122,7 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
     ensure_fmu("wmr")  # build once here, not in each worker at the same time
     tasks, keys = [], []
     for case in cases:
-        path = SCENARIO_DIR / f"{case}.toml"
+        path = find_scenario(case)
         data = load_scenario(path).data
         for ctrl in controllers:
             variant = scenario_variant(data, ctrl)
@@ -196,7 +194,7 @@ def write_figures(out: Path, results: dict[str, dict[str, Any]],
     def _load(_out, case, ctrl):
         return data.get((case, ctrl))
 
-    from .plots import pyplot, save_figure
+    from orchestrator.plots import pyplot, save_figure
 
     plt = pyplot()
     written = []
