@@ -6,8 +6,16 @@ does) or with ``--run-slow``; ``-m slow`` selects only them.
 """
 
 import os
+from pathlib import Path
 
 import pytest
+
+# The tests' own components (tests/support) are named by the scenarios the tests write;
+# scenarios may name modules only from allowed folders, and this is the tests' folder.
+_SUPPORT = str(Path(__file__).resolve().parent / "tests" / "support")
+_allowed = [p for p in os.environ.get("WMR_COSIM_ALLOW_MODULES", "").split(os.pathsep) if p]
+if _SUPPORT not in _allowed:
+    os.environ["WMR_COSIM_ALLOW_MODULES"] = os.pathsep.join([*_allowed, _SUPPORT])
 
 
 def pytest_addoption(parser):

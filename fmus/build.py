@@ -33,7 +33,7 @@ from pathlib import Path
 
 from fmus import generate
 from fmus.plant_table import TABLE_PATH
-from fmus.validate import binary_folder
+from fmus.platform import binary_folder
 
 __all__ = ["BUILDERS", "BuildError", "MissingBuilder", "build_all", "build_fmu", "build_wmr",
            "build_wmr3", "ensure_fmu", "wmr3_sources", "wmr_sources"]

@@ -47,6 +47,10 @@ def _register_run(sub) -> None:
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value by its dotted path (repeatable)")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    r.add_argument("--allow-module", dest="allow_modules", action="append", default=[],
+                   type=Path, metavar="PATH",
+                   help="a folder whose Python modules the scenario's type keys may name "
+                        "(repeatable; the project's own components are always allowed)")
     r.set_defaults(handler=_run)
 
 
@@ -137,7 +141,8 @@ def _run(args: argparse.Namespace) -> int:
     previous = _on_sigterm(_raise_interrupt)
     try:
         res = run_scenario(args.scenario, args.out, args.overrides,
-                           plots=not args.no_plots, keep_in_memory=False)
+                           plots=not args.no_plots, keep_in_memory=False,
+                           allow_modules=args.allow_modules)
     finally:
         _on_sigterm(previous)
     m = res.metrics

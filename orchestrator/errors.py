@@ -42,3 +42,27 @@ class ComponentError(RuntimeError):
         self.time = time
         self.message = message
         super().__init__(f"component {component!r} failed at t = {time:.6g} s: {message}")
+
+
+class StopRequested(Exception):
+    """A component asks to end the simulation (an FMU's terminate request).
+
+    Not a failure: the run ends normally at ``time`` with the rows so far, and the
+    request is recorded as an event.
+
+    Parameters
+    ----------
+    component : str
+        Name of the component in the scenario.
+    time : float
+        The time (s) the component reached.
+    message : str
+        What the component said.
+    """
+
+    def __init__(self, component: str, time: float, message: str) -> None:
+        self.component = component
+        self.time = time
+        self.message = message
+        super().__init__(f"component {component!r} asked to end the simulation at "
+                         f"t = {time:.9g} s: {message}")

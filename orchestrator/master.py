@@ -1,10 +1,19 @@
 """The fixed-step, multi-rate master algorithm.
 
 Time is kept as an integer tick count ``n``; the time of tick ``n`` is
-``start_time + n * base_step``, computed afresh each tick so that it never drifts
-(3000 ticks of 0.02 s end at exactly 60.0). A component with step ``H = k * base_step``
-steps at the ticks that are multiples of ``k``; between its steps its inputs and
-outputs are held (zero-order hold).
+``start_time + (stop_time - start_time) * n / N``, computed afresh each tick so that it
+never drifts (3000 ticks of 0.02 s end at exactly 60.0). A component with step
+``H = k * base_step`` steps at the ticks that are multiples of ``k``; between its steps
+its inputs and outputs are held (zero-order hold).
+
+Initialisation
+--------------
+Every component is initialised (FMUs: instantiated, parameters set, in initialisation
+mode). Then the connected inputs of the continuous components are set from their
+sources' initial outputs in the order of the direct-feedthrough dependencies, their
+outputs read again (so an output that depends on an input, such as a motor current on
+its voltage, shows the connected value), algebraic loops iterated as below, and the
+FMUs leave initialisation mode.
 
 Order of exchange at tick ``n`` (time ``t``)
 -------------------------------------------
@@ -13,14 +22,30 @@ Order of exchange at tick ``n`` (time ``t``)
    ``[t, t + H)``. With ``gauss-seidel`` (default) it reads the newest values: the plant
    outputs *at* ``t`` and the outputs that earlier sampled components produced at ``t``.
    With ``jacobi`` every component reads the values as they were when the tick began.
-2. The row of time ``t`` is recorded: every output as it stands at ``t``.
-3. *Continuous* components (FMUs, plants) due at ``t`` read their inputs (the sampled
-   outputs of step 1, both algorithms) and integrate from ``t`` to ``t + H``.
-4. The clock advances. A continuous component's new outputs (time ``t + H``) are
+2. *Continuous* components (FMUs, plants) due at ``t`` get their inputs (the values of
+   step 1, both algorithms; among themselves in order under Gauss-Seidel, as they stood
+   after step 1 under Jacobi); an output that depends directly on a changed input is
+   read again, so the row of ``t`` is consistent.
+3. Algebraic loops (cycles of direct-feedthrough paths, see :mod:`orchestrator.system`)
+   are solved at ``t`` by fixed-point iteration over the loop's components: each
+   re-evaluates with the newest values (a sampled one from its state before its step
+   at ``t``, which it must be able to save and restore) until no loop signal changes by
+   more than ``loop_tolerance * (1 + |value|)``, with relaxation ``loop_relaxation``, or
+   ``loop_max_iterations`` is reached (an event says so; the last iterate is used).
+   With ``loops = "delay"`` no iteration happens: a value read before it is updated
+   carries a one-step delay, on purpose.
+4. The row of time ``t`` is recorded: every output as it stands at ``t``.
+5. Continuous components due at ``t`` integrate from ``t`` to ``t + H``.
+6. The clock advances. A continuous component's new outputs (time ``t + H``) are
    published when the clock reaches ``t + H``, so nobody sees a value from the future.
 
 So a controller sampling at ``t = k * 0.1`` sees the plant state at exactly that time,
 and the voltage it computes drives the plant over ``[t, t + 0.1)`` with no extra delay.
+
+A component that asks to end the simulation (an FMU's terminate request,
+:class:`~orchestrator.errors.StopRequested`) ends the run normally: a last row is
+recorded at the time it reached (its outputs then, the others as they stood), an event
+names it, and the run counts as completed.
 """
 
 from __future__ import annotations
@@ -32,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ComponentError
+from .errors import ComponentError, ScenarioError, StopRequested
 from .observers import Observer
 from .system import System
 
@@ -48,6 +73,12 @@ class Master:
     observers : sequence of Observer
         What each row goes to (:mod:`orchestrator.observers`): every observer gets the
         whole signal bus once per base step.
+
+    Raises
+    ------
+    ScenarioError
+        When a sampled component sits on an algebraic loop that is to be iterated but
+        cannot save and restore its state.
     """
 
     def __init__(self, system: System, observers: list[Observer] | tuple = ()) -> None:
@@ -57,10 +88,11 @@ class Master:
         self.observers = list(observers)
         #: Time (s) of the last recorded row, None before the first.
         self.last_recorded: float | None = None
-        self.values: list[float] = [0.0] * len(system.signals)
+        self.values: list[Any] = [0.0] * len(system.signals)
         self.n = 0
         self.events: list[dict[str, Any]] = []
         self.error: BaseException | None = None
+        self.stop_request: StopRequested | None = None
         self.initialized = False
         self.closed = False
         #: Set (to a reason) by a signal handler to stop the run at the next tick
@@ -68,16 +100,16 @@ class Master:
         self.stop_requested: str | None = None
         self.finished = False
         self.wall_time = 0.0
-        names = list(system.components)
         self._entries = []
-        for cname in names:
-            comp = system.components[cname]
+        for cname, comp in system.components.items():
             spec = sc.components[cname]
             out_idx = [system.index[f"{cname}.{v}"] for v in system.outputs[cname]]
             srcs = system.sources[cname]
             self._entries.append(_Entry(cname, comp, spec.ticks, spec.ticks * sc.base_step,
                                         bool(getattr(comp, "sampled", False)), out_idx,
-                                        [n for n, _ in srcs], [i for _, i in srcs]))
+                                        [n for n, _ in srcs], [i for _, i in srcs],
+                                        [system.kinds[i] for i in out_idx],
+                                        system.feedthrough[cname]))
         for e in self._entries:
             e.bind()
         self._sampled = [e for e in self._entries if e.sampled]
@@ -85,6 +117,30 @@ class Master:
         self._pending: dict[int, list[_Entry]] = {}
         self._gauss_seidel = sc.algorithm == "gauss-seidel"
         self._recorded_final = False
+        self._loops = self._prepare_loops()
+
+    def _prepare_loops(self) -> list[_LoopPlan]:
+        settings = self.scenario.loops
+        if settings.mode != "iterate":
+            return []
+        by_name = {e.name: e for e in self._entries}
+        plans = []
+        for lp in self.system.loops:
+            members = [by_name[c] for c in lp.components]
+            for e in members:
+                if e.sampled and not (callable(getattr(e.comp, "get_state", None))
+                                      and callable(getattr(e.comp, "set_state", None))):
+                    raise ScenarioError(self.scenario.source, f"components.{e.name}",
+                                        f"{e.name} is on the algebraic loop {lp.describe()} "
+                                        "and is sampled, so iterating the loop repeats its "
+                                        "step at one instant; that needs get_state() and "
+                                        "set_state(state) on the component. Implement them, "
+                                        "or set simulation.loops = \"delay\"")
+                e.in_loop = True
+            idx = [self.system.index[s] for s in lp.signals]
+            real = [self.system.kinds[i] == "real" for i in idx]
+            plans.append(_LoopPlan(lp.describe(), members, idx, real))
+        return plans
 
     # -- clock -----------------------------------------------------------------------
     def time_of(self, n: int) -> float:
@@ -129,36 +185,84 @@ class Master:
                                 "kind": "interrupted", "message": why})
 
     def initialize(self) -> None:
-        """Initialise every component at the start time and publish initial outputs."""
+        """Initialise every component, exchange the initial values and publish them."""
         if self.initialized:
             return
         self._check_open()
         t0 = self.time_of(0)
-        for e in self._entries:
-            try:
+        current = None
+        try:
+            for e in self._entries:
+                current = e
                 e.comp.initialize(t0, e.step)
                 self._publish(e, t0)
-            except ComponentError:
-                raise
-            except Exception as exc:
-                raise ComponentError(e.name, t0, f"initialisation failed: {exc}") from exc
+            # Continuous components get their connected inputs while still initialising,
+            # in dependency order: a source's initial outputs first, then its consumers.
+            for e in self._init_order():
+                current = e
+                self._feed(e, self.values, force=True)
+                self._publish(e, t0)
+            for plan in self._loops:
+                self._iterate(plan, 0, t0, initial=True)
+            for e in self._entries:
+                current = e
+                exit_init = getattr(e.comp, "exit_initialization", None)
+                if callable(exit_init):
+                    exit_init()
+                self._publish(e, t0)
+            current = None
+        except (ComponentError, ScenarioError):
+            raise
+        except Exception as exc:
+            name = current.name if current is not None else "master"
+            raise ComponentError(name, t0, f"initialisation failed: {exc}") from exc
         for o in self.observers:
             o.start(self.system.signals, self.system.kinds, t0)
         self.initialized = True
 
+    def _init_order(self) -> list[_Entry]:
+        """Continuous components, each after the continuous sources of its
+        direct-feedthrough inputs where no loop prevents it (scenario order otherwise)."""
+        cont = self._continuous
+        owner = {}
+        for e in cont:
+            for i in e.out_idx:
+                owner[i] = e
+        deps = {e.name: {owner[i].name for i in e.in_idx if i in owner and owner[i] is not e}
+                for e in cont}
+        done: list[_Entry] = []
+        left = list(cont)
+        while left:
+            ready = [e for e in left if deps[e.name] <= {d.name for d in done}]
+            pick = ready[0] if ready else left[0]  # a loop: iterated afterwards
+            done.append(pick)
+            left.remove(pick)
+        return done
+
     def _publish(self, e: _Entry, t: float) -> None:
         vals = e.read()
-        if not all(map(math.isfinite, vals)):
-            for var, v in zip(e.comp.outputs, vals):
-                if not math.isfinite(v):
-                    raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
+        if e.all_real:
+            if not all(map(math.isfinite, vals)):
+                for var, v in zip(e.comp.outputs, vals):
+                    if not math.isfinite(v):
+                        raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
+        else:
+            vals = e.convert(vals, t)
         values = self.values
         for idx, v in zip(e.out_idx, vals):
             values[idx] = v
 
-    def _feed(self, e: _Entry, values: list[float]) -> None:
-        if e.in_names:
-            e.write([values[i] for i in e.in_idx])
+    def _feed(self, e: _Entry, values: list[Any], force: bool = False) -> bool:
+        """Set ``e``'s connected inputs from ``values``; True when they changed (or when
+        ``force``), i.e. when outputs with direct feedthrough must be read again."""
+        if not e.in_names:
+            return False
+        new = [values[i] for i in e.in_idx]
+        if e.holds_inputs and not force and new == e.last_in:
+            return False
+        e.write(new)
+        e.last_in = new
+        return True
 
     def step(self) -> None:
         """Advance one base step (see the module docstring for the order of exchange)."""
@@ -169,6 +273,8 @@ class Master:
             raise RuntimeError(f"the run is over: t = {self.time} s is the stop time")
         try:
             self._tick(final=False)
+        except StopRequested as exc:
+            self._stopped(exc)
         except (ComponentError, KeyboardInterrupt) as exc:
             self._failed(exc)
             raise
@@ -176,17 +282,28 @@ class Master:
     def _tick(self, final: bool) -> None:
         n = self.n
         t = self.time_of(n)
-        snapshot = self.values if self._gauss_seidel else list(self.values)
+        gs = self._gauss_seidel
+        values = self.values
         current = None
         try:
+            snapshot = values if gs else list(values)
             for e in self._sampled:
                 if n % e.ticks == 0:
                     current = e
+                    if e.in_loop:
+                        e.saved = e.comp.get_state()
                     self._feed(e, snapshot)
                     e.comp.do_step(t, e.step)
                     self._publish(e, t)
+            source = values if gs else list(values)
+            for e in self._continuous:
+                if n % e.ticks == 0:
+                    current = e
+                    if self._feed(e, source) and e.reread:
+                        self._publish(e, t)
             current = None
-            values = self.values
+            for plan in self._loops:
+                self._iterate(plan, n, t)
             for o in self.observers:
                 o.record(n, t, values)
             self.last_recorded = t
@@ -195,7 +312,6 @@ class Master:
             for e in self._continuous:
                 if n % e.ticks == 0:
                     current = e
-                    self._feed(e, self.values)
                     e.comp.do_step(t, e.step)
                     self._pending.setdefault(n + e.ticks, []).append(e)
             current = None
@@ -204,11 +320,68 @@ class Master:
             for e in self._pending.pop(self.n, ()):
                 current = e
                 self._publish(e, t_next)
+        except StopRequested as exc:
+            exc.entry = current
+            raise
         except ComponentError:
             raise
         except Exception as exc:
             name = current.name if current is not None else "master"
             raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+
+    def _iterate(self, plan: _LoopPlan, n: int, t: float, initial: bool = False) -> None:
+        """Fixed-point iteration of one algebraic loop at tick ``n`` (module docstring)."""
+        members = [e for e in plan.members if n % e.ticks == 0 and not (initial and e.sampled)]
+        if not members:
+            return
+        values = self.values
+        settings = self.scenario.loops
+        w, tol = settings.relaxation, settings.tolerance
+        idx, real = plan.idx, plan.real
+        for _ in range(settings.max_iterations):
+            old = [values[i] for i in idx]
+            source = values if self._gauss_seidel else list(values)
+            for e in members:
+                if e.sampled:
+                    e.comp.set_state(e.saved)
+                    self._feed(e, source, force=True)
+                    e.comp.do_step(t, e.step)
+                else:
+                    self._feed(e, source, force=True)
+                self._publish(e, t)
+            converged = True
+            for i, o, r in zip(idx, old, real):
+                v = values[i]
+                if r:
+                    if w != 1.0:
+                        v = values[i] = o + w * (v - o)
+                    if abs(v - o) > tol * (1.0 + abs(v)):
+                        converged = False
+                elif v != o:
+                    converged = False
+            if converged:
+                return
+        self.events.append({"time": t, "component": "master", "kind": "loop_not_converged",
+                            "message": f"the algebraic loop {plan.description} did not "
+                            f"converge in {settings.max_iterations} iterations at t = "
+                            f"{t:.6g} s; the last iterate is used"})
+
+    def _stopped(self, exc: StopRequested) -> None:
+        """A component asked to end the run: record the last row and finish normally."""
+        self.stop_request = exc
+        self.events.append({"time": exc.time, "component": exc.component,
+                            "kind": "stop_requested", "message": exc.message})
+        e = getattr(exc, "entry", None)
+        if e is not None:
+            try:
+                self._publish(e, exc.time)
+            except ComponentError:
+                pass  # its outputs at the stop are not readable: keep the last ones
+        for o in self.observers:
+            o.record(self.n, exc.time, self.values)
+        self.last_recorded = exc.time
+        self._recorded_final = True
+        self.finished = True
 
     def run_until(self, t_end: float, progress: Callable[[float], None] | None = None) -> None:
         """Step until the clock reaches ``t_end`` (s), rounded to the nearest tick."""
@@ -219,12 +392,14 @@ class Master:
         self._check_open()
         start = _time.perf_counter()
         try:
-            while self.n < n_end:
+            while self.n < n_end and not self.finished:
                 if self.stop_requested:
                     raise KeyboardInterrupt(self.stop_requested)
                 self._tick(final=False)
                 if progress is not None and self.n % 50 == 0:
                     progress(self.time)
+        except StopRequested as exc:
+            self._stopped(exc)
         except (ComponentError, KeyboardInterrupt) as exc:
             self._failed(exc)
             raise
@@ -232,7 +407,7 @@ class Master:
             self.wall_time += _time.perf_counter() - start
 
     def run(self, progress: Callable[[float], None] | None = None) -> bool:
-        """Run to the stop time; return True on success.
+        """Run to the stop time; return True on success (a stop request included).
 
         A component failure does not raise: it stops the run, becomes an event
         (``kind = "error"``) and ``self.error``; what was recorded so far is kept.
@@ -253,6 +428,8 @@ class Master:
         if self.n == self.n_ticks and not self._recorded_final:
             try:
                 self._tick(final=True)
+            except StopRequested as exc:
+                self._stopped(exc)
             except ComponentError as exc:
                 self._failed(exc)
                 raise
@@ -273,7 +450,7 @@ class Master:
         self.system.terminate()
 
     # -- reading -------------------------------------------------------------------
-    def get(self, signal: str) -> float:
+    def get(self, signal: str) -> Any:
         """Current value of ``component.variable``."""
         try:
             return self.values[self.system.index[signal]]
@@ -316,11 +493,26 @@ def _event_time(ev: dict[str, Any]) -> float:
         return 0.0
 
 
-class _Entry:
-    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
-                 "read", "write")
+class _LoopPlan:
+    __slots__ = ("description", "members", "idx", "real")
 
-    def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx):
+    def __init__(self, description, members, idx, real):
+        self.description = description
+        self.members = members
+        self.idx = idx
+        self.real = real
+
+
+class _Entry:
+    """One component as the master drives it: its timing, bus positions and bound
+    exchange functions."""
+
+    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
+                 "read", "write", "kinds", "all_real", "holds_inputs", "last_in", "reread",
+                 "in_loop", "saved", "feedthrough")
+
+    def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx, kinds,
+                 feedthrough):
         self.name = name
         self.comp = comp
         self.ticks = ticks
@@ -329,6 +521,17 @@ class _Entry:
         self.out_idx = out_idx
         self.in_names = in_names
         self.in_idx = in_idx
+        self.kinds = kinds
+        self.all_real = all(k == "real" for k in kinds)
+        self.feedthrough = feedthrough
+        # FMUs keep their inputs between calls, so unchanged inputs need no call.
+        self.holds_inputs = bool(getattr(comp, "holds_inputs", False))
+        self.last_in = None
+        connected = set(in_names)
+        # Outputs that depend directly on a connected input are read again when it changes.
+        self.reread = any(connected & set(deps) for deps in feedthrough.values())
+        self.in_loop = False
+        self.saved = None
         self.read = self.write = None
 
     def bind(self) -> None:
@@ -358,3 +561,27 @@ class _Entry:
         else:
             names_in, set_inputs = tuple(self.in_names), comp.set_inputs
             self.write = lambda vals: set_inputs(dict(zip(names_in, vals)))
+
+    def convert(self, vals, t: float) -> list[Any]:
+        """Outputs checked against their kinds: reals finite, integers whole, booleans
+        and strings as such."""
+        out = list(vals)
+        for j, (k, v) in enumerate(zip(self.kinds, out)):
+            if k == "real":
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or \
+                        not math.isfinite(v):
+                    raise ComponentError(self.name, t, f"output {self.comp.outputs[j]!r} is "
+                                         f"{v!r} (expected a finite number)")
+            elif k == "integer":
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                    if isinstance(v, float) and v.is_integer():
+                        v = int(v)
+                    else:
+                        raise ComponentError(self.name, t, f"output {self.comp.outputs[j]!r} "
+                                             f"is {v!r} (expected an integer)")
+                out[j] = int(v)
+            elif k == "boolean":
+                out[j] = bool(v)
+            elif k == "string":
+                out[j] = str(v)
+        return out

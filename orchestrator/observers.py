@@ -167,8 +167,10 @@ class MemoryRecorder:
         self.names: list[str] = []
         self._time = np.zeros(0)
         self._real_idx: list[int] = []
+        self._real_names: list[str] = []
         self._real = np.zeros((0, 0))
         self._other: list[tuple[int, np.ndarray]] = []
+        self._other_names: list[str] = []
 
     def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
         """Allocate the arrays."""

@@ -12,25 +12,43 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     algorithm = "gauss-seidel"        # or "jacobi"; see orchestrator.master
     settle_time = 10.0                # s, optional: metrics use t >= settle_time
     order = ["reference", "controller", "plant"]   # optional exchange order
+    loops = "iterate"                 # algebraic loops: "iterate", "delay" or "error"
+    loop_tolerance = 1e-10            # iteration stops when every loop signal changes
+    loop_max_iterations = 100         #   by less than tol * (1 + |value|)
+    loop_relaxation = 1.0             # new = old + w (computed - old), 0 < w <= 1
+
+    [shared]                          # optional: stated once, given to every Python
+    trajectory = { kind = "circle" }  # component whose constructor takes that name
+
+    [limits]                          # optional
+    fmu_extract_mb = 1024             # largest uncompressed size of an FMU
 
     [metrics]                         # optional: which components the metrics read
     plant = "plant"
     reference = "reference"
     controller = "controller"
+    u_limit = 12.0                    # V, for the saturation metric
+    windows = { onset = 5.0 }         # further metric windows from these times
 
     [components.plant]
     fmu = "wmr"                       # a built-in FMU name or a path to any .fmu
     step = 0.02                       # s, an integer multiple of base_step
-    parameters = { m_c = 36.0 }       # set in initialisation mode
+    parameters = { m_c = 36.0 }       # set before initialisation mode
     map = { x = "pos_x" }             # optional: our name = the FMU's variable name
     record = ["x", "y"]               # optional: outputs to record (default: all)
     retries = 2                       # optional, FMUs: retry a failed step from the saved
                                       # FMU state in 2, then 4 sub-steps
+    interface = "co-simulation"       # optional: or "model-exchange"
+    rtol = 1e-6                       # optional: relative tolerance given to the FMU
 
     [components.controller]
     type = "components.nmpc:NMPCController"   # "module:Class" of a Python component
     step = 0.1
     parameters = { Np = 5 }           # passed as keyword arguments
+
+Where the scenario gives no ``stop_time``, ``base_step`` or a component ``step``, the
+first FMU's ``DefaultExperiment`` (stop time, step size) does; a component's step then
+defaults to the base step.
 
     connections = [["plant.x", "controller.x"], ...]   # [from output, to input]
     # (top-level keys stand before the first [table]; or write, anywhere,
@@ -62,15 +80,21 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
-__all__ = ["ComponentSpec", "SCENARIO_GROUP", "Scenario", "apply_overrides", "find_scenario",
-           "load_scenario", "parse_scenario", "shipped_scenarios"]
+__all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "apply_overrides",
+           "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
 
 #: Entry-point group of the packages whose scenario folders ``run NAME`` searches.
 SCENARIO_GROUP = "wmr_cosim.scenarios"
 
-TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics"}
-SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order"}
-COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries"}
+TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics",
+            "shared", "limits"}
+SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
+                   "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation"}
+COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries",
+                  "interface", "rtol", "atol"}
+LIMIT_KEYS = {"fmu_extract_mb"}
+LOOP_MODES = ("iterate", "delay", "error")
+INTERFACES = ("co-simulation", "model-exchange")
 MAX_RETRIES = 10
 METRIC_KEYS = {"plant", "reference", "controller", "u_limit", "windows"}
 METRIC_ROLES = ("plant", "reference", "controller")
@@ -116,6 +140,12 @@ class ComponentSpec:
     retries : int
         FMUs only: how often a failed step is retried from the FMU state saved before
         it, each time in twice as many equal sub-steps (0: a failed step stops the run).
+    interface : str or None
+        FMUs only: ``co-simulation`` or ``model-exchange`` (None: co-simulation when
+        offered).
+    rtol, atol : float or None
+        FMUs only: relative and absolute tolerance (model exchange integration; the
+        relative one is also passed to the FMU's experiment set-up).
     """
 
     name: str
@@ -127,6 +157,19 @@ class ComponentSpec:
     map: dict[str, str] = field(default_factory=dict)
     record: list[str] | None = None
     retries: int = 0
+    interface: str | None = None
+    rtol: float | None = None
+    atol: float | None = None
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How algebraic loops are handled (see :mod:`orchestrator.master`)."""
+
+    mode: str = "iterate"
+    tolerance: float = 1e-10
+    max_iterations: int = 100
+    relaxation: float = 1.0
 
 
 @dataclass
@@ -157,6 +200,11 @@ class Scenario:
         Further metric windows: name -> start time (s).
     u_limit : float or None
         Voltage bound (V) for the saturation metric.
+    loops : LoopSettings
+    shared : dict
+        Values given to every Python component whose constructor takes that name.
+    extract_limit_bytes : int or None
+        Largest uncompressed size of an FMU (None: the default).
     data : dict
         The raw TOML data after overrides, for writing next to the results.
     """
@@ -176,6 +224,9 @@ class Scenario:
     data: dict[str, Any]
     metric_windows: dict[str, float] = field(default_factory=dict)
     u_limit: float | None = None
+    loops: LoopSettings = field(default_factory=LoopSettings)
+    shared: dict[str, Any] = field(default_factory=dict)
+    extract_limit_bytes: int | None = None
 
     @property
     def base_dir(self) -> Path:
@@ -358,14 +409,36 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                             "stop_time and base_step")
     sim = _table(source, "simulation", data["simulation"])
     _unknown(source, "simulation.", sim, SIMULATION_KEYS)
-    for req in ("stop_time", "base_step"):
-        if req not in sim:
-            raise ScenarioError(source, f"simulation.{req}",
-                                "missing; expected a number of seconds")
-    base = _number(source, "simulation.base_step", sim["base_step"], positive=True)
-    start = _number(source, "simulation.start_time", sim.get("start_time", 0.0),
-                    nonnegative=True)
-    stop = _number(source, "simulation.stop_time", sim["stop_time"], positive=True)
+
+    if "components" not in data:
+        raise ScenarioError(source, "components", "missing; expected [components.NAME] tables")
+    comps_raw = _table(source, "components", data["components"])
+    if not comps_raw:
+        raise ScenarioError(source, "components", "no components; expected at least one")
+    raw_specs: dict[str, tuple[str, dict[str, Any]]] = {}
+    for cname, craw in comps_raw.items():
+        prefix = dotted("components", cname)
+        if not cname.isidentifier():
+            raise ScenarioError(source, prefix, "component names must be identifiers "
+                                "(letters, digits, underscores)")
+        raw_specs[cname] = (prefix, _table(source, prefix, craw))
+
+    defaults = _DefaultExperiment(source, raw_specs)
+    if "base_step" in sim:
+        base = _number(source, "simulation.base_step", sim["base_step"], positive=True)
+    else:
+        base = defaults.get("step", "simulation.base_step")
+    if "start_time" in sim:
+        start = _number(source, "simulation.start_time", sim["start_time"], nonnegative=True)
+    else:
+        start = defaults.get("start", None, default=0.0)
+        if start < 0:
+            raise ScenarioError(source, "simulation.start_time", f"the FMU's DefaultExperiment "
+                                f"gives startTime = {start}; expected a time >= 0")
+    if "stop_time" in sim:
+        stop = _number(source, "simulation.stop_time", sim["stop_time"], positive=True)
+    else:
+        stop = defaults.get("stop", "simulation.stop_time")
     if stop <= start:
         raise ScenarioError(source, "simulation.stop_time",
                             f"expected a time > start_time ({start}), got {stop}")
@@ -382,19 +455,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                             f"expected one of {list(ALGORITHMS)}, got {algorithm!r}")
     settle = _number(source, "simulation.settle_time", sim.get("settle_time", 0.0),
                      nonnegative=True)
+    loops = _loops(source, sim)
 
-    if "components" not in data:
-        raise ScenarioError(source, "components", "missing; expected [components.NAME] tables")
-    comps_raw = _table(source, "components", data["components"])
-    if not comps_raw:
-        raise ScenarioError(source, "components", "no components; expected at least one")
     components: dict[str, ComponentSpec] = {}
-    for cname, craw in comps_raw.items():
-        prefix = dotted("components", cname)
-        if not cname.isidentifier():
-            raise ScenarioError(source, prefix, "component names must be identifiers "
-                                "(letters, digits, underscores)")
-        components[cname] = _component(source, prefix, cname, _table(source, prefix, craw), base)
+    for cname, (prefix, craw) in raw_specs.items():
+        components[cname] = _component(source, prefix, cname, craw, base, defaults)
 
     order = sim.get("order", list(components))
     if (not isinstance(order, list) or not all(isinstance(c, str) for c in order)
@@ -428,16 +493,110 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                                 "_ and -): it becomes a suffix of the metric names")
         windows[wname] = _number(source, key, wstart, nonnegative=True)
 
+    shared = dict(_table(source, "shared", data.get("shared", {})))
+    for cname, spec in components.items():
+        for pname in spec.parameters:
+            if pname in shared and spec.kind == "python":
+                raise ScenarioError(source, f"components.{cname}.parameters.{pname}",
+                                    f"{pname!r} is stated once for every component in "
+                                    f"[shared]; change shared.{pname} instead of giving "
+                                    f"{cname} its own")
+    limits = _table(source, "limits", data.get("limits", {}))
+    _unknown(source, "limits.", limits, LIMIT_KEYS)
+    extract_limit = None
+    if "fmu_extract_mb" in limits:
+        extract_limit = int(_number(source, "limits.fmu_extract_mb", limits["fmu_extract_mb"],
+                                    positive=True) * 2**20)
+
     return Scenario(
         name=name, source=source, start_time=start, stop_time=stop, base_step=base,
         n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
         components=components, connections=connections, metrics=metrics, data=data,
-        metric_windows=windows, u_limit=u_limit,
+        metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
+        extract_limit_bytes=extract_limit,
     )
 
 
+def _loops(source: str, sim: dict[str, Any]) -> LoopSettings:
+    mode = sim.get("loops", "iterate")
+    if mode not in LOOP_MODES:
+        raise ScenarioError(source, "simulation.loops",
+                            f"expected one of {list(LOOP_MODES)}, got {mode!r}")
+    tol = _number(source, "simulation.loop_tolerance", sim.get("loop_tolerance", 1e-10),
+                  positive=True)
+    n = sim.get("loop_max_iterations", 100)
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 10_000:
+        raise ScenarioError(source, "simulation.loop_max_iterations",
+                            f"expected a whole number from 1 to 10000, got {n!r}")
+    w = _number(source, "simulation.loop_relaxation", sim.get("loop_relaxation", 1.0),
+                positive=True)
+    if w > 1.0:
+        raise ScenarioError(source, "simulation.loop_relaxation",
+                            f"expected a number in (0, 1], got {w}")
+    return LoopSettings(mode=mode, tolerance=tol, max_iterations=n, relaxation=w)
+
+
+class _DefaultExperiment:
+    """The first FMU's ``DefaultExperiment``, read (without running the FMU) only when
+    the scenario leaves a time or a step to it."""
+
+    def __init__(self, source: str, raw_specs: dict[str, tuple[str, dict[str, Any]]]) -> None:
+        self.source = source
+        self.raw = raw_specs
+        self._found: dict[str, tuple[float, str]] | None = None
+
+    def _read(self) -> dict[str, tuple[float, str]]:
+        if self._found is None:
+            from .fmi.description import FmuFileError, read_fmu
+            from .fmu_component import resolve_fmu
+
+            self._found = {}
+            base_dir = Path(self.source).parent if Path(self.source).suffix else Path.cwd()
+            for cname, (_prefix, raw) in self.raw.items():
+                target = raw.get("fmu")
+                if not isinstance(target, str) or not target.strip():
+                    continue
+                try:
+                    de = read_fmu(resolve_fmu(target, base_dir)).default_experiment()
+                except (FmuFileError, OSError, RuntimeError):
+                    continue  # the component check reports an unusable FMU itself
+                for k, v in de.items():
+                    self._found.setdefault(k, (v, cname))
+        return self._found
+
+    def get(self, what: str, key: str | None, default: float | None = None) -> float:
+        """The default for ``what`` (``start``, ``stop``, ``step``); a missing one is an
+        error naming ``key`` unless ``default`` is given."""
+        found = self._read().get(what)
+        if found is not None:
+            value = found[0]
+            if what != "start" and not value > 0:
+                raise ScenarioError(self.source, key or "", f"the DefaultExperiment of "
+                                    f"component {found[1]!r} gives {value}; expected > 0")
+            return value
+        if default is not None:
+            return default
+        raise ScenarioError(self.source, key or "", "missing; expected a number of seconds "
+                            "(no FMU of the scenario gives it in its DefaultExperiment)")
+
+    def step_of(self, cname: str) -> float | None:
+        """The DefaultExperiment step size of component ``cname``'s own FMU, if any."""
+        _prefix, raw = self.raw[cname]
+        target = raw.get("fmu")
+        if not isinstance(target, str):
+            return None
+        from .fmi.description import FmuFileError, read_fmu
+        from .fmu_component import resolve_fmu
+
+        base_dir = Path(self.source).parent if Path(self.source).suffix else Path.cwd()
+        try:
+            return read_fmu(resolve_fmu(target, base_dir)).default_experiment().get("step")
+        except (FmuFileError, OSError, RuntimeError):
+            return None
+
+
 def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
-               base: float) -> ComponentSpec:
+               base: float, defaults: _DefaultExperiment) -> ComponentSpec:
     _unknown(source, f"{prefix}.", raw, COMPONENT_KEYS)
     has_fmu, has_type = "fmu" in raw, "type" in raw
     if has_fmu == has_type:
@@ -450,10 +609,14 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
         raise ScenarioError(source, key, f"expected a non-empty string, got {target!r}")
     if kind == "python" and (target.count(":") != 1 or not all(target.split(":"))):
         raise ScenarioError(source, key, f"expected \"module:Class\", got {target!r}")
-    if "step" not in raw:
+    if "step" in raw:
+        step = _number(source, f"{prefix}.step", raw["step"], positive=True)
+    elif kind == "fmu":
+        own = defaults.step_of(name)
+        step = own if own is not None and ticks_of(own, base) is not None else base
+    else:
         raise ScenarioError(source, f"{prefix}.step", "missing; expected the component's "
                             "communication step in seconds")
-    step = _number(source, f"{prefix}.step", raw["step"], positive=True)
     ticks = ticks_of(step, base)
     if ticks is None:
         raise ScenarioError(source, f"{prefix}.step", f"{step} s is not an integer multiple "
@@ -473,12 +636,22 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
             or not 0 <= retries <= MAX_RETRIES:
         raise ScenarioError(source, f"{prefix}.retries", f"expected a whole number from 0 to "
                             f"{MAX_RETRIES}, got {retries!r}")
-    if retries and kind != "fmu":
-        raise ScenarioError(source, f"{prefix}.retries", "retries are for FMUs (a step is "
-                            "retried from a saved FMU state); this component has 'type'")
+    for fmu_only in ("retries", "interface", "rtol", "atol"):
+        if fmu_only in raw and kind != "fmu" and raw[fmu_only] != 0:
+            raise ScenarioError(source, f"{prefix}.{fmu_only}", f"{fmu_only} is for FMUs; this "
+                                "component has 'type'")
+    interface = raw.get("interface")
+    if interface is not None and interface not in INTERFACES:
+        raise ScenarioError(source, f"{prefix}.interface",
+                            f"expected one of {list(INTERFACES)}, got {interface!r}")
+    tols = {}
+    for tk in ("rtol", "atol"):
+        if tk in raw:
+            tols[tk] = _number(source, f"{prefix}.{tk}", raw[tk], positive=True)
     return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
                          parameters=dict(params), map=dict(mapping), record=record,
-                         retries=retries)
+                         retries=retries, interface=interface, rtol=tols.get("rtol"),
+                         atol=tols.get("atol"))
 
 
 def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ComponentError, ScenarioError
+from .fmi.backend import keep_cwd
 from .master import Master
 from .metrics import TrackingMetrics, jsonable
 from .observers import CsvWriter, MemoryRecorder, PlotBuffer
@@ -90,23 +91,28 @@ class Simulation:
         come from observers that keep only what they need).
     plots : bool
         Write PNG plots at the end of :meth:`run` (only with ``out_dir``).
+    allow_modules : iterable of path
+        Folders whose modules the scenario's ``type`` keys may name, besides the
+        project's own components and registered packages
+        (:mod:`orchestrator.python_component`).
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path | str | None = None,
-                 keep_in_memory: bool = True, plots: bool = True) -> None:
+                 keep_in_memory: bool = True, plots: bool = True,
+                 allow_modules=()) -> None:
         self.scenario = scenario
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.plots = plots
-        self.system = build_system(scenario)
+        self.system = build_system(scenario, allow_modules)
         self._made_out_dir = False
         try:
             if self.out_dir is not None:
                 self._made_out_dir = _prepare_out_dir(self.out_dir)
             self.observers = self._observers(keep_in_memory or self.out_dir is None)
+            self.master = Master(self.system, list(self.observers.values()))
         except BaseException:
             self.system.terminate()
             raise
-        self.master = Master(self.system, list(self.observers.values()))
         self._results: Results | None = None
 
     def _observers(self, keep: bool) -> dict[str, object]:
@@ -146,7 +152,7 @@ class Simulation:
 
     def initialize(self) -> None:
         """Initialise the components (done by the first step if not called)."""
-        with _keep_cwd():
+        with keep_cwd():
             self.master.initialize()
 
     def step(self) -> float:
@@ -199,7 +205,7 @@ class Simulation:
         """
         show = sys.stderr.isatty() if progress is None else progress
         reporter = _Progress(self.scenario) if show else None
-        with _keep_cwd(), _stop_on_signals(self.master):
+        with keep_cwd(), _stop_on_signals(self.master):
             self.master.run(reporter)
         if reporter is not None:
             reporter.done()
@@ -240,6 +246,9 @@ class Simulation:
         metrics["end_time"] = end
         metrics["completed"] = m.error is None and m.finished
         metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
+        stop = m.stop_request
+        metrics["stop_request"] = None if stop is None else {
+            "component": stop.component, "time": stop.time, "message": stop.message}
         metrics = jsonable(metrics)
         buffer = self.observers.get("plots")
         res = Results(time=time, signals=signals, metrics=metrics,
@@ -289,7 +298,8 @@ class Simulation:
 
 def run_scenario(path: str | Path, out_dir: str | Path | None = None,
                  overrides: list[str] | None = None, progress: bool | None = None,
-                 keep_in_memory: bool = True, plots: bool = True) -> Results:
+                 keep_in_memory: bool = True, plots: bool = True,
+                 allow_modules=()) -> Results:
     """Load, run and write one scenario; the function behind ``wmr-cosim run``.
 
     ``out_dir`` defaults to ``results/<scenario name>``.
@@ -304,7 +314,8 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
     """
     scenario = load_scenario(path, overrides)
     out = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
-    sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots)
+    sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots,
+                     allow_modules=allow_modules)
     try:
         sim.initialize()
     except ComponentError as exc:
@@ -337,26 +348,6 @@ def _stop_on_signals(master: Master):
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
-
-
-@contextlib.contextmanager
-def _keep_cwd():
-    """Restore the working directory afterwards: FMPy changes into an FMU's binaries
-    folder to load it and stays there when loading fails, and that folder is deleted
-    when the component is terminated, which would leave the process nowhere."""
-    try:
-        cwd = os.getcwd()
-    except OSError:
-        cwd = None
-    try:
-        yield
-    finally:
-        if cwd is not None:
-            try:
-                if os.getcwd() != cwd:
-                    os.chdir(cwd)
-            except OSError:
-                os.chdir(cwd)
 
 
 def _describe(error: BaseException, t: float) -> str:

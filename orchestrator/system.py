@@ -3,19 +3,53 @@
 This is the second half of the scenario check: it needs the components themselves
 (an FMU's model description, a Python component's ``inputs`` and ``outputs``), and it
 still runs before the first step, so every problem is a :class:`ScenarioError`.
+
+Connections
+-----------
+A connection joins an output to an input of the same value kind (``real``,
+``integer``, ``boolean``, ``string``; an integer output may also feed a real input).
+Whole arrays of equal shape are connected element by element (``a.y -> b.u``), single
+elements by their names (``a.y[2] -> b.v``). A component's kinds come from its FMU, or
+from a Python component's optional ``kinds`` mapping (default ``real``).
+
+Algebraic loops
+---------------
+An output that depends directly on an input (an FMU's ``ModelStructure``, where an
+output without a ``dependencies`` attribute depends on every input; a Python
+component's optional ``feedthrough`` mapping of output -> inputs) passes a value
+through within one communication point. A sampled component that declares none samples
+its inputs as they stand when it runs and closes no loop. When such paths form a cycle
+across components, the system has an algebraic loop: :attr:`System.loops` lists them,
+and the master solves them by fixed-point iteration (or, with
+``simulation.loops = "delay"``, breaks them with a one-step delay); see
+:mod:`orchestrator.master`.
 """
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from typing import Any
 
-from .adapters import FMUComponent, load_python_component, resolve_fmu
 from .errors import ScenarioError
+from .fmu_component import FMUComponent, resolve_fmu
+from .python_component import load_python_component
 from .scenario import Scenario
 
-__all__ = ["System", "build_system"]
+__all__ = ["KINDS", "Loop", "System", "build_system"]
+
+KINDS = ("real", "integer", "boolean", "string")
+
+
+@dataclass
+class Loop:
+    """One algebraic loop: the components on it (exchange order) and its signals."""
+
+    components: list[str]
+    signals: list[str]
+
+    def describe(self) -> str:
+        """The loop as ``a.y -> b.u -> ...`` for messages."""
+        return " -> ".join(self.signals + self.signals[:1])
 
 
 @dataclass
@@ -31,23 +65,30 @@ class System:
         Every published output as ``component.variable``: the bus.
     kinds : list of str
         Value kind of each signal: ``real``, ``integer``, ``boolean`` or ``string``.
-    recorded : list of int
-        Bus indices of the recorded signals (every output unless a component's
-        ``record`` list names fewer), in bus order.
     index : dict of str to int
         Position of each signal on the bus.
     sources : dict of str to list of (str, int)
         For each component, its connected inputs as ``(input name, bus index)``.
+    outputs : dict of str to list of str
+        Each component's outputs in bus order.
+    recorded : list of int
+        Bus indices of the recorded signals (every output unless a component's
+        ``record`` list names fewer), in bus order.
+    feedthrough : dict of str to dict of str to tuple of str
+        Per component: output -> the inputs it depends on directly.
+    loops : list of Loop
     """
 
     scenario: Scenario
     components: dict[str, Any]
     signals: list[str] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
     index: dict[str, int] = field(default_factory=dict)
     sources: dict[str, list[tuple[str, int]]] = field(default_factory=dict)
     outputs: dict[str, list[str]] = field(default_factory=dict)
     recorded: list[int] = field(default_factory=list)
-    kinds: list[str] = field(default_factory=list)
+    feedthrough: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
+    loops: list[Loop] = field(default_factory=list)
 
     @property
     def recorded_signals(self) -> list[str]:
@@ -63,14 +104,22 @@ class System:
                 pass
 
 
-def build_system(scenario: Scenario) -> System:
-    """Instantiate the scenario's components (not yet initialised) and check the wiring.
+def build_system(scenario: Scenario, allow_modules=()) -> System:
+    """Build the scenario's components (not yet initialised) and check the wiring.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    allow_modules : iterable of path
+        Folders whose modules the scenario's ``type`` keys may name (besides the
+        project's own and registered ones; see :mod:`orchestrator.python_component`).
 
     Raises
     ------
     ScenarioError
-        Unknown variables, connections between wrong causalities, unconnected inputs of
-        Python components, bad parameters, files that are not FMUs.
+        Unknown variables, connections between wrong causalities or kinds, unconnected
+        inputs of Python components, bad parameters, files that are not FMUs, modules
+        that are not allowed.
     """
     src = scenario.source
     built: dict[str, Any] = {}
@@ -79,20 +128,26 @@ def build_system(scenario: Scenario) -> System:
             spec = scenario.components[cname]
             if spec.kind == "fmu":
                 path = resolve_fmu(spec.target, scenario.base_dir)
-                if path.is_dir():
-                    raise ScenarioError(src, f"components.{cname}.fmu", f"{str(path)!r} is a "
-                                        "folder; expected an .fmu file (an FMU is a zip "
-                                        "archive: zip an extracted FMU's contents)")
-                comp = FMUComponent(path, cname, spec.parameters, spec.map, src,
-                                    retries=spec.retries)
-                built[cname] = comp
+                built[cname] = FMUComponent(
+                    path, cname, spec.parameters, spec.map, src, retries=spec.retries,
+                    interface=spec.interface, stop_time=scenario.stop_time,
+                    tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
                                         "map is for FMUs; a Python component uses its own names")
-                built[cname] = _python_component(spec.target, spec.parameters, cname, src)
+                built[cname] = load_python_component(spec.target, spec.parameters, cname,
+                                                     src, allow_modules, scenario.shared)
+        _check_once_per_process(scenario, built)
+        _check_shared_facts(scenario, built)
         system = System(scenario=scenario, components=built)
         _wire(system)
+        system.loops = find_loops(system)
+        if system.loops and scenario.loops.mode == "error":
+            raise ScenarioError(src, "simulation.loops", "the system has algebraic loop(s): "
+                                + "; ".join(lp.describe() for lp in system.loops)
+                                + "; expected loops = \"iterate\" (solve them at each "
+                                "communication point) or \"delay\" (a one-step delay)")
     except BaseException:
         for comp in built.values():
             try:
@@ -103,62 +158,147 @@ def build_system(scenario: Scenario) -> System:
     return system
 
 
-def _python_component(target: str, parameters: dict[str, Any], cname: str, src: str):
-    """:func:`load_python_component`, with any failure of the user's code as a ScenarioError.
+def _check_once_per_process(scenario: Scenario, built: dict[str, Any]) -> None:
+    seen: dict[tuple[str, str], str] = {}
+    for cname, comp in built.items():
+        if not isinstance(comp, FMUComponent) or not comp.once_per_process:
+            continue
+        key = (str(comp.path.resolve()), comp.info.model_identifier(comp.interface))
+        if key in seen:
+            raise ScenarioError(scenario.source, f"components.{cname}.fmu",
+                                f"{comp.info.name} declares canBeInstantiatedOnlyOncePer"
+                                f"Process, and component {seen[key]!r} already uses it; "
+                                "host one of them in its own process (isolation = "
+                                "\"process\") or use one instance")
+        seen[key] = cname
 
-    The module's import may raise anything (a SyntaxError, an error at import time) and
-    so may the constructor when given odd parameters; both are bad input, found before
-    the run, so they are refused like every other scenario problem.
-    """
-    try:
-        return load_python_component(target, parameters, cname, src)
-    except ScenarioError:
-        raise
-    except Exception as exc:
-        module = target.partition(":")[0]
-        if module in sys.modules:
-            key, what = f"components.{cname}.parameters", f"{target} refused its parameters"
-        else:
-            key, what = f"components.{cname}.type", f"importing {module!r} failed"
-        raise ScenarioError(src, key, f"{what} ({type(exc).__name__}: {exc})") from None
+
+def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
+    """Facts that components must agree on (each lists its own in ``shared_facts``, e.g.
+    the reference trajectory of a controller and of the reference component): two
+    components holding different values are refused."""
+    holders: dict[str, tuple[str, Any]] = {}
+    for cname, comp in built.items():
+        for fact in getattr(comp, "shared_facts", ()) or ():
+            value = getattr(comp, fact, None)
+            if fact in holders and holders[fact][1] != value:
+                other = holders[fact][0]
+                raise ScenarioError(scenario.source, f"components.{cname}.parameters.{fact}",
+                                    f"{cname} and {other} hold different {fact}s ({value!r} vs "
+                                    f"{holders[fact][1]!r}); state it once in [shared] so "
+                                    "that every component uses the same")
+            holders.setdefault(fact, (cname, value))
+
+
+def _kinds(comp) -> dict[str, str]:
+    kinds = getattr(comp, "kinds", None) or {}
+    return {n: kinds.get(n, "real") for n in (*comp.inputs, *comp.outputs)}
+
+
+def _feedthrough(comp) -> dict[str, tuple[str, ...]]:
+    # Undeclared: none. A sampled component samples its inputs as they stand when it
+    # runs (before the continuous components' inputs change at that instant), so it
+    # closes no loop unless it declares otherwise.
+    ft = getattr(comp, "feedthrough", None) or {}
+    return {o: tuple(ft.get(o, ())) for o in comp.outputs}
+
+
+def _expand(comp, var: str, names: tuple[str, ...]) -> list[str] | None:
+    """``[var]`` when ``var`` is one of ``names``; the array's elements when ``var`` is
+    an array's base name; None otherwise."""
+    if var in names:
+        return [var]
+    elems = [n for n in names if n.startswith(var + "[") and n.endswith("]")]
+    return elems or None
+
+
+def _suffix(name: str, base: str) -> str:
+    return name[len(base):]
+
+
+def _not_exchanged(comp, var: str) -> str | None:
+    reasons = getattr(comp, "not_exchanged", {}) or {}
+    if var in reasons:
+        return reasons[var]
+    for n, why in reasons.items():
+        if n.startswith(var + "["):
+            return why
+    return None
 
 
 def _wire(system: System) -> None:
     sc = system.scenario
     src = sc.source
+    kinds: dict[str, dict[str, str]] = {}
     for cname, comp in system.components.items():
         outs = list(comp.outputs)
+        kinds[cname] = _kinds(comp)
+        for k in kinds[cname].values():
+            if k not in KINDS:
+                raise ScenarioError(src, f"components.{cname}", f"a variable of kind {k!r}; "
+                                    f"expected one of {list(KINDS)}")
         record = sc.components[cname].record
+        keep: set[str] = set(outs)
         if record is not None:
+            keep = set()
             for i, r in enumerate(record):
-                if r not in outs:
-                    raise ScenarioError(src, f"components.{cname}.record[{i}]",
+                elems = _expand(comp, r, tuple(outs))
+                if elems is None:
+                    why = _not_exchanged(comp, r)
+                    raise ScenarioError(src, f"components.{cname}.record[{i}]", why or
                                         f"{cname} has no output {r!r}; expected one of {outs}")
+                keep.update(elems)
         system.outputs[cname] = outs
-        keep = set(outs if record is None else record)
+        system.feedthrough[cname] = _feedthrough(comp)
         for var in outs:
             if var in keep:
                 system.recorded.append(len(system.signals))
             system.index[f"{cname}.{var}"] = len(system.signals)
             system.signals.append(f"{cname}.{var}")
-            system.kinds.append("real")
+            system.kinds.append(kinds[cname][var])
         system.sources[cname] = []
+    seen_inputs: dict[str, int] = {}
     for i, (fc, fv, tc, tv) in enumerate(sc.connections):
         key = f"connections[{i}]"
         fcomp, tcomp = system.components[fc], system.components[tc]
-        if fv not in fcomp.outputs:
+        f_elems = _expand(fcomp, fv, tuple(fcomp.outputs))
+        if f_elems is None:
             extra = ""
-            if fv in getattr(fcomp, "inputs", ()):
+            if _expand(fcomp, fv, tuple(getattr(fcomp, "inputs", ()))):
                 extra = f" ({fv!r} is an input of {fc}, a connection goes output -> input)"
-            raise ScenarioError(src, key, f"{fc} has no output {fv!r}{extra}; "
+            why = _not_exchanged(fcomp, fv)
+            raise ScenarioError(src, key, why or f"{fc} has no output {fv!r}{extra}; "
                                 f"expected one of {list(fcomp.outputs)}")
-        if tv not in tcomp.inputs:
+        t_elems = _expand(tcomp, tv, tuple(tcomp.inputs))
+        if t_elems is None:
             extra = ""
-            if tv in tcomp.outputs:
+            if _expand(tcomp, tv, tuple(tcomp.outputs)):
                 extra = f" ({tv!r} is an output of {tc}, a connection goes output -> input)"
-            raise ScenarioError(src, key, f"{tc} has no input {tv!r}{extra}; "
+            why = _not_exchanged(tcomp, tv)
+            raise ScenarioError(src, key, why or f"{tc} has no input {tv!r}{extra}; "
                                 f"expected one of {list(tcomp.inputs)}")
-        system.sources[tc].append((tv, system.index[f"{fc}.{fv}"]))
+        if len(f_elems) > 1 or len(t_elems) > 1:
+            if [_suffix(e, fv) for e in f_elems] != [_suffix(e, tv) for e in t_elems]:
+                raise ScenarioError(src, key, f"{fc}.{fv} ({len(f_elems)} elements) and "
+                                    f"{tc}.{tv} ({len(t_elems)} elements) are arrays of "
+                                    "different shapes; connect arrays of equal shape, or "
+                                    "single elements such as name[1]")
+        for fe, te in zip(f_elems, t_elems):
+            fk, tk = kinds[fc][fe], kinds[tc][te]
+            if not (fk == tk or (fk == "integer" and tk == "real")):
+                ftype = getattr(fcomp, "fmi_types", {}).get(fe, fk)
+                ttype = getattr(tcomp, "fmi_types", {}).get(te, tk)
+                raise ScenarioError(src, key, f"{fc}.{fe} ({ftype}) -> {tc}.{te} ({ttype}): "
+                                    f"a {tk} input takes {tk} outputs"
+                                    + (" (or integer ones)" if tk == "real" else "")
+                                    + f", not {fk} ones")
+            target = f"{tc}.{te}"
+            if target in seen_inputs:
+                raise ScenarioError(src, key, f"input {target!r} is already connected by "
+                                    f"connections[{seen_inputs[target]}]; an input takes one "
+                                    "source")
+            seen_inputs[target] = i
+            system.sources[tc].append((te, system.index[f"{fc}.{fe}"]))
     for cname, comp in system.components.items():
         if isinstance(comp, FMUComponent) or not getattr(comp, "sampled", True):
             continue  # plant inputs have start values; leaving one open is allowed
@@ -170,3 +310,78 @@ def _wire(system: System) -> None:
                                 f"{cname!r} are not connected; expected a connection "
                                 f"[\"<component>.<output>\", \"{cname}.{missing[0]}\"] "
                                 f"for each")
+
+
+def find_loops(system: System) -> list[Loop]:
+    """The algebraic loops of a wired system (cycles of direct-feedthrough paths).
+
+    Nodes are outputs; ``a.y -> b.z`` when ``a.y`` is connected to an input of ``b``
+    that ``b.z`` depends on directly. Each strongly connected set of more than one
+    output (or an output feeding itself) is a loop.
+    """
+    consumers: dict[int, list[tuple[str, str]]] = {}
+    for tc, pairs in system.sources.items():
+        for te, idx in pairs:
+            consumers.setdefault(idx, []).append((tc, te))
+    edges: dict[int, list[int]] = {}
+    for i in range(len(system.signals)):
+        out = []
+        for tc, te in consumers.get(i, ()):
+            for o, deps in system.feedthrough[tc].items():
+                if te in deps:
+                    out.append(system.index[f"{tc}.{o}"])
+        edges[i] = out
+    sccs = _tarjan(len(system.signals), edges)
+    order = list(system.components)
+    loops = []
+    for comp_nodes in sccs:
+        if len(comp_nodes) == 1 and comp_nodes[0] not in edges[comp_nodes[0]]:
+            continue
+        names = sorted((system.signals[i] for i in comp_nodes),
+                       key=lambda s: (order.index(s.split(".")[0]), s))
+        members = sorted({s.split(".")[0] for s in names}, key=order.index)
+        loops.append(Loop(components=members, signals=names))
+    return loops
+
+
+def _tarjan(n: int, edges: dict[int, list[int]]) -> list[list[int]]:
+    """Strongly connected components (iterative Tarjan)."""
+    index = [None] * n
+    low = [0] * n
+    on_stack = [False] * n
+    stack: list[int] = []
+    out: list[list[int]] = []
+    counter = 0
+    for root in range(n):
+        if index[root] is not None:
+            continue
+        work = [(root, 0)]
+        while work:
+            v, i = work.pop()
+            if i == 0:
+                index[v] = low[v] = counter
+                counter += 1
+                stack.append(v)
+                on_stack[v] = True
+            succ = edges.get(v, [])
+            if i < len(succ):
+                work.append((v, i + 1))
+                w = succ[i]
+                if index[w] is None:
+                    work.append((w, 0))
+                elif on_stack[w]:
+                    low[v] = min(low[v], index[w])
+                continue
+            if low[v] == index[v]:
+                scc = []
+                while True:
+                    w = stack.pop()
+                    on_stack[w] = False
+                    scc.append(w)
+                    if w == v:
+                        break
+                out.append(scc)
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[v])
+    return out

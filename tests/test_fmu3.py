@@ -2,7 +2,7 @@
 same numbers as the FMI 2.0 ``WMR`` through FMPy and through the orchestrator.
 
 This is what backs the orchestrator's claim "any FMI 2.0 or FMI 3.0 co-simulation FMU
-through FMPy" with a real FMI 3 FMU (``orchestrator.adapters.FMUComponent``'s FMI 3 path).
+through FMPy" with a real FMI 3 FMU (``orchestrator.fmu_component.FMUComponent``'s FMI 3 path).
 """
 
 from __future__ import annotations
@@ -526,14 +526,14 @@ def test_orchestrator_wmr3_with_nonzero_start_time(tmp_path, wmr_fmu, wmr3_fmu):
 
 def test_fmu_component_state_round_trip_fmi3(wmr3_fmu):
     """FMUComponent's FMI 3 path: parameters, inputs, steps, outputs, FMU state, errors."""
-    from orchestrator.adapters import FMUComponent
     from orchestrator.errors import ComponentError, ScenarioError
+    from orchestrator.fmu_component import FMUComponent
 
     try:
         c = FMUComponent(Path(wmr3_fmu), "plant", {"h_max": 0.002, "m_c": 40.0})
     except ScenarioError as exc:
         pytest.fail(f"FMUComponent refused the FMI 3 FMU: {exc}")
-    assert c.fmi_version == "3.0"
+    assert c.fmi_version == 3
     assert c.inputs == ("u_r", "u_l", "tau_d_v", "tau_d_w")
     assert c.outputs == tuple(OUTPUTS)
     c.initialize(0.0, H)

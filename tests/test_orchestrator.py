@@ -304,9 +304,13 @@ def test_simulation_as_context_manager_terminates(tmp_path, wmr_fmu):
         'type = "components.plants:PythonRobotPlant"', f'fmu = "{wmr_fmu}"')
     with Simulation.from_file(write(tmp_path, text)) as sim:
         sim.run_until(0.5)
-        unzip = Path(sim.system.components["plant"]._unzipdir)
-        assert unzip.is_dir()
-    assert not unzip.exists()
+        plant = sim.system.components["plant"]
+        extraction = plant._extraction
+        assert extraction.folder.is_dir() and extraction.users >= 1
+    # The instance is freed and the extraction released (kept for reuse by later runs in
+    # this process; removed when the process ends).
+    assert plant._backend is None and plant._extraction is None
+    assert extraction.users == 0
     with pytest.raises(RuntimeError, match="closed"):
         sim.step()
 

@@ -14,6 +14,7 @@ import pytest
 
 from orchestrator import Simulation
 from orchestrator.cli import main
+from orchestrator.fmi.backend import FmiError
 
 # (number of 0.02 s steps, u_r, u_l)
 SCHEDULE = [(25, 3.92, 3.29), (40, 8.0, -4.0), (30, -6.0, 6.0), (50, 12.0, 11.0), (30, 0.0, 0.0)]
@@ -186,16 +187,16 @@ def test_failed_fmu_step_is_retried_from_the_saved_state(tmp_path, wmr_fmu):
     sim = Simulation.from_file(p)
     sim.initialize()
     plant = sim.system.components["plant"]
-    real_step, calls = plant._step, {"n": 0}
+    real_step, calls = plant._backend.do_step, {"n": 0}
 
-    def flaky(t, h):
+    def flaky(t, h, rollback=False):
         calls["n"] += 1
         if calls["n"] == 40:  # the 40th call advances the FMU, then reports a failure
-            real_step(t, h)
-            raise RuntimeError("injected fault")
-        real_step(t, h)
+            real_step(t, h, rollback)
+            raise FmiError("fmi2DoStep", 3, "injected fault")
+        return real_step(t, h, rollback)
 
-    plant._step = flaky
+    plant._backend.do_step = flaky
     res = sim.run(progress=False)
     assert res.ok
     for o in ("x", "y", "theta", "v", "omega"):
@@ -211,15 +212,15 @@ def test_retries_are_bounded(tmp_path, wmr_fmu):
     sim = Simulation.from_file(p)
     sim.initialize()
     plant = sim.system.components["plant"]
-    real_step, calls = plant._step, {"n": 0}
+    real_step, calls = plant._backend.do_step, {"n": 0}
 
-    def broken(t, h):
+    def broken(t, h, rollback=False):
         calls["n"] += 1
         if t >= 0.5 - 1e-9:
-            raise RuntimeError("permanent fault")
-        real_step(t, h)
+            raise FmiError("fmi2DoStep", 3, "permanent fault")
+        return real_step(t, h, rollback)
 
-    plant._step = broken
+    plant._backend.do_step = broken
     res = sim.run(progress=False)
     assert not res.ok and "still failing after 3 retries" in res.error
     assert res.time[-1] == pytest.approx(0.5)

@@ -479,7 +479,7 @@ FMU_CASES = {
         "no binary for this platform"),
     "model exchange only": (lambda tmp, fmu: _rewrite(fmu, tmp / "me.fmu",
                                                       _model_exchange_only),
-                            "no co-simulation interface"),
+                            "model exchange"),
     "corrupt binary": (
         lambda tmp, fmu: _rewrite(fmu, tmp / "c.fmu", lambda n, d: (n, b"\x7fELF garbage")
                                   if n.endswith(".so") else (n, d)),

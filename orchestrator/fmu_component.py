@@ -1,0 +1,690 @@
+"""Any FMI 2.0 or 3.0 FMU as a co-simulation component.
+
+:class:`FMUComponent` turns a backend (:mod:`orchestrator.fmi.backend`) into the
+component interface of :mod:`orchestrator.component`. At check time it reads only the
+model description (no native code runs): variables, types, shapes, parameters and the
+scenario's use of them are checked and refused with a :class:`ScenarioError` naming the
+key. At :meth:`FMUComponent.initialize` the FMU is extracted (once per file), its
+library loaded and the instance created and brought into initialisation mode with the
+scenario's parameters; the master then exchanges the connected inputs and calls
+:meth:`FMUComponent.exit_initialization`.
+
+Variables of every FMI type are connected and recorded (see the kinds of
+:mod:`orchestrator.fmi.description`); FMI 3.0 arrays become one signal per element,
+``name[i]`` / ``name[i,j]``. Binary variables can be set as parameters only; clocks are
+not supported.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .errors import ComponentError, ScenarioError, StopRequested
+from .fmi import archive
+from .fmi.backend import FmiError, IoGroup, StepOutcome
+from .fmi.description import (
+    FmuFileError,
+    FmuInfo,
+    Variable,
+    check_binary,
+    element_names,
+    read_fmu,
+)
+
+__all__ = ["BUILTIN_FMUS", "FMUComponent", "resolve_fmu"]
+
+BUILTIN_FMUS = ("wmr", "wmr3", "unicycle")
+
+#: Kinds a connection or a record list can use.
+EXCHANGED = ("real", "integer", "boolean", "string")
+
+
+def resolve_fmu(target: str, base_dir: Path) -> Path:
+    """Path of the FMU a scenario names.
+
+    Parameters
+    ----------
+    target : str
+        A built-in name (``wmr``, ``wmr3``, ``unicycle``: built on demand into
+        ``build/fmus``) or a path to an ``.fmu`` file.
+    base_dir : Path
+        Folder a relative path is looked up in first (the scenario's), then the
+        working directory.
+
+    Returns
+    -------
+    Path
+        The file (which may not exist: the caller reports that).
+    """
+    if target.lower() in BUILTIN_FMUS:
+        from fmus.build import ensure_fmu
+
+        return Path(ensure_fmu(target.lower()))
+    path = Path(target).expanduser()
+    if not path.is_absolute():
+        candidates = [base_dir / path, Path.cwd() / path]
+        path = next((c for c in candidates if c.exists()), candidates[0])
+    return path
+
+
+class _Once:
+    """Live instances of FMUs that may be instantiated only once per process."""
+
+    live: dict[tuple[str, str], str] = {}
+
+
+class FMUComponent:
+    """An FMI 2.0/3.0 FMU as a co-simulation component.
+
+    Parameters
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    name : str
+        Instance name (the component's name in the scenario).
+    parameters : mapping
+        Values applied after instantiation, before initialisation mode (structural
+        parameters in configuration mode), by our variable names. TOML lists give
+        array values (nested lists for 2-D, row-major).
+    mapping : mapping of str to str
+        Our variable name -> the FMU's variable name (arrays by their base name).
+    source : str
+        The scenario file, for messages.
+    retries : int
+        Redo a failed or refused step from the FMU state saved before it, in 2, 4, ...
+        equal sub-steps, at most this many times.
+    interface : str, optional
+        ``"co-simulation"`` or ``"model-exchange"``; default: co-simulation when offered.
+    stop_time : float, optional
+        Passed to the FMU's experiment set-up (s).
+    tolerance : float, optional
+        Relative tolerance passed to the experiment set-up.
+
+    Raises
+    ------
+    ScenarioError
+        When the file is not a usable FMU or the scenario's use of it is wrong.
+    """
+
+    sampled = False
+    #: An FMU keeps an input's value until it is set again: the master skips unchanged ones.
+    holds_inputs = True
+    #: FMI debug logging (every call traced through the logger; slow, off by default).
+    debug_logging = False
+
+    def __init__(self, path: Path, name: str, parameters: Mapping[str, Any] | None = None,
+                 mapping: Mapping[str, str] | None = None, source: str = "<scenario>",
+                 retries: int = 0, interface: str | None = None,
+                 stop_time: float | None = None, tolerance: float | None = None,
+                 extract_limit_bytes: int | None = None) -> None:
+        self.path = Path(path)
+        self.name = name
+        self.source = source
+        self.stop_time = stop_time
+        self.tolerance = tolerance
+        self._limit = extract_limit_bytes
+        key = f"components.{name}"
+        try:
+            info = read_fmu(self.path, extract_limit_bytes)
+            self.interface = info.choose_interface(interface)
+            check_binary(info, self.interface)
+        except FmuFileError as exc:
+            raise ScenarioError(source, f"{key}.fmu", str(exc)) from None
+        if self.interface == "model-exchange":
+            raise ScenarioError(source, f"{key}.interface", f"{info.name} is run here as "
+                                "model exchange, which this master does not integrate yet; "
+                                "expected an FMU with a co-simulation interface")
+        self.map = dict(mapping or {})
+        for ours, theirs in self.map.items():
+            if theirs not in info.variables:
+                raise ScenarioError(source, f"{key}.map.{ours}",
+                                    f"the FMU {info.name} has no variable {theirs!r}")
+        self._ours_of = {v: k for k, v in self.map.items()}
+        self.parameters = dict(parameters or {})
+        structural = self._structural(info)
+        info = info.resolve_shapes(structural)
+        self.info = info
+        self.fmi_version = info.fmi_version
+        self.description = info.md
+        self.variables = info.variables
+        self.events: list[dict[str, Any]] = []
+        self.retries = int(retries)
+        self._can_state = bool(info.flag(self.interface, "canGetAndSetFMUstate"))
+        self._variable_step = bool(info.flag(self.interface,
+                                             "canHandleVariableCommunicationStepSize"))
+        if self.retries and not self._can_state:
+            raise ScenarioError(source, f"{key}.retries", f"{info.name} cannot get and set "
+                                "its FMU state, which retrying a step needs; expected "
+                                "retries = 0")
+        if self.retries and not self._variable_step:
+            raise ScenarioError(source, f"{key}.retries", f"{info.name} declares "
+                                "canHandleVariableCommunicationStepSize = false, so a step "
+                                "cannot be redone in sub-steps; expected retries = 0")
+        self.once_per_process = bool(info.flag(self.interface,
+                                               "canBeInstantiatedOnlyOncePerProcess"))
+        self.needs_execution_tool = bool(info.flag(self.interface, "needsExecutionTool"))
+        self._ports()
+        self._check_parameters(structural)
+        self._backend = None
+        self._extraction = None
+        self._phase = "new"
+        self._saved = None
+        self.time = 0.0
+        self.log: Sequence[str] = ()
+
+    # -- check time ------------------------------------------------------------------
+    def _ours(self, fmu_name: str) -> str:
+        return self._ours_of.get(fmu_name, fmu_name)
+
+    def _ports(self) -> None:
+        """Inputs and outputs by element, with their kinds; what cannot be exchanged is
+        kept aside with the reason, for the wiring check's messages."""
+        self.inputs: tuple[str, ...]
+        self.outputs: tuple[str, ...]
+        ins, outs = [], []
+        self.kinds: dict[str, str] = {}
+        self.fmi_types: dict[str, str] = {}
+        self.not_exchanged: dict[str, str] = {}
+        self._element: dict[str, tuple[Variable, int]] = {}
+        for v in self.info.variables.values():
+            if v.causality not in ("input", "output"):
+                continue
+            ours = element_names(self._ours(v.name), v.shape)
+            if v.kind not in EXCHANGED:
+                why = ("clocks are not supported by this master" if v.kind == "clock" else
+                       "Binary values can be set as parameters only")
+                for e in ours:
+                    self.not_exchanged[e] = f"{e!r} is a {v.fmi_type} {v.causality}: {why}"
+                continue
+            for i, e in enumerate(ours):
+                if e in self.kinds:
+                    raise ScenarioError(self.source, f"components.{self.name}.map",
+                                        f"two variables of {self.info.name} are both named "
+                                        f"{e!r} here; expected distinct names")
+                self.kinds[e] = v.kind
+                self.fmi_types[e] = v.fmi_type
+                self._element[e] = (v, i)
+                (ins if v.causality == "input" else outs).append(e)
+        self.inputs = tuple(ins)
+        self.outputs = tuple(outs)
+        # Direct feedthrough by element: an array output depends on every element of the
+        # inputs it lists (the model structure is per variable).
+        self.feedthrough: dict[str, tuple[str, ...]] = {}
+        for e in outs:
+            v, _ = self._element[e]
+            deps = []
+            for d in self.info.depends.get(v.name, ()):
+                dv = self.info.variables[d]
+                if dv.kind in EXCHANGED:
+                    deps.extend(element_names(self._ours(dv.name), dv.shape))
+            self.feedthrough[e] = tuple(deps)
+
+    def _structural(self, info: FmuInfo) -> dict[str, int]:
+        out = {}
+        for pname, value in self.parameters.items():
+            var = info.variables.get(self.map.get(pname, pname))
+            if var is not None and var.causality == "structuralParameter":
+                problem = _value_problem(var, value)
+                if problem:
+                    raise ScenarioError(self.source, f"components.{self.name}.parameters."
+                                        f"{pname}", f"{pname!r} is a structural {var.fmi_type}"
+                                        f" parameter of {info.name}; {problem}")
+                out[var.name] = int(value)
+        return out
+
+    def _check_parameters(self, structural: dict[str, int]) -> None:
+        settable = ("parameter", "input", "structuralParameter")
+        names = sorted(self._ours(v.name) for v in self.info.variables.values()
+                       if v.causality in settable and v.variability != "constant")
+        self._values: list[tuple[Variable, list[Any]]] = []
+        for pname, value in self.parameters.items():
+            pkey = f"components.{self.name}.parameters.{pname}"
+            var = self.info.variables.get(self.map.get(pname, pname))
+            if var is None:
+                raise ScenarioError(self.source, pkey, f"the FMU {self.info.name} has no "
+                                    f"parameter {pname!r}; expected one of {names}")
+            if var.causality not in settable:
+                raise ScenarioError(self.source, pkey, f"{pname!r} is {var.causality}/"
+                                    f"{var.variability} in {self.info.name} and cannot be "
+                                    "set")
+            if var.variability == "constant":
+                raise ScenarioError(self.source, pkey, f"{pname!r} is a constant of "
+                                    f"{self.info.name} and cannot be set")
+            flat = [value] if var.kind == "binary" and not var.shape else \
+                _flatten(value, var.shape)
+            if flat is None:
+                shape = "x".join(map(str, var.shape))
+                raise ScenarioError(self.source, pkey, f"{pname!r} is an array of shape "
+                                    f"{shape} in {self.info.name}; expected a list of "
+                                    f"{var.size} values (nested lists row by row for 2-D), "
+                                    f"got {value!r}")
+            for x in flat:
+                problem = _value_problem(var, x)
+                if problem:
+                    raise ScenarioError(self.source, pkey, f"{pname!r} is a {var.fmi_type} "
+                                        f"variable of {self.info.name}; {problem}, got "
+                                        f"{value!r}")
+            self._values.append((var, [_fmi_value(var, x) for x in flat]))
+
+    # -- life cycle ------------------------------------------------------------------
+    def initialize(self, t0: float, step: float) -> None:
+        """Extract, load, instantiate, set the parameters and enter initialisation mode.
+
+        The FMU's outputs can be read from here on; :meth:`exit_initialization` ends it.
+        """
+        if self.once_per_process:
+            key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
+            other = _Once.live.get(key)
+            if other is not None and other != self.name:
+                raise ComponentError(self.name, t0, f"{self.info.name} declares "
+                                     "canBeInstantiatedOnlyOncePerProcess, and component "
+                                     f"{other!r} already has an instance in this process")
+            _Once.live[key] = self.name
+        try:
+            self._extraction = archive.extract(self.path, self._limit)
+        except archive.ArchiveError as exc:
+            raise ComponentError(self.name, t0, str(exc)) from None
+        try:
+            self._backend = self._open_backend()
+            self.log = self._backend.log
+            self._phase = "loaded"
+            self._backend.instantiate()
+            self._phase = "instantiated"
+            if self.needs_execution_tool:
+                self.events.append({"time": t0, "kind": "needs_execution_tool",
+                                    "message": f"{self.info.name} declares needsExecutionTool"
+                                    " = true: it needs its exporting tool on this machine"})
+            structural = [(v, x) for v, x in self._values
+                          if v.causality == "structuralParameter"]
+            if structural:
+                self._backend.enter_configuration()
+                for var, values in structural:
+                    self._backend.set(var.fmi_type, [var.vr], values)
+                self._backend.exit_configuration()
+            self._backend.setup(t0, self.stop_time, self.tolerance)
+            for var, values in self._values:
+                if var.causality != "structuralParameter":
+                    self._backend.set(var.fmi_type, [var.vr], values)
+            self._backend.enter_initialization()
+            self._phase = "initialization"
+        except FmiError as exc:
+            raise ComponentError(self.name, t0, f"{self.info.name}: " + self._explain(
+                "initialisation", exc) + self._log_tail()) from None
+        self.time = t0
+        self._bind_outputs()
+        self._step = self._first_step
+
+    def _open_backend(self):
+        if self.fmi_version == 3:
+            from .fmi.fmi3 import Fmi3Backend as Backend
+        else:
+            from .fmi.fmi2 import Fmi2Backend as Backend
+        return Backend(self.info, self.interface, self._extraction.folder, self.name,
+                       logging_on=self.debug_logging)
+
+    def exit_initialization(self) -> None:
+        """Leave initialisation mode (after the master set the connected inputs)."""
+        try:
+            self._backend.exit_initialization()
+        except FmiError as exc:
+            raise ComponentError(self.name, self.time, self._explain("initialisation", exc)) \
+                from None
+        self._phase = "step"
+        self._step = self._backend.step_function()
+
+    def _first_step(self, t: float, h: float) -> bool:
+        # Used without the master (which ends initialisation itself): end it here.
+        self.exit_initialization()
+        return self._step(t, h)
+
+    def _groups(self, names: Sequence[str]) -> tuple[list[IoGroup], list[int]]:
+        """IO groups (one per FMI type, variables in order) for element ``names``, and for
+        each name its position in the flat value list of the groups."""
+        by_type: dict[str, list[Variable]] = {}
+        for n in names:
+            v, _ = self._element[n]
+            lst = by_type.setdefault(v.fmi_type, [])
+            if v not in lst:
+                lst.append(v)
+        groups, offsets = [], {}
+        k = 0
+        for ftype, vars_ in by_type.items():
+            for v in vars_:
+                offsets[v.name] = k
+                k += v.size
+            groups.append(IoGroup(ftype, tuple(v.vr for v in vars_),
+                                  sum(v.size for v in vars_)))
+        positions = []
+        for n in names:
+            v, i = self._element[n]
+            positions.append(offsets[v.name] + i)
+        return groups, positions
+
+    def _bind_outputs(self) -> None:
+        groups, positions = self._groups(self.outputs)
+        _, read = self._backend.io([], groups)
+        if positions == list(range(len(positions))):
+            self._read = read
+        else:
+            def reorder():
+                vals = read()
+                return [vals[p] for p in positions]
+            self._read = reorder
+
+    def _make_setter(self, names: Sequence[str]):
+        """``write(values)`` for inputs ``names`` (in that order), with range checks of
+        integer inputs; whole arrays are written together (an array input is set by all
+        its elements at once, so a connection of some elements keeps the others' values)."""
+        if not names:
+            return lambda values: None
+        # Every element of each variable touched is written; untouched elements keep the
+        # values they were last given (their start values at first).
+        groups, positions = self._groups(names)
+        write, _ = self._backend.io(groups, [])
+        total = sum(g.n_values for g in groups)
+        current = self._start_values(groups)
+        checks = [(p, n, self._element[n][0]) for p, n in zip(positions, names)
+                  if self.kinds[n] in ("integer", "boolean", "string")]
+        kinds = [self.kinds[n] for n in names]
+        if positions == list(range(total)) and not checks and all(k == "real" for k in kinds):
+            return write
+
+        def setter(values):
+            buf = current
+            for p, v in zip(positions, values):
+                buf[p] = v
+            for p, n, var in checks:
+                buf[p] = self._converted(n, var, buf[p])
+            write(buf)
+
+        return setter
+
+    def _start_values(self, groups: Sequence[IoGroup]) -> list[Any]:
+        """Start values of every element of the groups' variables (the scenario's, else
+        the model description's), so that elements no connection writes keep them."""
+        given = {var.vr: values for var, values in self._values}
+        by_vr = self.info.by_vr()
+        out: list[Any] = []
+        for g in groups:
+            for vr in g.vrs:
+                var = by_vr[vr]
+                out.extend(given.get(vr) or _parse_start(var))
+        return out
+
+    def _converted(self, name: str, var: Variable, value: Any) -> Any:
+        kind = var.kind
+        if kind == "boolean":
+            return bool(value)
+        if kind == "string":
+            return str(value)
+        if isinstance(value, float):
+            if not (math.isfinite(value) and value.is_integer()):
+                raise ComponentError(self.name, self.time, f"input {name!r} ({var.fmi_type}) "
+                                     f"got {value!r}, which is not a whole number")
+            value = int(value)
+        lo, hi = var.int_range or (-math.inf, math.inf)
+        if not lo <= value <= hi:
+            raise ComponentError(self.name, self.time, f"input {name!r} got {value}, outside "
+                                 f"the range of {var.fmi_type} [{lo}, {hi}]")
+        return int(value)
+
+    # -- exchange --------------------------------------------------------------------
+    def set_inputs(self, values: Mapping[str, Any]) -> None:
+        """Set inputs by our names."""
+        if not values:
+            return
+        names = list(values)
+        write = self._make_setter(names)
+        try:
+            write([values[n] for n in names])
+        except FmiError as exc:
+            raise ComponentError(self.name, self.time, self._explain("set inputs", exc)) \
+                from None
+
+    def input_setter(self, names: Sequence[str]):
+        """A function ``write(values)`` that sets the inputs ``names`` (in that order):
+        the master's fast path, bound once instead of a dict at every exchange."""
+        names = tuple(names)
+        cache = {}
+
+        def write(values) -> None:
+            fn = cache.get("fn")
+            if fn is None:
+                fn = cache["fn"] = self._make_setter(names)
+            try:
+                fn(values)
+            except FmiError as exc:
+                raise ComponentError(self.name, self.time, self._explain("set inputs", exc)) \
+                    from None
+
+        return write
+
+    def get_output_values(self) -> list[Any]:
+        """Current outputs in the order of :attr:`outputs` (the master's fast path)."""
+        try:
+            return self._read()
+        except FmiError as exc:
+            raise ComponentError(self.name, self.time, self._explain("get outputs", exc)) \
+                from None
+
+    def get_outputs(self) -> dict[str, Any]:
+        """Current outputs by our names."""
+        return dict(zip(self.outputs, self.get_output_values()))
+
+    # -- stepping --------------------------------------------------------------------
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate from ``t`` to ``t + h`` (s).
+
+        Raises
+        ------
+        StopRequested
+            When the FMU asks to end the simulation (not a failure).
+        ComponentError
+            When the step fails (after the retries, if any).
+        """
+        if self.retries:
+            if self._phase == "initialization":
+                self.exit_initialization()
+            self._step_with_retries(t, h)
+        else:
+            try:
+                if not self._step(t, h):
+                    self._outcome(self._backend.last_outcome(), t, h)
+            except FmiError as exc:
+                raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
+        self.time = t + h
+
+    def _outcome(self, outcome: StepOutcome, t: float, h: float) -> None:
+        if outcome.status == "ok":
+            return
+        if outcome.status == "terminate":
+            self.time = outcome.time
+            raise StopRequested(self.name, outcome.time,
+                                f"the FMU asked to end the simulation at t = "
+                                f"{outcome.time:.9g} s (in the step from {t:.9g} s)")
+        if outcome.status == "early":
+            raise ComponentError(self.name, t, f"doStep({t:.6g}, {h:.6g}) returned early at "
+                                 f"t = {outcome.time:.9g} s; this master steps on a fixed "
+                                 "grid and cannot continue")
+        raise ComponentError(self.name, t, self._explain(
+            "doStep", FmiError("doStep", 2, self.log[-1] if self.log else
+                               "the step was refused (Discard)")))
+
+    def _step_with_retries(self, t: float, h: float) -> None:
+        b = self._backend
+        self._saved = b.get_state(self._saved)
+        try:
+            outcome = b.do_step(t, h, rollback=True)
+            if outcome.status != "discard":
+                self._outcome(outcome, t, h)
+                return
+            first = f"doStep refused the step ({self.log[-1] if self.log else 'Discard'})"
+        except FmiError as exc:
+            first = self._explain("doStep", exc)
+        for attempt in range(1, self.retries + 1):
+            n = 2 ** attempt
+            try:
+                b.set_state(self._saved)
+                for i in range(n):
+                    # Sub-step times from the step's start, so they meet t + h exactly.
+                    t_i = t + h * i / n
+                    outcome = b.do_step(t_i, t + h * (i + 1) / n - t_i, rollback=True)
+                    if outcome.status == "terminate":
+                        self._outcome(outcome, t_i, h / n)
+                    if outcome.status != "ok":
+                        raise FmiError("doStep", 2, "refused")
+            except FmiError:
+                continue
+            self.events.append({"time": t, "kind": "fmu_step_retried", "message":
+                                f"doStep({t:.6g}, {h:.6g}) failed ({first}); redone from the "
+                                f"saved FMU state in {n} sub-steps (retry {attempt})"})
+            return
+        raise ComponentError(self.name, t, f"{first}; still failing after {self.retries} "
+                             f"retries from the saved FMU state")
+
+    # -- FMU states (rollback) -------------------------------------------------------
+    def get_state(self):
+        """Save the FMU state; None if the FMU cannot."""
+        if not self._can_state:
+            return None
+        return self._backend.get_state()
+
+    def set_state(self, state, time: float) -> None:
+        """Restore a state saved by :meth:`get_state` taken at ``time`` (s)."""
+        self._backend.set_state(state)
+        self.time = time
+
+    def free_state(self, state) -> None:
+        """Release a saved FMU state."""
+        self._backend.free_state(state)
+
+    # -- end -------------------------------------------------------------------------
+    def terminate(self) -> None:
+        """Terminate (when the instance is in a state that allows it), free the instance
+        and release the extracted files. Safe to call twice and after any failure."""
+        b, self._backend = self._backend, None
+        if b is not None:
+            if self._saved is not None:
+                with contextlib.suppress(Exception):
+                    b.free_state(self._saved)
+                self._saved = None
+            if self._phase == "step":
+                with contextlib.suppress(Exception):
+                    b.terminate()
+            with contextlib.suppress(Exception):
+                b.free()
+            self._step = _terminated
+            self._read = _terminated
+        self._phase = "terminated"
+        if self._extraction is not None:
+            archive.release(self._extraction)
+            self._extraction = None
+        if self.once_per_process:
+            key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
+            if _Once.live.get(key) == self.name:
+                del _Once.live[key]
+
+    def _log_tail(self, n: int = 5) -> str:
+        """The FMU's last ``n`` log messages, for a failure during set-up."""
+        lines = list(self.log)[-n:]
+        return ("; its log ends: " + " | ".join(lines)) if len(lines) > 1 else ""
+
+    def _explain(self, what: str, exc: Exception) -> str:
+        text = str(exc)
+        if isinstance(exc, FmiError) and not exc.detail and self.log:
+            text += f"; the FMU said: {self.log[-1]}"
+        return f"{what} failed ({text})"
+
+
+def _terminated(*_args) -> None:
+    raise FmiError("call", 3, "the FMU instance is terminated")
+
+
+def _parse_start(var: Variable) -> list[Any]:
+    """The model description's start value(s) of ``var`` as backend values (zeros,
+    false or empty strings where it gives none)."""
+    raw = var.start.split() if var.start and var.kind != "string" else \
+        ([var.start] if var.start is not None else [])
+    default = {"real": 0.0, "integer": 0, "boolean": False, "string": ""}[var.kind]
+    out: list[Any] = []
+    for i in range(var.size):
+        text = raw[i] if i < len(raw) else (raw[-1] if raw else None)
+        if text is None:
+            out.append(default)
+        elif var.kind == "real":
+            out.append(float(text))
+        elif var.kind == "integer":
+            out.append(var.enumeration.get(text, None) if text in var.enumeration
+                       else int(float(text)))
+        elif var.kind == "boolean":
+            out.append(text in ("true", "1"))
+        else:
+            out.append(text)
+    return out
+
+
+def _flatten(value: Any, shape: tuple[int, ...]) -> list[Any] | None:
+    """``value`` as a flat row-major list for a variable of ``shape``; None if it does
+    not fit (a scalar for a scalar variable gives a list of one)."""
+    if not shape:
+        return None if isinstance(value, list) else [value]
+    if not isinstance(value, list) or len(value) != shape[0]:
+        return None
+    out: list[Any] = []
+    for item in value:
+        sub = _flatten(item, shape[1:]) if len(shape) > 1 else \
+            (None if isinstance(item, list) else [item])
+        if sub is None:
+            return None
+        out.extend(sub)
+    return out
+
+
+def _value_problem(var: Variable, value: Any) -> str | None:
+    """What is wrong with one ``value`` for ``var``, or None when it fits."""
+    is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    kind = var.kind
+    if kind == "real":
+        if not is_number or not math.isfinite(float(value)):
+            return "expected a finite number"
+    elif kind == "integer":
+        if var.fmi_type == "Enumeration" and isinstance(value, str):
+            if value not in var.enumeration:
+                return f"expected one of the items {sorted(var.enumeration)} or an integer"
+            return None
+        if not (is_number and math.isfinite(float(value)) and float(value) == int(value)):
+            return "expected an integer"
+        lo, hi = var.int_range or (-math.inf, math.inf)
+        if not lo <= int(value) <= hi:
+            return f"expected an integer in [{lo}, {hi}]"
+    elif kind == "boolean":
+        if not isinstance(value, bool):
+            return "expected true or false"
+    elif kind == "string":
+        if not isinstance(value, str):
+            return "expected a string"
+    elif kind == "binary":
+        if not (isinstance(value, str) or (isinstance(value, list) and all(
+                isinstance(b, int) and not isinstance(b, bool) and 0 <= b <= 255
+                for b in value))):
+            return "expected a string (its UTF-8 bytes) or a list of byte values 0..255"
+    else:
+        return "variables of this type cannot be set from a scenario"
+    return None
+
+
+def _fmi_value(var: Variable, value: Any) -> Any:
+    """A checked scenario value as the backend takes it."""
+    if var.kind == "real":
+        return float(value)
+    if var.kind == "integer":
+        if isinstance(value, str):
+            return var.enumeration[value]
+        return int(value)
+    if var.kind == "binary":
+        return value.encode("utf-8") if isinstance(value, str) else bytes(value)
+    return value
