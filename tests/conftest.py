@@ -115,3 +115,20 @@ def wmr_driver(wmr_fmu, wmr_unzipped):
     yield make
     for d in made:
         d.close()
+
+
+@pytest.fixture(scope="session")
+def test_fmu(tmp_path_factory):
+    """Factory ``test_fmu(name) -> Path`` of the C test FMUs of ``tests/testfmus`` (see its
+    README): builds ``<name>.fmu`` once per session into a session temporary folder."""
+    from testfmus.kit import build
+
+    out_dir = tmp_path_factory.mktemp("testfmus")
+    built: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in built:
+            built[name] = build(name, out_dir)
+        return built[name]
+
+    return get
