@@ -62,6 +62,10 @@ class PythonRobotPlant:
     inputs: tuple[str, ...] = _INPUTS
     outputs: tuple[str, ...] = _OUTPUTS
     sampled: bool = False
+    #: Outputs that depend directly on inputs (the table's, as the FMU declares them): the
+    #: currents follow the voltages at once when ``L_a = 0``.
+    feedthrough: dict[str, tuple[str, ...]] = {v.name: v.depends for v in _TABLE.outputs
+                                                if v.depends}
 
     def __init__(self, **parameters: float) -> None:
         values = dict(WMR_DEFAULTS)

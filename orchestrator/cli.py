@@ -57,6 +57,9 @@ def _register_run(sub) -> None:
 def _register_validate(sub) -> None:
     v = sub.add_parser("validate", help="check an FMU file and print what is wrong")
     v.add_argument("fmu", type=Path)
+    v.add_argument("--set", dest="parameters", action="append", default=[],
+                   metavar="NAME=VALUE", help="a parameter value for the check and the smoke "
+                   "run (repeatable; VALUE is read as TOML)")
     v.set_defaults(handler=_validate)
 
 
@@ -128,9 +131,11 @@ def _build_fmus(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from fmus.validate import main_validate
+    from .scenario import apply_overrides
+    from .validate import main_validate
 
-    return main_validate(args.fmu)
+    params = apply_overrides({}, args.parameters) if args.parameters else {}
+    return main_validate(args.fmu, params)
 
 
 def _run(args: argparse.Namespace) -> int:

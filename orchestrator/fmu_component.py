@@ -113,6 +113,9 @@ class FMUComponent:
     sampled = False
     #: An FMU keeps an input's value until it is set again: the master skips unchanged ones.
     holds_inputs = True
+    #: Outputs may be read again after inputs are set at one communication point (FMI 2.0
+    #: allows it; FMI 3.0 Step Mode does not, see __init__).
+    reread_after_set = True
     #: FMI debug logging (every call traced through the logger; slow, off by default).
     debug_logging = False
 
@@ -134,6 +137,11 @@ class FMUComponent:
             check_binary(info, self.interface)
         except FmuFileError as exc:
             raise ScenarioError(source, f"{key}.fmu", str(exc)) from None
+        clocks = [v.name for v in info.variables.values() if v.kind == "clock"]
+        if clocks:
+            raise ScenarioError(source, f"{key}.fmu", f"{info.name} has clock variables "
+                                f"({', '.join(clocks)}); clocks and the event mode they need "
+                                "are not supported by this master")
         if self.interface == "model-exchange":
             raise ScenarioError(source, f"{key}.interface", f"{info.name} is run here as "
                                 "model exchange, which this master does not integrate yet; "
@@ -164,6 +172,9 @@ class FMUComponent:
             raise ScenarioError(source, f"{key}.retries", f"{info.name} declares "
                                 "canHandleVariableCommunicationStepSize = false, so a step "
                                 "cannot be redone in sub-steps; expected retries = 0")
+        # FMI 3.0: no fmi3Get after fmi3Set without fmi3DoStep in Step Mode (only in
+        # initialisation or event mode, which this master does not use).
+        self.reread_after_set = self.fmi_version == 2
         self.once_per_process = bool(info.flag(self.interface,
                                                "canBeInstantiatedOnlyOncePerProcess"))
         self.needs_execution_tool = bool(info.flag(self.interface, "needsExecutionTool"))
@@ -404,12 +415,19 @@ class FMUComponent:
         return setter
 
     def _start_values(self, groups: Sequence[IoGroup]) -> list[Any]:
-        """Start values of every element of the groups' variables (the scenario's, else
-        the model description's), so that elements no connection writes keep them."""
+        """Current values of every element of the groups' variables, so that elements no
+        connection writes keep them: read from the FMU (the first write happens in
+        initialisation mode, where every FMI version allows it), else the scenario's or
+        the model description's start values."""
         given = {var.vr: values for var, values in self._values}
         by_vr = self.info.by_vr()
         out: list[Any] = []
         for g in groups:
+            try:
+                out.extend(self._backend.get(g.fmi_type, list(g.vrs), g.n_values))
+                continue
+            except FmiError:
+                pass
             for vr in g.vrs:
                 var = by_vr[vr]
                 out.extend(given.get(vr) or _parse_start(var))
@@ -656,7 +674,8 @@ def _value_problem(var: Variable, value: Any) -> str | None:
             if value not in var.enumeration:
                 return f"expected one of the items {sorted(var.enumeration)} or an integer"
             return None
-        if not (is_number and math.isfinite(float(value)) and float(value) == int(value)):
+        if not is_number or (isinstance(value, float) and not (math.isfinite(value)
+                                                                and value.is_integer())):
             return "expected an integer"
         lo, hi = var.int_range or (-math.inf, math.inf)
         if not lo <= int(value) <= hi:

@@ -128,6 +128,13 @@ class Master:
         for lp in self.system.loops:
             members = [by_name[c] for c in lp.components]
             for e in members:
+                if not getattr(e.comp, "reread_after_set", True):
+                    raise ScenarioError(self.scenario.source, f"components.{e.name}",
+                                        f"{e.name} is on the algebraic loop {lp.describe()}, "
+                                        "and as an FMI 3.0 co-simulation FMU in Step Mode it "
+                                        "cannot give new outputs for new inputs within one "
+                                        "communication point; set simulation.loops = "
+                                        '"delay" to break the loop with a one-step delay')
                 if e.sampled and not (callable(getattr(e.comp, "get_state", None))
                                       and callable(getattr(e.comp, "set_state", None))):
                     raise ScenarioError(self.scenario.source, f"components.{e.name}",
@@ -528,8 +535,10 @@ class _Entry:
         self.holds_inputs = bool(getattr(comp, "holds_inputs", False))
         self.last_in = None
         connected = set(in_names)
-        # Outputs that depend directly on a connected input are read again when it changes.
-        self.reread = any(connected & set(deps) for deps in feedthrough.values())
+        # Outputs that depend directly on a connected input are read again when it changes
+        # (where the component allows reading after setting within one instant).
+        self.reread = any(connected & set(deps) for deps in feedthrough.values()) and \
+            bool(getattr(comp, "reread_after_set", True))
         self.in_loop = False
         self.saved = None
         self.read = self.write = None

@@ -246,6 +246,8 @@ class Simulation:
         metrics["end_time"] = end
         metrics["completed"] = m.error is None and m.finished
         metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
+        metrics["algebraic_loops"] = [
+            {"signals": lp.signals, "handled": sc.loops.mode} for lp in self.system.loops]
         stop = m.stop_request
         metrics["stop_request"] = None if stop is None else {
             "component": stop.component, "time": stop.time, "message": stop.message}

@@ -458,7 +458,8 @@ def test_build_all_includes_wmr3(tmp_path, monkeypatch):
 
 
 def test_validate_fmu_file_accepts_wmr3(wmr3_fmu, capsys):
-    from fmus.validate import binary_folder, main_validate, validate_fmu_file
+    from fmus.platform import binary_folder
+    from orchestrator.validate import main_validate, validate_fmu_file
 
     assert binary_folder("3.0") == "x86_64-linux" and binary_folder("2.0") == "linux64"
     assert validate_fmu_file(wmr3_fmu) == []
@@ -468,7 +469,7 @@ def test_validate_fmu_file_accepts_wmr3(wmr3_fmu, capsys):
 
 def test_validate_fmu_file_refuses_fmi3_binary_in_fmi2_folder(wmr3_fmu, tmp_path):
     """An FMI 3 FMU with its binary under linux64/ cannot be loaded by FMPy: say why."""
-    from fmus.validate import validate_fmu_file
+    from orchestrator.validate import validate_fmu_file
 
     z = tmp_path / "misplaced.fmu"
     with zipfile.ZipFile(wmr3_fmu) as src, zipfile.ZipFile(z, "w") as dst:

@@ -191,7 +191,7 @@ def test_model_description_contract(wmr_fmu):
 
 
 def test_validate_fmu_file_accepts_wmr(wmr_fmu, capsys):
-    from fmus.validate import main_validate, validate_fmu_file
+    from orchestrator.validate import main_validate, validate_fmu_file
 
     assert validate_fmu_file(wmr_fmu) == []
     assert main_validate(wmr_fmu) == 0
@@ -199,7 +199,7 @@ def test_validate_fmu_file_accepts_wmr(wmr_fmu, capsys):
 
 
 def test_validate_fmu_file_refuses_text_file(tmp_path, capsys):
-    from fmus.validate import main_validate, validate_fmu_file
+    from orchestrator.validate import main_validate, validate_fmu_file
 
     fake = tmp_path / "fake.fmu"
     fake.write_text("this is not an FMU\n")
@@ -210,18 +210,18 @@ def test_validate_fmu_file_refuses_text_file(tmp_path, capsys):
 
 
 def test_validate_fmu_file_refuses_zip_without_model_description(tmp_path):
-    from fmus.validate import validate_fmu_file
+    from orchestrator.validate import validate_fmu_file
 
     z = tmp_path / "empty.fmu"
     with zipfile.ZipFile(z, "w") as zf:
         zf.writestr("binaries/linux64/X.so", b"")
     problems = validate_fmu_file(z)
     assert len(problems) == 1 and "modelDescription.xml" in problems[0]
-    assert validate_fmu_file(tmp_path / "missing.fmu")[0].endswith("no such file")
+    assert validate_fmu_file(tmp_path / "missing.fmu")[0].endswith("no such FMU file")
 
 
 def test_validate_fmu_file_refuses_missing_binary(wmr_fmu, tmp_path):
-    from fmus.validate import validate_fmu_file
+    from orchestrator.validate import validate_fmu_file
 
     z = tmp_path / "nobin.fmu"
     with zipfile.ZipFile(wmr_fmu) as src, zipfile.ZipFile(z, "w") as dst:
@@ -282,7 +282,7 @@ def test_unknown_fmu_name(tmp_path):
 def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
     import re
 
-    from fmus.validate import validate_fmu_file
+    from orchestrator.validate import validate_fmu_file
 
     with zipfile.ZipFile(wmr_fmu) as zf:
         xml = zf.read("modelDescription.xml").decode()
@@ -296,7 +296,7 @@ def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
             data = xml.encode() if item.filename == "modelDescription.xml" else src.read(item)
             dst.writestr(item, data)
     problems = validate_fmu_file(me)
-    assert len(problems) == 1 and "CoSimulation" in problems[0], problems
+    assert len(problems) == 1 and "model exchange" in problems[0], problems
 
 
 @pytest.mark.parametrize("fixture, binary", [("wmr_fmu", "linux64/WMR.so"),

@@ -82,3 +82,37 @@ class Counter:
 
     def terminate(self):
         pass
+
+
+class Typed:
+    """A sampled component exchanging every bus kind: it counts its steps (integer),
+    says whether the count is even (boolean) and names it (string); its inputs echo."""
+
+    sampled = True
+    inputs = ("n_in", "flag_in", "text_in")
+    outputs = ("n", "even", "label", "n_echo", "flag_echo", "text_echo")
+    optional_inputs = inputs
+    kinds = {"n": "integer", "even": "boolean", "label": "string", "n_in": "integer",
+             "flag_in": "boolean", "text_in": "string", "n_echo": "integer",
+             "flag_echo": "boolean", "text_echo": "string"}
+
+    def __init__(self):
+        self.k = 0
+        self._in = {"n_in": 0, "flag_in": False, "text_in": ""}
+
+    def initialize(self, t0, step):
+        self.k = 0
+
+    def set_inputs(self, values):
+        self._in.update(values)
+
+    def do_step(self, t, h):
+        self.k += 1
+
+    def get_outputs(self):
+        return {"n": self.k, "even": self.k % 2 == 0, "label": f"k={self.k}",
+                "n_echo": self._in["n_in"], "flag_echo": self._in["flag_in"],
+                "text_echo": self._in["text_in"]}
+
+    def terminate(self):
+        pass
