@@ -28,9 +28,9 @@ import control
 import numpy as np
 
 from components import checks
-from components.checks import StateFeedbackController
-from components.nmpc import wrap_angle
-from components.references import feedforward_float
+from components.base import StateFeedbackController
+from components.kinematics import wrap_angle
+from components.references import feedforward_float, trajectory_parameter
 from components.robot_model import derivatives, steady_state_voltages
 
 __all__ = ["LQRBaseline", "error_model"]
@@ -56,9 +56,9 @@ def error_model(model, v_r: float, omega_r: float) -> tuple[np.ndarray, np.ndarr
     p = model.with_(L_a=0.0)
     u0 = steady_state_voltages(p, v_r, omega_r)
     x0 = np.array([0.0, 0.0, 0.0, v_r, omega_r])
-    # Central differences of the contract equations keep the velocity rows consistent with
-    # the plant model (Coriolis terms, viscous and smoothed Coulomb friction) without
-    # re-deriving them.
+    # Central differences of the plant's own equations (robot_model.derivatives) keep the
+    # velocity rows consistent with the plant model (Coriolis terms, viscous and smoothed
+    # Coulomb friction) without re-deriving them.
     eps = 1e-6
     J = np.zeros((2, 4))
     for i in range(4):
@@ -114,7 +114,7 @@ class LQRBaseline(StateFeedbackController):
     def __init__(self, trajectory: dict | None = None, model: dict | None = None,
                  T: float = 0.1, Q=(10.0, 10.0, 10.0, 1.0, 1.0), R=(0.05, 0.05),
                  u_min=-12.0, u_max=12.0, design_point=None) -> None:
-        self.trajectory = checks.trajectory(trajectory)
+        self.trajectory = trajectory_parameter(trajectory)
         self.model = checks.robot_model("model", model)
         self.T = checks.finite("T", T, positive=True)
         self.Q = checks.vector("Q", Q, 5, nonneg=True)

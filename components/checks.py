@@ -10,12 +10,14 @@ is expected. The helpers here are those checks, written once:
 - :func:`point` - a list of two finite numbers ``[x, y]`` (m);
 - :func:`voltage_bounds` - ``u_min < u_max`` (V) for both wheels;
 - :func:`robot_model` - a :class:`~components.robot_model.RobotParameters` from a table;
-- :func:`trajectory` - a trajectory from its spec (default: the paper's circle);
+- :func:`boolean` - ``true`` or ``false`` (not a number that looks like one);
+- :func:`table` - a TOML table (mapping) or nothing;
 - :func:`check_step` - a sampled component's step equals its sample time.
 
-:class:`StateFeedbackController` holds what the sampled state-feedback controllers (the
-NMPC and the LQR baseline) have in common: the measured-state inputs, the voltage
-outputs and the check of the component step against ``T``.
+Only validators live here, and they depend on nothing above
+:mod:`components.robot_model`, so that every component can use them without an import
+cycle (the factory of trajectories from their spec is
+:func:`components.references.trajectory_parameter`).
 
 ``name`` in every helper is the text that starts the message (e.g. ``"T"``,
 ``"u_min[1]"``, ``"StepDisturbance: t_on"``); callers that need context prefix it there.
@@ -31,28 +33,35 @@ import numpy as np
 from components.robot_model import RobotParameters
 
 __all__ = [
-    "STATE_NAMES",
-    "StateFeedbackController",
+    "boolean",
     "check_step",
     "finite",
     "integer",
     "is_real",
     "point",
     "robot_model",
-    "trajectory",
+    "table",
     "vector",
     "voltage_bounds",
 ]
-
-#: Measured-state inputs of the controllers: ``x``, ``y`` (m), ``theta`` (rad),
-#: ``v`` (m/s), ``omega`` (rad/s).
-STATE_NAMES = ("x", "y", "theta", "v", "omega")
 
 _REAL_TYPES = (int, float, np.integer, np.floating)
 
 
 def is_real(value) -> bool:
-    """True for a finite real number (Python or numpy int or float; not a bool)."""
+    """Whether ``value`` is a finite real number.
+
+    Parameters
+    ----------
+    value : object
+        Anything.
+
+    Returns
+    -------
+    bool
+        True for a finite Python or numpy int or float; False for a bool (TOML's
+        ``true`` is not a number), a string, nan or inf.
+    """
     return (not isinstance(value, bool) and isinstance(value, _REAL_TYPES)
             and math.isfinite(value))
 
@@ -94,9 +103,23 @@ def finite(name: str, value, positive: bool = False, nonneg: bool = False,
 
 
 def integer(name: str, value, low: int, high: int | None = None) -> int:
-    """``value`` as an int in ``[low, high]`` (``high=None``: no upper limit).
+    """``value`` as an int in ``[low, high]``.
 
-    Integral floats (``5.0``, as TOML may give) are accepted; bools are not.
+    Parameters
+    ----------
+    name : str
+        Start of the error message.
+    value : object
+        The value to check. Integral floats (``5.0``, as TOML may give) are accepted;
+        bools are not.
+    low : int
+        Smallest value allowed.
+    high : int or None
+        Largest value allowed (None: no upper limit).
+
+    Returns
+    -------
+    int
 
     Raises
     ------
@@ -116,7 +139,22 @@ def integer(name: str, value, low: int, high: int | None = None) -> int:
 
 
 def vector(name: str, value, n: int, nonneg: bool = False) -> np.ndarray:
-    """``n`` finite numbers as an array of shape ``(n,)``; one number is repeated ``n`` times.
+    """``n`` finite numbers as an array.
+
+    Parameters
+    ----------
+    name : str
+        Start of the error message; element ``i`` is named ``<name>[i]``.
+    value : float or sequence of n floats
+        One number (repeated ``n`` times) or ``n`` numbers, in the caller's unit.
+    n : int
+        Number of elements.
+    nonneg : bool
+        Also require every element ``>= 0``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
 
     Raises
     ------
@@ -133,7 +171,19 @@ def vector(name: str, value, n: int, nonneg: bool = False) -> np.ndarray:
 
 
 def point(name: str, value) -> tuple[float, float]:
-    """A list or tuple of two finite numbers ``[x, y]`` (m) as a pair of floats.
+    """A point ``[x, y]`` (m) as a pair of floats.
+
+    Parameters
+    ----------
+    name : str
+        Start of the error message.
+    value : list or tuple of 2 floats
+        ``[x, y]`` (m).
+
+    Returns
+    -------
+    (float, float)
+        ``(x, y)`` (m).
 
     Raises
     ------
@@ -148,9 +198,22 @@ def point(name: str, value) -> tuple[float, float]:
 
 
 def voltage_bounds(u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
-    """Voltage bounds ``(u_min, u_max)`` (V) as two arrays of shape (2,), ``u_min < u_max``.
+    """Voltage bounds of both wheels, checked ``u_min < u_max``.
 
-    Each may be one number (both wheels) or a list of two.
+    Parameters
+    ----------
+    u_min, u_max : float or sequence of 2 floats
+        Lower and upper bounds (V): one number for both wheels or ``[right, left]``.
+
+    Returns
+    -------
+    u_min, u_max : ndarray, shape (2,)
+        ``[right, left]`` (V).
+
+    Raises
+    ------
+    ValueError
+        Naming ``u_min``/``u_max`` (or an element ``u_min[i]``) and what is expected.
     """
     lo = vector("u_min", u_min, 2)
     hi = vector("u_max", u_max, 2)
@@ -161,9 +224,24 @@ def voltage_bounds(u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
 
 
 def robot_model(name: str, value) -> RobotParameters:
-    """Robot parameters from a table of :class:`RobotParameters` fields (None: defaults).
+    """Robot parameters from a table of :class:`RobotParameters` fields.
 
-    A :class:`RobotParameters` is returned as it is; errors are prefixed ``"<name>: "``.
+    Parameters
+    ----------
+    name : str
+        The parameter's name; it starts every error message (``"<name>: ..."``).
+    value : mapping, RobotParameters or None
+        Fields in SI units (missing fields take their defaults; None: all defaults). A
+        :class:`RobotParameters` is returned as it is.
+
+    Returns
+    -------
+    RobotParameters
+
+    Raises
+    ------
+    ValueError
+        For a value that is not a table, an unknown field or a bad value.
     """
     if isinstance(value, RobotParameters):
         return value
@@ -175,19 +253,58 @@ def robot_model(name: str, value) -> RobotParameters:
         raise ValueError(f"{name}: {exc}") from None
 
 
-def trajectory(value):
-    """A :class:`~components.references.Trajectory` from its spec (None: the paper's circle).
+def boolean(name: str, value) -> bool:
+    """``value`` after checking it is a bool.
 
-    Errors of :func:`~components.references.make_trajectory` are prefixed
-    ``"trajectory: "``.
+    Parameters
+    ----------
+    name : str
+        Start of the error message.
+    value : object
+        The value to check; ``0``/``1`` are refused, since a number where a switch is
+        expected is more likely a misplaced value than a choice.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ValueError
+        ``"<name> must be true or false, got <value>"``.
     """
-    # Imported here: components.references uses this module's validators.
-    from components.references import make_trajectory
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return value
 
-    try:
-        return make_trajectory(value if value is not None else {"kind": "circle"})
-    except ValueError as exc:
-        raise ValueError(f"trajectory: {exc}") from None
+
+def table(name: str, value, what: str = "a table") -> dict | None:
+    """A TOML table (any mapping) as a new dict, or None for None.
+
+    Parameters
+    ----------
+    name : str
+        Start of the error message.
+    value : mapping or None
+        The value to check.
+    what : str
+        How the message describes a table (e.g. ``"a table of options"``).
+
+    Returns
+    -------
+    dict or None
+        A shallow copy, so the caller's table is never changed.
+
+    Raises
+    ------
+    ValueError
+        ``"<name> must be <what>, got <value>"``.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return dict(value)
 
 
 def check_step(owner: str, step, T: float, what: str = "sample time") -> None:
@@ -203,49 +320,14 @@ def check_step(owner: str, step, T: float, what: str = "sample time") -> None:
         The sample time the component was designed for (s).
     what : str
         How the message calls ``T``.
+
+    Raises
+    ------
+    ValueError
+        ``"<owner>: component step <step> s differs from its <what> T = <T> s; ..."``.
     """
+    # Relative slack: a step written as 0.1 in TOML and a T computed as 5 * 0.02 differ
+    # by round-off only.
     if abs(float(step) - T) > 1e-9 * max(1.0, T):
         raise ValueError(f"{owner}: component step {step} s differs from its {what} "
                          f"T = {T} s; set both to the same value")
-
-
-class StateFeedbackController:
-    """Mixin of the sampled controllers that read the measured state and output voltages.
-
-    Inputs ``x``, ``y`` (m), ``theta`` (rad), ``v`` (m/s), ``omega`` (rad/s), stored in
-    ``self._state`` (shape (5,)); outputs ``u_r``, ``u_l`` (V) from ``self._u`` (shape
-    (2,)). A subclass sets ``T`` (s), ``_state`` and ``_u``, and calls
-    :meth:`_check_step` from its ``initialize``.
-    """
-
-    inputs: tuple[str, ...] = STATE_NAMES
-    outputs: tuple[str, ...] = ("u_r", "u_l")
-    sampled = True
-    name = "controller"
-    #: How the step-check message calls ``T``.
-    _sample_time_name = "sample time"
-
-    T: float
-    _state: np.ndarray
-    _u: np.ndarray
-
-    def _check_step(self, step: float) -> None:
-        """Refuse a component step (s) other than ``T``."""
-        check_step(type(self).__name__, step, self.T, self._sample_time_name)
-
-    def set_inputs(self, values: Mapping[str, float]) -> None:
-        """Set measured states by name (``x``, ``y``, ``theta``, ``v``, ``omega``)."""
-        for key, value in values.items():
-            try:
-                i = STATE_NAMES.index(key)
-            except ValueError:
-                raise KeyError(f"{type(self).__name__} has no input {key!r}; "
-                               f"inputs are {list(STATE_NAMES)}") from None
-            self._state[i] = value
-
-    def get_outputs(self) -> dict[str, float]:
-        """``u_r``, ``u_l`` (V) for the current sample."""
-        return {"u_r": float(self._u[0]), "u_l": float(self._u[1])}
-
-    def terminate(self) -> None:
-        """Nothing to release."""

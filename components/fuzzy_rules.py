@@ -1,4 +1,5 @@
-"""The rule bases of the two fuzzy systems (Tables 1 and 2 of Sinaeefar & Farrokhi).
+"""The rule bases of the two fuzzy systems (Tables 1 and 2 of Sinaeefar & Farrokhi)
+and the membership functions of their sets.
 
 Each fuzzy system has three inputs ``[own velocity, other velocity, voltage input]``:
 
@@ -10,7 +11,19 @@ sub-table has one row per set of the own velocity (N, Z, P) and one column per s
 other velocity (NB, NS, Z, PS, PB). The entry names the output set (NB .. PB).
 
 The rules are numbered ``l = 15 * voltage + 5 * own + other`` (sub-table major), which is
-the order of :func:`rule_indices` and of the consequents in :mod:`components.fuzzy`.
+the order of :func:`rule_indices` and of the consequents in
+:mod:`components.fuzzy_predictor`.
+
+Membership functions
+--------------------
+Fig. 3 (the membership functions) is missing from the text; the choice here, in the
+predictor's normalised units (inputs within about ``[-1, 1]``): own velocity N/Z/P at
+-1, 0, 1 (width 0.5); other velocity NB..PB at -1, -0.5, 0, 0.5, 1 (width 0.25);
+voltage input N/Z/P at -1, 0, 1 (width 0.5); output sets NB..PB at -1, -2/3, ..., 1
+(:data:`OUTPUT_CENTRES`, only used to initialise from the tables). Each input's sets
+are evenly spread over the range with neighbouring centres two widths apart, so
+neighbours cross at ``exp(-1/2)`` (about 0.6) of their peak and no input in range falls
+between rules.
 """
 
 from __future__ import annotations
@@ -26,6 +39,8 @@ __all__ = [
     "TABLE_2",
     "rule_indices",
     "consequent_indices",
+    "OUTPUT_CENTRES",
+    "paper_layout",
 ]
 
 OWN_SETS = ("N", "Z", "P")
@@ -104,3 +119,34 @@ def consequent_indices(table) -> np.ndarray:
     return np.array(
         [OUTPUT_SETS.index(name) for sub in table for row in sub for name in row], dtype=int
     )
+
+
+# Centres of the own-velocity, other-velocity and voltage-input sets and the width of
+# each input's sets (normalised units; module docstring).
+_OWN_CENTRES = np.array([-1.0, 0.0, 1.0])
+_OTHER_CENTRES = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+_VOLTAGE_CENTRES = np.array([-1.0, 0.0, 1.0])
+_WIDTHS = np.array([0.5, 0.25, 0.5])
+#: Centres of the output sets NB .. PB (normalised), shape (7,).
+OUTPUT_CENTRES = np.linspace(-1.0, 1.0, len(OUTPUT_SETS))
+
+
+def paper_layout(width_factors=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Centres and widths of the 45 rules in normalised units (see the module docstring).
+
+    Parameters
+    ----------
+    width_factors : sequence of 3 floats
+        Factors (dimensionless) on the default widths of the own-velocity,
+        other-velocity and voltage inputs.
+
+    Returns
+    -------
+    xbar, sigma : ndarray, shape (45, 3)
+        Rows in the order of :func:`rule_indices`; columns ``[own, other, voltage]``.
+    """
+    idx = rule_indices()
+    xbar = np.column_stack([_OWN_CENTRES[idx[:, 0]], _OTHER_CENTRES[idx[:, 1]],
+                            _VOLTAGE_CENTRES[idx[:, 2]]])
+    sigma = np.broadcast_to(_WIDTHS * np.asarray(width_factors, float), xbar.shape).copy()
+    return xbar, sigma

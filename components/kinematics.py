@@ -11,6 +11,10 @@ constant ``(vm, wm)`` (a circular arc)::
 
 with ``sinc(a) = sin(a) / a`` (``sinc(0) = 1``). On a circle at steady state
 (``v``, ``omega`` constant) this is exact, which the tracking targets rely on.
+
+:func:`wrap_angle` maps heading differences to ``(-pi, pi]``: headings are kept
+continuous everywhere (references and plant integrate them without wrapping), so every
+comparison of two headings goes through it.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import math
 
 import numpy as np
 
-__all__ = ["sinc", "pose_step"]
+__all__ = ["pose_step", "sinc", "wrap_angle"]
 
 # Below this |a| the series of sinc and its derivative are used: their truncation error
 # (a^6/5040, a^5/840) is far below double precision there, and they avoid 0/0.
@@ -93,3 +97,20 @@ def pose_step(pose, v0: float, w0: float, v1: float, w1: float, T: float,
     half = np.array([[dx_dvm, dx_dwm], [dy_dvm, dy_dwm], [0.0, T]]) * 0.5
     d_vel = np.hstack([half, half])
     return new_pose, d_pose, d_vel
+
+
+def wrap_angle(a):
+    """Wrap angles to ``(-pi, pi]``.
+
+    Parameters
+    ----------
+    a : float or array_like, any shape
+        Angle(s) (rad), any magnitude.
+
+    Returns
+    -------
+    ndarray, shape of ``a``
+        ``a`` shifted by whole turns into ``(-pi, pi]`` (rad); 0-d for a scalar
+        (``float()`` of it is the wrapped angle).
+    """
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)

@@ -28,34 +28,157 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
 
 from components import checks
-from components.checks import STATE_NAMES, StateFeedbackController
-from components.predictors import PREDICTOR_KINDS, make_predictor
+from components.base import StateFeedbackController
+from components.kinematics import wrap_angle
+from components.predictors import make_predictor
 from components.qp import QPSolver
-from components.references import feedforward_float
-from components.robot_model import steady_state_voltages_float
+from components.references import Trajectory, feedforward_float, trajectory_parameter
+from components.robot_model import RobotParameters, steady_state_voltages_float
 
-__all__ = ["NMPCController", "STATE_NAMES", "wrap_angle"]
+__all__ = ["NMPCConfig", "NMPCController"]
+
+#: Where the reference input ``u_ref`` of the cost comes from (see ``reference_input``).
+REFERENCE_INPUTS = ("predictor", "model")
 
 
-def wrap_angle(a):
-    """Wrap angles to ``(-pi, pi]``.
+@dataclass(frozen=True, eq=False)
+class NMPCConfig:
+    """The validated parameters of an :class:`NMPCController`.
 
-    Parameters
+    Build it with :meth:`from_parameters` (the scenario's keyword parameters, with the
+    meanings and units of :class:`NMPCController`); the fields hold the checked values.
+    The predictor's parameters (``predictor``, ``alpha``, ``fuzzy``, ``oracle``,
+    ``oracle_model``) are kept as given: :func:`components.predictors.make_predictor`,
+    the one place that knows the predictor kinds, checks them when the controller
+    builds its predictor.
+
+    Attributes
     ----------
-    a : float or array_like
-        Angle(s) (rad), any magnitude.
-
-    Returns
-    -------
-    ndarray
-        ``a`` shifted by whole turns into ``(-pi, pi]`` (rad), of the shape of ``a``
-        (0-d for a scalar; ``float()`` of it is the wrapped angle).
+    trajectory : Trajectory
+        The reference.
+    model : RobotParameters
+        The controller's approximate model.
+    Np, Nc : int
+        Prediction and control horizons (samples), ``Np >= Nc >= 1``.
+    Q : ndarray, shape (3,)
+        Weights of the ``x``, ``y`` (1/m^2) and heading (1/rad^2) errors, ``>= 0``.
+    R : ndarray, shape (2,)
+        Weights of the voltage deviations (1/V^2), ``>= 0``.
+    u_min, u_max : ndarray, shape (2,)
+        Voltage bounds ``[right, left]`` (V), ``u_min < u_max``.
+    T : float
+        Sample time (s), > 0.
+    max_iterations : int
+        Largest number of Gauss-Newton iterations per sample, >= 1.
+    tolerance : float
+        Largest voltage step (V) that ends the iterations, > 0.
+    line_search : bool
+        Halve a step that raises the nonlinear cost.
+    feedforward : bool
+        Penalise ``u - u_ref`` (True) or ``u``.
+    reference_input : str
+        One of :data:`REFERENCE_INPUTS`.
+    solver_options : dict or None
+        A copy of the table given.
+    solver, fast_path
+        As given: :class:`components.qp.QPSolver` checks them (with
+        ``solver_options``) when the controller is built, and its messages start with
+        ``"solver: "``.
+    predictor, alpha, fuzzy, oracle, oracle_model
+        As given (see above).
     """
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
+
+    trajectory: Trajectory
+    model: RobotParameters
+    predictor: Any
+    oracle_model: Any
+    oracle: Any
+    fuzzy: Any
+    alpha: Any
+    Np: int
+    Nc: int
+    Q: np.ndarray
+    R: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    T: float
+    solver: Any
+    solver_options: dict | None
+    fast_path: Any
+    max_iterations: int
+    tolerance: float
+    line_search: bool
+    feedforward: bool
+    reference_input: str
+
+    #: The scenario parameters and their defaults (those of :class:`NMPCController`).
+    DEFAULTS: ClassVar[Mapping[str, Any]] = MappingProxyType({
+        "trajectory": None, "model": None, "predictor": "fuzzy", "oracle_model": None,
+        "oracle": None, "Np": 5, "Nc": 1, "Q": (50.0, 30.0, 1.0), "R": (0.005, 0.005),
+        "u_min": -12.0, "u_max": 12.0, "T": 0.1, "solver": "clarabel",
+        "solver_options": None, "max_iterations": 3, "tolerance": 1e-3,
+        "line_search": True, "feedforward": True, "alpha": 0.92, "fuzzy": None,
+        "fast_path": True, "reference_input": "predictor",
+    })
+
+    @classmethod
+    def from_parameters(cls, **parameters) -> NMPCConfig:
+        """Check the scenario parameters of the NMPC.
+
+        Parameters
+        ----------
+        **parameters
+            Any of :attr:`DEFAULTS` (missing ones take their defaults), with the
+            meanings and units of :class:`NMPCController`.
+
+        Returns
+        -------
+        NMPCConfig
+
+        Raises
+        ------
+        ValueError
+            For the first bad parameter, in the order of :attr:`DEFAULTS`' checks:
+            the message starts with the parameter's name (``"Nc must be an integer in
+            [1, 5], got 6"``, ``"trajectory: ..."``) and says what is expected; also for
+            a name that is not a parameter.
+        """
+        unknown = sorted(set(parameters) - set(cls.DEFAULTS))
+        if unknown:
+            raise ValueError(f"NMPCController: unknown parameter(s) {unknown}; expected "
+                             f"some of {sorted(cls.DEFAULTS)}")
+        p = {**cls.DEFAULTS, **parameters}
+        trajectory = trajectory_parameter(p["trajectory"])
+        model = checks.robot_model("model", p["model"])
+        Np = checks.integer("Np", p["Np"], 1)
+        Nc = checks.integer("Nc", p["Nc"], 1, Np)
+        Q = checks.vector("Q", p["Q"], 3, nonneg=True)
+        R = checks.vector("R", p["R"], 2, nonneg=True)
+        u_min, u_max = checks.voltage_bounds(p["u_min"], p["u_max"])
+        T = checks.finite("T", p["T"], positive=True)
+        max_iterations = checks.integer("max_iterations", p["max_iterations"], 1)
+        tolerance = checks.finite("tolerance", p["tolerance"], positive=True)
+        line_search = checks.boolean("line_search", p["line_search"])
+        feedforward = checks.boolean("feedforward", p["feedforward"])
+        reference_input = p["reference_input"]
+        if reference_input not in REFERENCE_INPUTS:
+            raise ValueError("reference_input must be \"predictor\" or \"model\", "
+                             f"got {reference_input!r}")
+        solver_options = checks.table("solver_options", p["solver_options"])
+        return cls(trajectory=trajectory, model=model, predictor=p["predictor"],
+                   oracle_model=p["oracle_model"], oracle=p["oracle"], fuzzy=p["fuzzy"],
+                   alpha=p["alpha"], Np=Np, Nc=Nc, Q=Q, R=R, u_min=u_min, u_max=u_max, T=T,
+                   solver=p["solver"], solver_options=solver_options,
+                   fast_path=p["fast_path"], max_iterations=max_iterations,
+                   tolerance=tolerance, line_search=line_search, feedforward=feedforward,
+                   reference_input=reference_input)
 
 
 class NMPCController(StateFeedbackController):
@@ -76,10 +199,12 @@ class NMPCController(StateFeedbackController):
     predictor : str
         ``"fuzzy"`` (adaptive), ``"fuzzy-fixed"`` or ``"oracle"`` (exact model with
         ``oracle_model``); a predictor object is also accepted.
+        See :func:`components.predictors.make_predictor`.
     oracle_model : dict, optional
-        The true parameters for the oracle (default: ``model``).
+        The true parameters for the oracle (default: ``model``); oracle only.
     oracle : dict, optional
-        Oracle options ``h_max``, ``jac_h_max`` (s), ``tau_d`` (``[N, N m]``).
+        Oracle options ``h_max``, ``jac_h_max`` (s), ``tau_d`` (``[N, N m]``); oracle
+        only.
     Np, Nc : int
         Prediction and control horizons, ``Np >= Nc >= 1`` (paper: 5 and 1).
     Q : list of 3 float
@@ -116,10 +241,24 @@ class NMPCController(StateFeedbackController):
     feedforward : bool
         Penalise ``u - u_ref`` (True, paper) or ``u`` itself (False).
     alpha : float
-        Learning rate of the adaptive fuzzy predictor (paper: 0.92), in ``[0, 2)``
-        (checked by ``FuzzyPredictor``; ignored by the oracle).
+        Learning rate of the fuzzy predictors (paper: 0.92), in ``[0, 2)`` (checked by
+        ``FuzzyPredictor``; ignored by the oracle).
     fuzzy : dict, optional
-        Further ``FuzzyPredictor`` options (``init``, ``seed``, ...).
+        Further ``FuzzyPredictor`` options (``init``, ``seed``, ...); fuzzy kinds only.
+
+    Raises
+    ------
+    ValueError
+        For a bad parameter, naming it (:meth:`NMPCConfig.from_parameters`,
+        :func:`~components.predictors.make_predictor`, ``"solver: ..."`` for the QP
+        solver's).
+
+    Attributes
+    ----------
+    config : NMPCConfig
+        The checked parameters (also copied to attributes of the same names).
+    predictor : object
+        The predictor built from them.
     """
 
     def __init__(self, trajectory: dict | None = None, model: dict | None = None,
@@ -131,60 +270,59 @@ class NMPCController(StateFeedbackController):
                  feedforward: bool = True, alpha: float = 0.92,
                  fuzzy: dict | None = None, fast_path: bool = True,
                  reference_input: str = "predictor") -> None:
-        self.trajectory = checks.trajectory(trajectory)
-        self.model = checks.robot_model("model", model)
-        self.Np = checks.integer("Np", Np, 1)
-        self.Nc = checks.integer("Nc", Nc, 1, self.Np)
-        self.Q = checks.vector("Q", Q, 3, nonneg=True)
-        self.R = checks.vector("R", R, 2, nonneg=True)
-        self.u_min, self.u_max = checks.voltage_bounds(u_min, u_max)
-        self.T = checks.finite("T", T, positive=True)
-        self.max_iterations = checks.integer("max_iterations", max_iterations, 1)
-        self.tolerance = checks.finite("tolerance", tolerance, positive=True)
-        if not isinstance(line_search, bool):
-            raise ValueError(f"line_search must be true or false, got {line_search!r}")
-        if not isinstance(feedforward, bool):
-            raise ValueError(f"feedforward must be true or false, got {feedforward!r}")
-        self.line_search = line_search
-        self.feedforward = feedforward
-        if reference_input not in ("predictor", "model"):
-            raise ValueError("reference_input must be \"predictor\" or \"model\", "
-                             f"got {reference_input!r}")
-        self.reference_input = reference_input
-        if solver_options is not None and not isinstance(solver_options, Mapping):
-            raise ValueError(f"solver_options must be a table, got {solver_options!r}")
+        self._configure(NMPCConfig.from_parameters(
+            trajectory=trajectory, model=model, predictor=predictor,
+            oracle_model=oracle_model, oracle=oracle, Np=Np, Nc=Nc, Q=Q, R=R, u_min=u_min,
+            u_max=u_max, T=T, solver=solver, solver_options=solver_options,
+            max_iterations=max_iterations, tolerance=tolerance, line_search=line_search,
+            feedforward=feedforward, alpha=alpha, fuzzy=fuzzy, fast_path=fast_path,
+            reference_input=reference_input))
+
+    @classmethod
+    def from_config(cls, config: NMPCConfig) -> NMPCController:
+        """A controller from checked parameters.
+
+        Parameters
+        ----------
+        config : NMPCConfig
+
+        Returns
+        -------
+        NMPCController
+        """
+        controller = cls.__new__(cls)
+        controller._configure(config)
+        return controller
+
+    def _configure(self, cfg: NMPCConfig) -> None:
+        self.config = cfg
+        self.trajectory, self.model = cfg.trajectory, cfg.model
+        self.Np, self.Nc, self.Q, self.R = cfg.Np, cfg.Nc, cfg.Q, cfg.R
+        self.u_min, self.u_max, self.T = cfg.u_min, cfg.u_max, cfg.T
+        self.max_iterations, self.tolerance = cfg.max_iterations, cfg.tolerance
+        self.line_search, self.feedforward = cfg.line_search, cfg.feedforward
+        self.reference_input = cfg.reference_input
         try:
-            self.qp = QPSolver(2 * self.Nc, solver, options=solver_options,
-                               fast_path=fast_path)
+            self.qp = QPSolver(2 * self.Nc, cfg.solver, options=cfg.solver_options,
+                               fast_path=cfg.fast_path)
         except ValueError as exc:
             raise ValueError(f"solver: {exc}") from None
         self.solver = self.qp.name
-
-        if isinstance(predictor, str):
-            if predictor not in PREDICTOR_KINDS:
-                raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)}, "
-                                 f"got {predictor!r}")
-            if predictor == "oracle":
-                if oracle is not None and not isinstance(oracle, Mapping):
-                    raise ValueError(f"oracle must be a table of options, got {oracle!r}")
-                true_model = (checks.robot_model("oracle_model", oracle_model)
-                              if oracle_model is not None else self.model)
-                self.predictor = make_predictor("oracle", true_model, self.T,
-                                                **dict(oracle or {}))
-            else:
-                if fuzzy is not None and not isinstance(fuzzy, Mapping):
-                    raise ValueError(f"fuzzy must be a table of options, got {fuzzy!r}")
-                # FuzzyPredictor checks alpha (its limits, [0, 2), are those of its update
-                # law; the message starts with "alpha: "); the oracle has no learning rate.
-                options = {"alpha": alpha, **dict(fuzzy or {})}
-                self.predictor = make_predictor(predictor, self.model, self.T, **options)
-        elif hasattr(predictor, "predict") and hasattr(predictor, "observe"):
-            self.predictor = predictor
-        else:
-            raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)} or an object "
-                             f"with observe() and predict(), got {predictor!r}")
+        self.predictor = make_predictor(cfg.predictor, cfg.model, cfg.T, alpha=cfg.alpha,
+                                        fuzzy=cfg.fuzzy, oracle=cfg.oracle,
+                                        oracle_model=cfg.oracle_model)
         self._rollout = getattr(self.predictor, "rollout", None)
+        self._horizon_tables()
+        self.events: list[dict] = []
+        self.step_times: list[float] = []
+        self.iterations: list[int] = []
+        self._state = np.zeros(5)
+        self._plan = np.zeros(2 * self.Nc)
+        self._u = np.zeros(2)
+        self._started = False
 
+    def _horizon_tables(self) -> None:
+        """Constant arrays of the horizons, built once."""
         Np_, Nc_ = self.Np, self.Nc
         # Move blocking: u_seq (2 Np) = M z (2 Nc); moves after Nc repeat the last one.
         M = np.zeros((2 * Np_, 2 * Nc_))
@@ -201,14 +339,6 @@ class NMPCController(StateFeedbackController):
         # Offsets (s) of the predicted and the controlled samples from the sample instant.
         self._t_pred = [self.T * k for k in range(1, Np_ + 1)]
         self._t_ctrl = [self.T * k for k in range(Nc_)]
-
-        self.events: list[dict] = []
-        self.step_times: list[float] = []
-        self.iterations: list[int] = []
-        self._state = np.zeros(5)
-        self._plan = np.zeros(2 * Nc_)
-        self._u = np.zeros(2)
-        self._started = False
 
     # -- component interface -------------------------------------------------------
     def initialize(self, t0: float, step: float) -> None:

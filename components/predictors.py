@@ -12,21 +12,27 @@ Every predictor offers the interface the NMPC uses (duck typed)::
 and optionally ``rollout(state, u_seq) -> traj`` (the trajectory without the Jacobian),
 which the NMPC's line search uses when present.
 
-:class:`OraclePredictor` integrates the contract's equations (those of the plant FMU) with
-the plant's true parameters, so it is the ideal predictor a learned model is measured
-against.
+:class:`OraclePredictor` integrates the plant's equations (eqs. (10)-(11), those the
+plant FMU integrates; see ``docs/equations.md``) with the plant's true parameters, so it
+is the ideal predictor a learned model is measured against.
+
+:func:`make_predictor` is the one place that maps a predictor kind (``"fuzzy"``,
+``"fuzzy-fixed"``, ``"oracle"``) and its scenario parameters to an object; an option it
+would not use is an error, never silently dropped.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
 from components import checks
+from components.fuzzy_predictor import FuzzyPredictor
 from components.robot_model import RobotParameters, steady_state_voltages_float
 
-__all__ = ["OraclePredictor", "make_predictor", "PREDICTOR_KINDS"]
+__all__ = ["OraclePredictor", "PREDICTOR_KINDS", "make_predictor"]
 
 PREDICTOR_KINDS = ("fuzzy", "fuzzy-fixed", "oracle")
 
@@ -291,43 +297,96 @@ class OraclePredictor:
         return dx, dy, th, v, w, tans
 
 
-def make_predictor(kind, model: RobotParameters, T: float = 0.1, **options):
-    """Build a predictor by name.
+# The scenario parameters each kind uses besides ``alpha``; one given to a kind that
+# does not use it would be silently dropped, so it is refused instead.
+_OWN_PARAMETERS = {"fuzzy": ("fuzzy",), "fuzzy-fixed": ("fuzzy",),
+                   "oracle": ("oracle", "oracle_model")}
+_ORACLE_OPTIONS = ("h_max", "jac_h_max", "tau_d")
+
+
+def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float | None = None,
+                   fuzzy=None, oracle=None, oracle_model=None):
+    """Build a predictor from its scenario parameters: the one map from kind to object.
 
     Parameters
     ----------
     kind : str or predictor object
-        ``"fuzzy"`` (adaptive fuzzy model of the paper), ``"fuzzy-fixed"`` (the same
+        ``"fuzzy"`` (the paper's adaptive fuzzy model), ``"fuzzy-fixed"`` (the same
         without adaptation) or ``"oracle"`` (exact model). An object that already has
         ``observe`` and ``predict`` is returned as it is.
     model : RobotParameters
-        For the fuzzy kinds: the approximate model that initialises the fuzzy systems.
-        For the oracle: the true parameters.
+        The controller's approximate model: it initialises the fuzzy systems and is the
+        oracle's model unless ``oracle_model`` is given.
     T : float
         Sample time (s).
-    **options
-        ``fuzzy``/``fuzzy-fixed``: passed to ``FuzzyPredictor`` (``alpha``, ``init``,
-        ``seed``, ...). ``oracle``: ``h_max``, ``jac_h_max`` (s) and ``tau_d``
-        (``[N, N m]``).
+    alpha : float, optional
+        Learning rate of the fuzzy kinds, in ``[0, 2)`` (checked by
+        :class:`~components.fuzzy_predictor.FuzzyPredictor`; default 0.92); a ``fuzzy``
+        table's own ``alpha`` takes precedence. The oracle does not learn and ignores
+        it, so one scenario can switch kinds without dropping its learning rate.
+    fuzzy : mapping, optional
+        Fuzzy kinds only: further ``FuzzyPredictor`` options (``init``, ``seed``,
+        ``u_max``, ...). ``adapt`` is decided by the kind; it may be given only with the
+        kind's own value.
+    oracle : mapping, optional
+        Oracle only: ``h_max``, ``jac_h_max`` (s) and ``tau_d`` (``[N, N m]``).
+    oracle_model : mapping or RobotParameters, optional
+        Oracle only: the true parameters (default: ``model``).
 
     Returns
     -------
     predictor
+        An object with ``observe`` and ``predict`` (see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter: an unknown kind, a table that is not a table, an unknown
+        option, an option for another kind (it would be dropped) or a conflicting
+        ``adapt``.
     """
+    # An empty table carries nothing that could be dropped, so it counts as not given.
+    given = {name: value for name, value in
+             (("fuzzy", fuzzy), ("oracle", oracle), ("oracle_model", oracle_model))
+             if value is not None and not (isinstance(value, Mapping) and not value)}
     if hasattr(kind, "predict") and hasattr(kind, "observe"):
+        if given:
+            raise ValueError(f"{', '.join(given)}: options of the built-in predictors, but "
+                             f"predictor is an object ({type(kind).__name__}), which is "
+                             f"used as it is; remove them")
         return kind
+    if not isinstance(kind, str):
+        raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)} or an object "
+                         f"with observe() and predict(), got {kind!r}")
+    if kind not in PREDICTOR_KINDS:
+        raise ValueError(f"predictor must be one of {list(PREDICTOR_KINDS)}, got {kind!r}")
+    foreign = [name for name in given if name not in _OWN_PARAMETERS[kind]]
+    if foreign:
+        them = "them" if len(foreign) > 1 else "it"
+        raise ValueError(f"{', '.join(foreign)}: not used by predictor {kind!r}; remove "
+                         f"{them} or choose a predictor that uses {them}")
     if kind == "oracle":
-        allowed = ["h_max", "jac_h_max", "tau_d"]
-        unknown = sorted(set(options) - set(allowed))
+        options = checks.table("oracle", oracle, "a table of options") or {}
+        unknown = sorted(set(options) - set(_ORACLE_OPTIONS))
         if unknown:
             raise ValueError(f"predictor 'oracle': unknown option(s) {unknown}; "
-                             f"expected some of {allowed}")
-        return OraclePredictor(model, T=T, **options)
-    if kind in ("fuzzy", "fuzzy-fixed"):
-        # Imported here: the fuzzy model is optional for oracle/baseline runs.
-        from components.fuzzy import FuzzyPredictor
-
-        options = dict(options)
-        options.pop("adapt", None)
-        return FuzzyPredictor(model, T=T, adapt=(kind == "fuzzy"), **options)
-    raise ValueError(f"predictor: unknown kind {kind!r}; expected one of {list(PREDICTOR_KINDS)}")
+                             f"expected some of {list(_ORACLE_OPTIONS)}")
+        true_model = (checks.robot_model("oracle_model", oracle_model)
+                      if oracle_model is not None else model)
+        return OraclePredictor(true_model, T=T, **options)
+    options = checks.table("fuzzy", fuzzy, "a table of options") or {}
+    adapt = kind == "fuzzy"
+    if "adapt" in options:
+        if checks.boolean("fuzzy: 'adapt'", options.pop("adapt")) != adapt:
+            raise ValueError(f"fuzzy: 'adapt' conflicts with predictor {kind!r}, which "
+                             f"{'adapts' if adapt else 'does not adapt'}; the kind "
+                             f"decides (\"fuzzy\" adapts, \"fuzzy-fixed\" does not): "
+                             f"remove 'adapt'")
+    allowed = FuzzyPredictor.OPTION_NAMES
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise ValueError(f"predictor {kind!r}: unknown option(s) {unknown}; "
+                         f"expected some of {sorted(allowed)}")
+    if alpha is not None:
+        options = {"alpha": alpha, **options}
+    return FuzzyPredictor(model, T=T, adapt=adapt, **options)

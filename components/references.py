@@ -13,7 +13,12 @@ Three kinds are provided:
 - ``line``: a straight line at constant speed.
 
 Headings are continuous (not wrapped), so a reference can be compared with a plant whose
-heading is integrated without wrapping; compare angles through a wrapped difference.
+heading is integrated without wrapping; compare angles through a wrapped difference
+(:func:`components.kinematics.wrap_angle`).
+
+A trajectory is a value: two trajectories are equal when they are of the same kind with
+the same parameters, and :meth:`Trajectory.spec` gives back the TOML-style table that
+:func:`make_trajectory` builds it from, so ``make_trajectory(t.spec()) == t``.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ __all__ = [
     "feedforward_voltages",
     "feedforward_float",
     "make_trajectory",
+    "trajectory_parameter",
 ]
 
 KEYS = ("x", "y", "theta", "v", "omega", "dv", "domega")
@@ -47,11 +53,36 @@ KEYS = ("x", "y", "theta", "v", "omega", "dv", "domega")
 class Trajectory:
     """Base class: a reference trajectory evaluated by :meth:`at`.
 
-    Subclasses implement :meth:`at`. ``spec`` holds the dict the trajectory was built
-    from (see :func:`make_trajectory`).
+    Subclasses implement :meth:`at` and :meth:`spec`. Equality compares the kind (the
+    class) and the parameters of :meth:`spec`, exactly (no tolerance: two specs that
+    differ in the last bit are two references); a subclass without :meth:`spec` is
+    equal only to itself.
     """
 
     kind = "trajectory"
+
+    # A trajectory keeps its parameters in plain attributes, so it is a mutable value:
+    # with a hash, one changed after being put in a set or a dict would sit there under
+    # its old hash. Hash ``tuple`` of the spec's items if a key is needed.
+    __hash__ = None  # type: ignore[assignment]
+
+    def spec(self) -> dict:
+        """The table :func:`make_trajectory` builds this trajectory from.
+
+        Returns
+        -------
+        dict
+            ``kind`` and every parameter of the kind, as TOML values (floats in SI units,
+            points as lists ``[x, y]`` in m); a new dict on every call.
+        """
+        raise NotImplementedError
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Trajectory):
+            return NotImplemented
+        if type(self).spec is Trajectory.spec:
+            return self is other
+        return type(self) is type(other) and self.spec() == other.spec()
 
     def at(self, t) -> dict[str, np.ndarray]:
         """Reference values at time(s) ``t``.
@@ -90,7 +121,9 @@ class Trajectory:
         return feedforward_voltages(self.at(t), model)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.spec!r})"
+        if type(self).spec is Trajectory.spec:
+            return object.__repr__(self)
+        return f"{type(self).__name__}({self.spec()!r})"
 
 
 def feedforward_voltages(ref: Mapping[str, np.ndarray], model: RobotParameters | None = None,
@@ -185,10 +218,13 @@ class Circle(Trajectory):
         self.radius = float(radius)
         self.omega = float(omega)
         self.phase = float(phase)
-        self.spec = {"kind": "circle", "center": [self.cx, self.cy], "radius": self.radius,
-                     "omega": self.omega, "phase": self.phase}
         # Tangent direction leads the radius by +pi/2 counter-clockwise, -pi/2 clockwise.
         self._heading0 = self.phase + math.copysign(0.5 * math.pi, self.omega)
+
+    def spec(self) -> dict:
+        """``{"kind": "circle", "center": [cx, cy], "radius", "omega", "phase"}``."""
+        return {"kind": "circle", "center": [self.cx, self.cy], "radius": self.radius,
+                "omega": self.omega, "phase": self.phase}
 
     def at(self, t) -> dict[str, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -236,8 +272,11 @@ class FigureEight(Trajectory):
         self.cx, self.cy = float(center[0]), float(center[1])
         self.a = float(amplitude)
         self.w = float(omega)
-        self.spec = {"kind": "figure_eight", "center": [self.cx, self.cy],
-                     "amplitude": self.a, "omega": self.w}
+
+    def spec(self) -> dict:
+        """``{"kind": "figure_eight", "center": [cx, cy], "amplitude", "omega"}``."""
+        return {"kind": "figure_eight", "center": [self.cx, self.cy], "amplitude": self.a,
+                "omega": self.w}
 
     def at(self, t) -> dict[str, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -286,8 +325,11 @@ class Line(Trajectory):
         self.x0, self.y0 = float(start[0]), float(start[1])
         self.heading = float(heading)
         self.speed = float(speed)
-        self.spec = {"kind": "line", "start": [self.x0, self.y0], "heading": self.heading,
-                     "speed": self.speed}
+
+    def spec(self) -> dict:
+        """``{"kind": "line", "start": [x0, y0], "heading", "speed"}``."""
+        return {"kind": "line", "start": [self.x0, self.y0], "heading": self.heading,
+                "speed": self.speed}
 
     def at(self, t) -> dict[str, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -364,6 +406,30 @@ def make_trajectory(spec) -> Trajectory:
     return Line(start=_point(spec, "start", (0.0, 0.0), where),
                 heading=_number(spec, "heading", 0.0, where),
                 speed=_number(spec, "speed", 1.0, where, positive=True))
+
+
+def trajectory_parameter(value) -> Trajectory:
+    """The trajectory of a component's ``trajectory`` parameter.
+
+    Parameters
+    ----------
+    value : dict, Trajectory or None
+        A spec for :func:`make_trajectory`; None: the paper's circle (eq. (27)).
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    ValueError
+        The message of :func:`make_trajectory` prefixed ``"trajectory: "``, so that it
+        names the component parameter.
+    """
+    try:
+        return make_trajectory(value if value is not None else {"kind": "circle"})
+    except ValueError as exc:
+        raise ValueError(f"trajectory: {exc}") from None
 
 
 class ReferenceComponent:

@@ -4,7 +4,8 @@ The plant is :func:`components.robot_model.integrate` stepped at ``plant_step`` 
 with ``h_max = 0.001`` (the FMU's scheme); the controller is stepped every ``T`` (0.1 s),
 sees the plant state at exactly the sample instant and its voltages are held over the
 next ``T``. A disturbance component (outputs ``tau_d_v``, ``tau_d_w``) is sampled at every
-plant step. Metrics follow the design contract: mean over controller instants with
+plant step. The metrics are those of the orchestrator, so that these tests and the
+scenario runs measure the same thing: means over the controller instants with
 ``t >= settle_time``.
 """
 

@@ -62,7 +62,8 @@ def test_baseline_stabilises_paper_circle():
     assert err[0] > 1.5
     assert np.all(np.isfinite(res.states))
     assert np.max(err) <= err[0] + 0.1  # bounded: no large excursion on the way
-    # Converging: each 5 s window ends below the previous one until the error is tiny.
+    # Converging: each mark below the previous one until the error is tiny; below 1 nm
+    # the plant's integration round-off, not the controller, moves it (1e-15 .. 1e-13 m).
     marks = [err[int(round(t / 0.1))] for t in (0, 5, 10, 20, 30)]
     assert all(b < a or b < 1e-9 for a, b in zip(marks[:-1], marks[1:], strict=True))
     assert res.mse_position < 1e-6

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from components import checks
+from components.base import STATE_NAMES
 from components.baseline import LQRBaseline
 from components.disturbances import StepDisturbance
 from components.nmpc import NMPCController
 from components.plants import PythonRobotPlant
 from components.qp import PERSISTENT, QPSolver, solve_qp
-from components.references import make_trajectory
+from components.references import make_trajectory, trajectory_parameter
 from components.robot_model import RobotParameters
 
 
@@ -67,9 +68,24 @@ def test_model_and_trajectory_prefix_their_errors():
         checks.robot_model("model", {"mass": 3})
     with pytest.raises(ValueError, match="oracle_model must be a table"):
         checks.robot_model("oracle_model", 3)
-    assert checks.trajectory(None).kind == "circle"
+    assert trajectory_parameter(None) == make_trajectory({"kind": "circle"})
     with pytest.raises(ValueError, match="trajectory: unknown kind"):
-        checks.trajectory({"kind": "spiral"})
+        trajectory_parameter({"kind": "spiral"})
+    with pytest.raises(ValueError, match="^trajectory: trajectory 'circle': 'radius' must"):
+        trajectory_parameter({"kind": "circle", "radius": 0})
+
+
+def test_boolean_and_table():
+    assert checks.boolean("line_search", False) is False
+    for bad in (1, 0, "true", None):
+        with pytest.raises(ValueError, match="^line_search must be true or false, got"):
+            checks.boolean("line_search", bad)
+    assert checks.table("o", None) is None
+    given = {"a": 1}
+    out = checks.table("o", given)
+    assert out == given and out is not given
+    with pytest.raises(ValueError, match=r"^o must be a table of options, got \[1\]"):
+        checks.table("o", [1], "a table of options")
 
 
 def test_step_check():
@@ -84,7 +100,7 @@ def test_step_check():
                                        (LQRBaseline, "design sample time")])
 def test_sampled_controllers_share_inputs_and_step_check(cls, what):
     ctrl = cls() if cls is LQRBaseline else cls(predictor="oracle")
-    assert ctrl.inputs == checks.STATE_NAMES and ctrl.outputs == ("u_r", "u_l")
+    assert ctrl.inputs == STATE_NAMES and ctrl.outputs == ("u_r", "u_l")
     assert ctrl.sampled is True and ctrl.name == "controller"
     with pytest.raises(ValueError, match=f"{cls.__name__}: component step 0.05 s differs "
                                          f"from its {what} T = 0.1 s"):
@@ -140,7 +156,7 @@ def test_initialize_resets_the_predictor():
     ctrl.initialize(0.0, 0.1)
     for s, y0 in zip(pred.systems, initial):
         np.testing.assert_array_equal(s.ybar, y0)
-    assert pred._prev is None and not pred.events and pred._pair_key is None
+    assert pred._prev is None and not pred.events and pred._kernel.key is None
     assert np.all(np.isnan(pred.last_error))
 
 

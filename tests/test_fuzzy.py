@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from components import fuzzy_rules
-from components.fuzzy import GaussianFuzzySystem, paper_layout
-from components.kinematics import pose_step, sinc
+from components.fuzzy_system import GaussianFuzzySystem
+from components.kinematics import pose_step, sinc, wrap_angle
 
 
 def random_system(rng, M=7, n=3):
@@ -119,7 +119,7 @@ def test_rule_tables():
     names = fuzzy_rules.OUTPUT_SETS
     assert names[c1[0]] == "NB" and names[c1[4]] == "PM" and names[c1[15 * 2 + 5 * 0 + 4]] == "PB"
     assert names[c2[15 * 1 + 5 * 1 + 4]] == "PM" and names[c2[15 * 0 + 5 * 1 + 3]] == "NM"
-    xbar, sigma = paper_layout()
+    xbar, sigma = fuzzy_rules.paper_layout()
     assert xbar.shape == sigma.shape == (45, 3)
 
 
@@ -158,8 +158,18 @@ def test_pose_step_derivatives(vel):
 def test_pose_step_exact_on_circle():
     v, w, T = 1.5, 0.2, 0.1
     R = v / w
+    eps = np.finfo(float).eps
     pose = np.array([R, 0.0, math.pi / 2])          # on the circle of radius R about 0
     for k in range(1, 200):
         pose = pose_step(pose, v, w, v, w, T, derivatives=False)
         ang = w * T * k
-        np.testing.assert_allclose(pose[:2], [R * math.cos(ang), R * math.sin(ang)], atol=1e-12)
+        # The arc is exact: only round-off accumulates, a few eps * R per step at most.
+        np.testing.assert_allclose(pose[:2], [R * math.cos(ang), R * math.sin(ang)],
+                                   rtol=0, atol=4 * (k + 1) * eps * R)
+
+
+def test_wrap_angle():
+    angles = [math.pi, -math.pi, 3 * math.pi, 0.1, -0.1 - 4 * math.pi]
+    np.testing.assert_allclose(wrap_angle(angles), [math.pi, math.pi, math.pi, 0.1, -0.1])
+    # The interval is half-open: -pi maps to +pi, and a scalar gives a 0-d array.
+    assert float(wrap_angle(-math.pi)) == math.pi and np.ndim(wrap_angle(0.5)) == 0

@@ -1,8 +1,10 @@
 """The fuzzy model's fast paths agree with the formulas they inline.
 
-``FuzzyPredictor.predict`` writes the pose step of ``kinematics.pose_step`` out in float
-arithmetic, and ``GaussianFuzzySystem.adapt`` computes the gradients of
-``error_gradients`` by hand; these tests pin each copy to its original.
+``FuzzyPredictor.predict`` (the fused kernel ``fuzzy_kernels.predict_horizon``) writes the
+pose step of ``kinematics.pose_step`` out in float arithmetic, its one-step model runs
+both systems through ``fuzzy_kernels.PairKernel``, and ``GaussianFuzzySystem.adapt``
+computes the gradients of ``error_gradients`` by hand; these tests pin each copy to its
+original.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ import copy
 import numpy as np
 import pytest
 
-from components.fuzzy import FuzzyPredictor, GaussianFuzzySystem, paper_layout
+from components.fuzzy_predictor import FuzzyPredictor
+from components.fuzzy_rules import paper_layout
+from components.fuzzy_system import GaussianFuzzySystem
 from components.kinematics import pose_step
 from components.robot_model import RobotParameters
 
@@ -75,6 +79,7 @@ def test_adapt_step_is_normalised_error_gradient(premise_rate, seed):
     """
     s, rng = _system(seed)
     alpha = 0.92
+    eps = np.finfo(float).eps
     for _ in range(5):
         x = rng.uniform(-1.0, 1.0, size=3)
         y = float(rng.uniform(-1.0, 1.0))
@@ -84,14 +89,17 @@ def test_adapt_step_is_normalised_error_gradient(premise_rate, seed):
         G = (np.sum(g_y ** 2) + premise_rate * (np.sum(g_x ** 2) + np.sum(g_s ** 2))) / r ** 2
         k = alpha / max(1.0, G)
         before = (s.ybar.copy(), s.xbar.copy(), s.sigma.copy())
-        assert s.adapt(x, y, alpha, premise_rate=premise_rate) == pytest.approx(r, abs=1e-15)
-        np.testing.assert_allclose(s.ybar - before[0], -k * g_y, rtol=1e-9, atol=1e-15)
+        # The same forward pass computes both errors, so they are the same float.
+        assert s.adapt(x, y, alpha, premise_rate=premise_rate) == r
+        # "after - before" carries the rounding of the parameter itself, eps * |param|.
+        np.testing.assert_allclose(s.ybar - before[0], -k * g_y, rtol=1e-9,
+                                   atol=2 * eps * np.max(np.abs(before[0])))
         np.testing.assert_allclose(s.xbar - before[1], -k * premise_rate * g_x, rtol=1e-9,
-                                   atol=1e-15)
+                                   atol=2 * eps * np.max(np.abs(before[1])))
         # Widths stay positive (floor 1e-6) even without bounds.
         sigma = np.maximum(before[2] - k * premise_rate * g_s, 1e-6)
         np.testing.assert_allclose(s.sigma - before[2], sigma - before[2], rtol=1e-9,
-                                   atol=1e-15)
+                                   atol=2 * eps * np.max(np.abs(before[2])))
 
 
 def test_batch_paths_share_the_basis():
@@ -115,9 +123,9 @@ def test_reset_returns_to_the_constructed_predictor(predictor):
         state[3] = 1.4 + 0.01 * k
         P.observe(state, u)
     P.observe(np.array([0, 0, 0, np.nan, 0]), u)
-    assert P.events and P._pair_key is not None
+    assert P.events and P._kernel.key is not None
     P.reset()
-    assert not P.events and P._pair_key is None and P._prev is None
+    assert not P.events and P._kernel.key is None and P._prev is None
     again = P.predict(np.array([17.5, 25.0, 1.57, 1.4, 0.2]), np.tile(u, (3, 1)))
     np.testing.assert_array_equal(again[0], fresh_pred[0])
     np.testing.assert_array_equal(again[1], fresh_pred[1])

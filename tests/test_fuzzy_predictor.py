@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from components.fuzzy import FuzzyPredictor, _sample_model
+from components.fuzzy_predictor import FuzzyPredictor, _sample_model
 from components.robot_model import RobotParameters, integrate, steady_state_voltages
 
 NOMINAL = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
@@ -185,9 +185,6 @@ def test_step_disturbance_is_absorbed_within_tens_of_samples():
 
 
 def test_steady_voltages_is_the_fixed_point_of_both_systems():
-    from components.fuzzy import FuzzyPredictor
-    from components.robot_model import RobotParameters
-
     model = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
     pred = FuzzyPredictor(model)
     for v, w in [(1.5, 0.2), (0.5, -0.4), (-1.0, 0.8), (0.0, 0.0)]:

@@ -1,5 +1,6 @@
-"""NMPC controller and the oracle predictor."""
+"""NMPC controller, its configuration, the oracle predictor and the predictor factory."""
 
+import inspect
 import math
 
 import numpy as np
@@ -7,7 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from components.nmpc import NMPCController, wrap_angle
+from components.fuzzy_predictor import FuzzyPredictor
+from components.nmpc import NMPCConfig, NMPCController
 from components.predictors import OraclePredictor, make_predictor
 from components.qp import QPResult
 from components.robot_model import RobotParameters, integrate
@@ -36,8 +38,10 @@ def test_oracle_matches_model_and_its_jacobian(params):
     for u in U:
         s = integrate(params, s, u, 0.1, 0.01, tau_d=tau)
         expected.append(s)
-    np.testing.assert_allclose(traj, expected, atol=1e-12)
-    np.testing.assert_allclose(oracle.rollout(s0, U), traj, atol=0)
+    # One RK4 scheme coded twice (scalar and numpy): they differ by round-off only.
+    np.testing.assert_allclose(traj, expected, rtol=0, atol=1e-12)
+    # The same code path with and without the Jacobian: the same floats.
+    np.testing.assert_array_equal(oracle.rollout(s0, U), traj)
     eps = 1e-6
     fd = np.zeros_like(jac)
     for i in range(6):
@@ -56,18 +60,83 @@ def test_oracle_matches_model_and_its_jacobian(params):
 
 def test_make_predictor():
     p = RobotParameters()
-    assert isinstance(make_predictor("oracle", p, 0.1, h_max=0.02), OraclePredictor)
-    with pytest.raises(ValueError, match="unknown kind 'neural'"):
+    oracle = make_predictor("oracle", p, 0.1, oracle={"h_max": 0.02})
+    assert isinstance(oracle, OraclePredictor) and oracle.h == pytest.approx(0.02)
+    true = RobotParameters(m_c=40.0)
+    assert make_predictor("oracle", p, 0.1, oracle_model={"m_c": 40.0}).model == true
+    with pytest.raises(ValueError, match=r"predictor must be one of \['fuzzy', 'fuzzy-fixed', "
+                                         r"'oracle'\], got 'neural'"):
         make_predictor("neural", p, 0.1)
-    with pytest.raises(ValueError, match="unknown option"):
-        make_predictor("oracle", p, 0.1, alpha=0.5)
+    with pytest.raises(ValueError, match=r"predictor 'oracle': unknown option\(s\) \['alpha'\]"):
+        make_predictor("oracle", p, 0.1, oracle={"alpha": 0.5})
     obj = OraclePredictor(p)
     assert make_predictor(obj, p, 0.1) is obj
 
 
-def test_wrap_angle():
-    angles = [math.pi, -math.pi, 3 * math.pi, 0.1, -0.1 - 4 * math.pi]
-    np.testing.assert_allclose(wrap_angle(angles), [math.pi, math.pi, math.pi, 0.1, -0.1])
+@pytest.mark.parametrize("kind, adapt", [("fuzzy", True), ("fuzzy-fixed", False)])
+def test_make_predictor_maps_the_fuzzy_kinds(kind, adapt):
+    pred = make_predictor(kind, RobotParameters(), 0.1, alpha=1.5,
+                          fuzzy={"init": "rules", "adapt": adapt})
+    assert isinstance(pred, FuzzyPredictor) and pred.adapt is adapt and pred.alpha == 1.5
+    # An empty table of the other kind carries nothing to drop.
+    assert make_predictor(kind, RobotParameters(), fuzzy={"init": "rules"}, oracle={}).adapt \
+        is adapt
+    # The table's own alpha wins over the controller-level one.
+    assert make_predictor(kind, RobotParameters(), alpha=1.5,
+                          fuzzy={"init": "rules", "alpha": 0.3}).alpha == 0.3
+
+
+@pytest.mark.parametrize("kind, kwargs, words", [
+    # adapt contradicts the kind: it would be dropped.
+    ("fuzzy-fixed", {"fuzzy": {"adapt": True}}, ["fuzzy: 'adapt' conflicts", "fuzzy-fixed"]),
+    ("fuzzy", {"fuzzy": {"adapt": False}}, ["fuzzy: 'adapt' conflicts", "'fuzzy'"]),
+    ("fuzzy", {"fuzzy": {"adapt": 1}}, ["fuzzy: 'adapt' must be true or false"]),
+    # Options of the other kind would be ignored.
+    ("fuzzy", {"oracle": {"h_max": 0.01}}, ["oracle: not used by predictor 'fuzzy'"]),
+    ("fuzzy-fixed", {"oracle_model": {"m_c": 40.0}}, ["oracle_model: not used"]),
+    ("oracle", {"fuzzy": {"init": "rules"}}, ["fuzzy: not used by predictor 'oracle'"]),
+    (OraclePredictor(), {"fuzzy": {"seed": 1}}, ["fuzzy", "predictor is an object"]),
+    # Unknown options, and keys that are not options (the constructor's own arguments).
+    ("fuzzy", {"fuzzy": {"speed": 1}}, ["predictor 'fuzzy': unknown option(s) ['speed']"]),
+    ("fuzzy", {"fuzzy": {"T": 0.2}}, ["unknown option(s) ['T']"]),
+    ("oracle", {"oracle": {"h": 1}}, ["predictor 'oracle': unknown option(s) ['h']"]),
+    ("fuzzy", {"fuzzy": "rules"}, ["fuzzy must be a table of options"]),
+    ("oracle", {"oracle": 3}, ["oracle must be a table of options"]),
+    ("oracle", {"oracle_model": {"mass": 3}}, ["oracle_model: unknown robot parameter"]),
+    (3, {}, ["predictor must be one of", "or an object"]),
+])
+def test_make_predictor_refuses_what_it_would_drop(kind, kwargs, words):
+    with pytest.raises(ValueError) as info:
+        make_predictor(kind, RobotParameters(), 0.1, **kwargs)
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_nmpc_refuses_a_conflicting_adapt():
+    """The brief's example: a frozen model asked to adapt is refused, not run frozen."""
+    with pytest.raises(ValueError, match="fuzzy: 'adapt' conflicts with predictor "
+                                         "'fuzzy-fixed'"):
+        NMPCController(predictor="fuzzy-fixed", fuzzy={"adapt": True, "init": "rules"})
+
+
+# -- configuration -----------------------------------------------------------------------
+def test_config_defaults_are_the_controllers():
+    """NMPCConfig.DEFAULTS and the scenario-facing signature cannot drift apart."""
+    sig = inspect.signature(NMPCController.__init__).parameters
+    assert {k: v.default for k, v in sig.items() if k != "self"} == dict(NMPCConfig.DEFAULTS)
+
+
+def test_config_from_parameters_and_from_config():
+    cfg = NMPCConfig.from_parameters(predictor="oracle", Np=4, Nc=2, Q=1.0, u_min=-6)
+    assert (cfg.Np, cfg.Nc, cfg.T, cfg.predictor) == (4, 2, 0.1, "oracle")
+    np.testing.assert_array_equal(cfg.Q, [1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(cfg.u_min, [-6.0, -6.0])
+    assert cfg.trajectory.kind == "circle" and cfg.model == RobotParameters()
+    ctrl = NMPCController.from_config(cfg)
+    assert ctrl.config is cfg and ctrl._M.shape == (8, 4)
+    assert isinstance(ctrl.predictor, OraclePredictor)
+    with pytest.raises(ValueError, match=r"NMPCController: unknown parameter\(s\) \['np'\]"):
+        NMPCConfig.from_parameters(np=5)
 
 
 # -- closed loop on the nominal plant ------------------------------------------------------
@@ -219,6 +288,14 @@ def test_fallback_clips_an_infeasible_warm_start(monkeypatch):
     ({"trajectory": {"kind": "spiral"}}, ["trajectory", "spiral"]),
     ({"predictor": "oracle", "oracle": {"h": 1}}, ["oracle", "h"]),
     ({"predictor": "fuzzy", "fuzzy": {"init": "rules"}, "alpha": 2.5}, ["alpha", "[0, 2)"]),
+    ({"line_search": 1}, ["line_search must be true or false, got 1"]),
+    ({"feedforward": "yes"}, ["feedforward must be true or false, got 'yes'"]),
+    ({"reference_input": "plant"}, ['reference_input must be "predictor" or "model"']),
+    ({"solver_options": 3}, ["solver_options must be a table, got 3"]),
+    ({"fast_path": 1}, ["solver: fast_path must be true or false"]),
+    ({"predictor": "fuzzy", "fuzzy": 3}, ["fuzzy must be a table of options, got 3"]),
+    ({"oracle_model": 3}, ["oracle_model must be a table of robot parameters"]),
+    ({"predictor": 3}, ["predictor must be one of", "or an object"]),
 ])
 def test_bad_parameters_are_refused(kwargs, words):
     kwargs = {"predictor": "oracle", **kwargs}

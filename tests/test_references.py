@@ -11,6 +11,7 @@ from components.references import (
     FigureEight,
     Line,
     ReferenceComponent,
+    Trajectory,
     feedforward_voltages,
     make_trajectory,
 )
@@ -107,6 +108,46 @@ def test_line():
     r = line.at(3.0)
     np.testing.assert_allclose([r["x"], r["y"], r["theta"], r["v"], r["omega"]],
                                [1, 8, math.pi / 2, 2, 0], atol=1e-12)
+
+
+SPECS = [
+    {"kind": "circle"},
+    {"kind": "circle", "center": [1.0, -2.0], "radius": 3.0, "omega": -0.4, "phase": 0.7},
+    {"kind": "figure-eight", "amplitude": 4},
+    {"kind": "line", "start": [1, -1], "heading": 0.6, "speed": 1.3},
+    {"kind": "Straight"},
+]
+
+
+@pytest.mark.parametrize("spec", SPECS)
+def test_spec_round_trip(spec):
+    t = make_trajectory(spec)
+    again = make_trajectory(t.spec())
+    assert again == t and again is not t
+    # spec() is the full, canonical table: every key of the kind, floats, no alias.
+    assert again.spec() == t.spec() and t.spec()["kind"] == t.kind
+    assert all(isinstance(v, float) for k, v in t.spec().items()
+               if k not in ("kind", "center", "start"))
+    # A fresh dict: changing it leaves the trajectory alone.
+    t.spec()["kind"] = "changed"
+    assert t.spec()["kind"] == t.kind
+
+
+def test_equality_is_kind_and_parameters():
+    assert Circle() == make_trajectory({"kind": "circle", "center": [10, 25]})
+    assert Circle() != Circle(radius=7.0)
+    assert Circle() != Circle(phase=2 * math.pi)     # the same points, other parameters
+    assert Line() != FigureEight()
+    assert Circle() != {"kind": "circle"}            # a spec is not a trajectory
+    class Own(Trajectory):           # no spec(): only equal to itself
+        pass
+
+    mine = Own()
+    assert mine == mine and mine != Own() and mine != Circle() and "Own" in repr(mine)
+    # Deliberately unhashable (mutable attributes); the spec's items can serve as a key.
+    with pytest.raises(TypeError):
+        hash(Circle())
+    assert Trajectory.__hash__ is None
 
 
 @pytest.mark.parametrize("spec, words", [

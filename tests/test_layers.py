@@ -1,0 +1,118 @@
+"""Layering of ``components/``: no import cycle, no late import, nothing from the master.
+
+The import graph is read from the source with ``ast`` (every ``import`` statement,
+wherever it stands), so a cycle cannot hide behind an import inside a function, and the
+test needs no import of the modules it checks.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = "components"
+ROOT = Path(__file__).resolve().parents[1] / PACKAGE
+
+
+def _modules() -> dict[str, Path]:
+    return {f"{PACKAGE}.{p.stem}": p for p in sorted(ROOT.glob("*.py"))
+            if p.stem != "__init__"}
+
+
+def _imports(tree: ast.AST, package: str = PACKAGE) -> list[tuple[str, ast.stmt]]:
+    """Absolute names of everything imported by a module of ``package``, with the node.
+
+    ``from components import checks`` counts as importing ``components.checks``; relative
+    imports (``from . import x``, ``from .x import y``) are resolved against the package.
+    """
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(alias.name, node) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = f"{package}.{base}" if base else package
+            out.append((base, node))
+            out += [(f"{base}.{alias.name}", node) for alias in node.names]
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``module -> modules of components/ it imports`` (all of them, at any depth)."""
+    modules = _modules()
+    graph = {}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(), str(path))
+        graph[name] = {target for target, _ in _imports(tree) if target in modules} - {name}
+    return graph
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every elementary cycle reachable by depth-first search, each once (as a path)."""
+    cycles, seen = [], set()
+    state: dict[str, int] = {}          # 1: on the current path, 2: done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                cycle = path[path.index(nxt):] + [nxt]
+                key = frozenset(cycle)
+                if key not in seen:
+                    seen.add(key)
+                    cycles.append(cycle)
+            elif nxt not in state:
+                visit(nxt, path)
+        path.pop()
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [])
+    return cycles
+
+
+def test_cycle_finder_finds_a_cycle():
+    """The checker itself: a two-step cycle, a self-contained DAG and a longer loop."""
+    assert find_cycles({"a": {"b"}, "b": {"a"}}) == [["a", "b", "a"]]
+    assert find_cycles({"a": {"b", "c"}, "b": {"c"}, "c": set()}) == []
+    assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
+
+
+def test_the_graph_is_read():
+    """Guard against a vacuous pass: known edges, late and relative imports included."""
+    graph = import_graph()
+    assert "components.predictors" in graph["components.nmpc"]
+    assert "components.checks" in graph["components.references"]
+    tree = ast.parse("def f():\n    from . import checks\n    from .kinematics import sinc\n")
+    names = {n for n, _ in _imports(tree)}
+    assert {"components.checks", "components.kinematics"} <= names
+
+
+def test_no_import_cycle_inside_components():
+    cycles = find_cycles(import_graph())
+    assert not cycles, "import cycles in components/: " + "; ".join(
+        " -> ".join(c) for c in cycles)
+
+
+@pytest.mark.parametrize("name", sorted(_modules()))
+def test_components_do_not_import_the_orchestrator(name):
+    tree = ast.parse(_modules()[name].read_text())
+    bad = [target for target, _ in _imports(tree)
+           if target == "orchestrator" or target.startswith("orchestrator.")]
+    assert not bad, f"{name} imports {sorted(set(bad))}: components must not depend on " \
+                    f"the master"
+
+
+@pytest.mark.parametrize("name", sorted(_modules()))
+def test_components_import_each_other_at_module_level(name):
+    """An import of a sibling inside a function is how a cycle hides: none is left."""
+    tree = ast.parse(_modules()[name].read_text())
+    top = {id(node) for node in tree.body}
+    late = [f"line {node.lineno}: {target}" for target, node in _imports(tree)
+            if target.startswith(PACKAGE + ".") and id(node) not in top]
+    assert not late, f"{name} imports components late: {late}"
