@@ -34,6 +34,9 @@ class StateFeedbackController:
     outputs: tuple[str, ...] = ("u_r", "u_l")
     sampled = True
     name = "controller"
+    #: Attributes every component of a scenario that has them must agree on (the engine
+    #: refuses two that differ): a controller tracks the reference the scenario states.
+    shared_facts = ("trajectory",)
     #: How the step-check message calls ``T``.
     _sample_time_name = "sample time"
 

@@ -450,6 +450,9 @@ class ReferenceComponent:
     inputs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ("x", "y", "theta", "v", "omega", "u_r", "u_l")
     sampled = True
+    #: Attributes every component of a scenario that has them must agree on (the engine
+    #: refuses two that differ): the reference the controllers track.
+    shared_facts = ("trajectory",)
 
     def __init__(self, trajectory: dict | None = None, model: dict | None = None) -> None:
         self.trajectory = make_trajectory(trajectory if trajectory is not None

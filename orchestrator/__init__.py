@@ -6,11 +6,14 @@ Typical use from Python::
     sim = Simulation.from_file("scenarios/paper_case1.toml")
     results = sim.run()
     results["plant.x"]
+
+The names below are imported on first use, so that a process that needs one part (the
+isolation host's child, the command line's help) does not load the rest.
 """
 
-from .errors import ComponentError, ScenarioError
-from .scenario import Scenario, load_scenario
-from .simulation import Results, Simulation, run_scenario
+from __future__ import annotations
+
+import importlib
 
 __all__ = [
     "ComponentError",
@@ -21,3 +24,17 @@ __all__ = [
     "load_scenario",
     "run_scenario",
 ]
+
+_HOME = {"ComponentError": "errors", "ScenarioError": "errors", "Scenario": "scenario",
+         "load_scenario": "scenario", "Results": "simulation", "Simulation": "simulation",
+         "run_scenario": "simulation"}
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        return getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
+    raise AttributeError(f"module 'orchestrator' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

@@ -81,9 +81,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status.
+
+    Called as the command (``argv`` None), ``run`` executes in a supervised worker
+    process (:mod:`orchestrator.supervise`), so that a crash inside an FMU's code costs
+    the run, never its results; called from Python with ``argv``, it runs in this
+    process (set ``WMR_COSIM_SUPERVISE=1`` to supervise there too).
+    """
     args = _parser().parse_args(argv)
     debug = args.debug or os.environ.get("WMR_COSIM_DEBUG") == "1"
+    supervise = (argv is None or os.environ.get("WMR_COSIM_SUPERVISE") == "1") and \
+        os.environ.get("WMR_COSIM_SUPERVISE") != "0" and hasattr(os, "fork")
+    if args.command == "run" and supervise:
+        args.handler = _run_supervised
     try:
         return int(args.handler(args))
     except ScenarioError as exc:
@@ -138,7 +148,18 @@ def _validate(args: argparse.Namespace) -> int:
     return main_validate(args.fmu, params)
 
 
+def _run_supervised(args: argparse.Namespace) -> int:
+    from .supervise import run_supervised
+
+    return run_supervised(args)
+
+
 def _run(args: argparse.Namespace) -> int:
+    return run_command(args)
+
+
+def run_command(args: argparse.Namespace, on_ready=None, progress_stream=None) -> int:
+    """``wmr-cosim run`` in this process: run, print the summary, return the exit status."""
     from .simulation import run_scenario
 
     # SIGTERM (a batch scheduler's time limit, `kill`) stops the run like Ctrl-C: the
@@ -147,7 +168,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         res = run_scenario(args.scenario, args.out, args.overrides,
                            plots=not args.no_plots, keep_in_memory=False,
-                           allow_modules=args.allow_modules)
+                           allow_modules=args.allow_modules, on_ready=on_ready,
+                           progress_stream=progress_stream)
     finally:
         _on_sigterm(previous)
     m = res.metrics

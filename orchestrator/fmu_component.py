@@ -34,10 +34,9 @@ from .fmi.description import (
     element_names,
     read_fmu,
 )
+from .scenario import BUILTIN_FMU_NAMES as BUILTIN_FMUS
 
 __all__ = ["BUILTIN_FMUS", "FMUComponent", "resolve_fmu"]
-
-BUILTIN_FMUS = ("wmr", "wmr3", "unicycle")
 
 #: Kinds a connection or a record list can use.
 EXCHANGED = ("real", "integer", "boolean", "string")
@@ -103,6 +102,12 @@ class FMUComponent:
         Passed to the FMU's experiment set-up (s).
     tolerance : float, optional
         Relative tolerance passed to the experiment set-up.
+    isolation : str
+        ``"none"``: the FMU runs in this process; ``"process"``: in a child process of
+        its own (:mod:`orchestrator.fmi.host`), so that its crash, exit or hang costs the
+        run, never this process.
+    timeout_s : float, optional
+        With process isolation: the longest wall time of one step (s).
 
     Raises
     ------
@@ -123,8 +128,11 @@ class FMUComponent:
                  mapping: Mapping[str, str] | None = None, source: str = "<scenario>",
                  retries: int = 0, interface: str | None = None,
                  stop_time: float | None = None, tolerance: float | None = None,
-                 extract_limit_bytes: int | None = None) -> None:
+                 extract_limit_bytes: int | None = None, isolation: str = "none",
+                 timeout_s: float | None = None) -> None:
         self.path = Path(path)
+        self.isolation = isolation
+        self.timeout_s = timeout_s
         self.name = name
         self.source = source
         self.stop_time = stop_time
@@ -287,7 +295,7 @@ class FMUComponent:
 
         The FMU's outputs can be read from here on; :meth:`exit_initialization` ends it.
         """
-        if self.once_per_process:
+        if self.once_per_process and self.isolation == "none":
             key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
             other = _Once.live.get(key)
             if other is not None and other != self.name:
@@ -330,6 +338,14 @@ class FMUComponent:
         self._step = self._first_step
 
     def _open_backend(self):
+        if self.isolation == "process":
+            from .fmi.host import ProcessBackend
+
+            structural = {v.name: int(x[0]) for v, x in self._values
+                          if v.causality == "structuralParameter"}
+            return ProcessBackend(self.info, self.interface, self._extraction.folder,
+                                  self.name, logging_on=self.debug_logging,
+                                  timeout_s=self.timeout_s, structural=structural)
         if self.fmi_version == 3:
             from .fmi.fmi3 import Fmi3Backend as Backend
         else:
@@ -542,6 +558,8 @@ class FMUComponent:
                 return
             first = f"doStep refused the step ({self.log[-1] if self.log else 'Discard'})"
         except FmiError as exc:
+            if _is_host_death(exc):  # nothing left to retry in
+                raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
             first = self._explain("doStep", exc)
         for attempt in range(1, self.retries + 1):
             n = 2 ** attempt
@@ -601,7 +619,7 @@ class FMUComponent:
         if self._extraction is not None:
             archive.release(self._extraction)
             self._extraction = None
-        if self.once_per_process:
+        if self.once_per_process and self.isolation == "none":
             key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
             if _Once.live.get(key) == self.name:
                 del _Once.live[key]
@@ -616,6 +634,12 @@ class FMUComponent:
         if isinstance(exc, FmiError) and not exc.detail and self.log:
             text += f"; the FMU said: {self.log[-1]}"
         return f"{what} failed ({text})"
+
+
+def _is_host_death(exc: Exception) -> bool:
+    from .fmi.host import HostDied
+
+    return isinstance(exc, HostDied)
 
 
 def _terminated(*_args) -> None:

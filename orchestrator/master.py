@@ -100,6 +100,9 @@ class Master:
         self.stop_requested: str | None = None
         self.finished = False
         self.wall_time = 0.0
+        #: Set by a supervisor: told which component is being called (see
+        #: :class:`orchestrator.supervise.Beacon`).
+        self.beacon = None
         self._entries = []
         for cname, comp in system.components.items():
             spec = sc.components[cname]
@@ -110,7 +113,8 @@ class Master:
                                         [n for n, _ in srcs], [i for _, i in srcs],
                                         [system.kinds[i] for i in out_idx],
                                         system.feedthrough[cname]))
-        for e in self._entries:
+        for i, e in enumerate(self._entries):
+            e.index = i
             e.bind()
         self._sampled = [e for e in self._entries if e.sampled]
         self._continuous = [e for e in self._entries if not e.sampled]
@@ -291,12 +295,15 @@ class Master:
         t = self.time_of(n)
         gs = self._gauss_seidel
         values = self.values
+        beacon = self.beacon
         current = None
         try:
             snapshot = values if gs else list(values)
             for e in self._sampled:
                 if n % e.ticks == 0:
                     current = e
+                    if beacon is not None:
+                        beacon.mark(n, e.index)
                     if e.in_loop:
                         e.saved = e.comp.get_state()
                     self._feed(e, snapshot)
@@ -306,6 +313,8 @@ class Master:
             for e in self._continuous:
                 if n % e.ticks == 0:
                     current = e
+                    if beacon is not None:
+                        beacon.mark(n, e.index)
                     if self._feed(e, source) and e.reread:
                         self._publish(e, t)
             current = None
@@ -319,6 +328,8 @@ class Master:
             for e in self._continuous:
                 if n % e.ticks == 0:
                     current = e
+                    if beacon is not None:
+                        beacon.mark(n, e.index)
                     e.comp.do_step(t, e.step)
                     self._pending.setdefault(n + e.ticks, []).append(e)
             current = None
@@ -327,6 +338,8 @@ class Master:
             for e in self._pending.pop(self.n, ()):
                 current = e
                 self._publish(e, t_next)
+            if beacon is not None:
+                beacon.clear()
         except StopRequested as exc:
             exc.entry = current
             raise
@@ -516,7 +529,7 @@ class _Entry:
 
     __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
                  "read", "write", "kinds", "all_real", "holds_inputs", "last_in", "reread",
-                 "in_loop", "saved", "feedthrough")
+                 "in_loop", "saved", "feedthrough", "index")
 
     def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx, kinds,
                  feedthrough):

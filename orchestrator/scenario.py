@@ -91,9 +91,12 @@ TOP_KEYS = {"name", "description", "simulation", "components", "connections", "m
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
                    "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation"}
 COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries",
-                  "interface", "rtol", "atol"}
-LIMIT_KEYS = {"fmu_extract_mb"}
+                  "interface", "rtol", "atol", "isolation", "timeout_s"}
+ISOLATIONS = ("none", "process")
+LIMIT_KEYS = {"fmu_extract_mb", "max_csv_mb", "max_memory_mb"}
 LOOP_MODES = ("iterate", "delay", "error")
+#: FMUs the project builds itself (trusted: run in this process unless told otherwise).
+BUILTIN_FMU_NAMES = ("wmr", "wmr3", "unicycle")
 INTERFACES = ("co-simulation", "model-exchange")
 MAX_RETRIES = 10
 METRIC_KEYS = {"plant", "reference", "controller", "u_limit", "windows"}
@@ -146,6 +149,12 @@ class ComponentSpec:
     rtol, atol : float or None
         FMUs only: relative and absolute tolerance (model exchange integration; the
         relative one is also passed to the FMU's experiment set-up).
+    isolation : str
+        FMUs only: ``"process"`` (a child process of its own: a crash, exit or hang costs
+        the run, not the tool) or ``"none"`` (this process). Default: ``"none"`` for the
+        built-in FMUs, ``"process"`` for every FMU file named by path.
+    timeout_s : float or None
+        FMUs only: the longest wall time of one step (s); needs process isolation.
     """
 
     name: str
@@ -160,6 +169,8 @@ class ComponentSpec:
     interface: str | None = None
     rtol: float | None = None
     atol: float | None = None
+    isolation: str = "none"
+    timeout_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -205,6 +216,8 @@ class Scenario:
         Values given to every Python component whose constructor takes that name.
     extract_limit_bytes : int or None
         Largest uncompressed size of an FMU (None: the default).
+    limits : dict of str to float
+        The ``[limits]`` table (MB): ``max_csv_mb``, ``max_memory_mb``.
     data : dict
         The raw TOML data after overrides, for writing next to the results.
     """
@@ -227,6 +240,7 @@ class Scenario:
     loops: LoopSettings = field(default_factory=LoopSettings)
     shared: dict[str, Any] = field(default_factory=dict)
     extract_limit_bytes: int | None = None
+    limits: dict[str, float] = field(default_factory=dict)
 
     @property
     def base_dir(self) -> Path:
@@ -294,12 +308,19 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
         known = sorted(shipped_scenarios())
         raise ScenarioError(source, "", "no such scenario file (nor a shipped scenario of "
                             f"that name; shipped: {', '.join(known) or 'none'})")
+    if path.suffix.lower() == ".ssp":
+        # An SSP 1.0 archive: orchestrator.ssp turns it into scenario data.
+        from .ssp import read_ssp
+
+        return parse_scenario(apply_overrides(read_ssp(path), overrides or []), source)
     if not path.is_file():
         raise ScenarioError(source, "", "is not a file; expected a TOML scenario file")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(source, "", f"cannot be read as UTF-8 text ({exc})") from None
+    # A UTF-8 byte-order mark (some editors write one) is not TOML; it carries nothing.
+    text = text.removeprefix("\ufeff")
     if not text.strip():
         raise ScenarioError(source, "", "is empty; expected a TOML scenario with "
                             "[simulation] and [components.*] tables")
@@ -307,6 +328,9 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, "", f"is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(source, "", "nests tables or arrays too deeply to be read; "
+                            "expected a scenario a few levels deep") from None
     data = apply_overrides(data, overrides or [])
     data.setdefault("name", path.stem)
     return parse_scenario(data, source)
@@ -348,6 +372,9 @@ def _parse_value(raw: str) -> Any:
         parsed = tomllib.loads(f"v = {raw}")
     except tomllib.TOMLDecodeError:
         return raw
+    except RecursionError:
+        raise ScenarioError("--set", raw[:40], "the value nests too deeply to be read") \
+            from None
     # "1\nname = 2" parses, but as two keys: the value is then the text as it stands.
     return parsed["v"] if list(parsed) == ["v"] else raw
 
@@ -355,8 +382,12 @@ def _parse_value(raw: str) -> Any:
 def _number(source: str, key: str, value: Any, *, positive: bool = False,
             nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(source, key, f"expected a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(source, key, f"expected a number, got {_short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ScenarioError(source, key, f"expected a number of ordinary size, got an integer "
+                            f"of {len(str(abs(value)))} digits") from None
     if not math.isfinite(value):
         raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
     if positive and value <= 0:
@@ -364,6 +395,12 @@ def _number(source: str, key: str, value: Any, *, positive: bool = False,
     if nonnegative and value < 0:
         raise ScenarioError(source, key, f"expected a number >= 0, got {value!r}")
     return value
+
+
+def _short(value: Any, n: int = 60) -> str:
+    """``repr(value)`` cut to ``n`` characters, for messages about huge values."""
+    text = repr(value)
+    return text if len(text) <= n else text[:n] + "..."
 
 
 def _table(source: str, key: str, value: Any) -> dict[str, Any]:
@@ -503,17 +540,18 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                                     f"{cname} its own")
     limits = _table(source, "limits", data.get("limits", {}))
     _unknown(source, "limits.", limits, LIMIT_KEYS)
+    limit_values = {k: _number(source, f"limits.{k}", v, positive=True)
+                    for k, v in limits.items()}
     extract_limit = None
-    if "fmu_extract_mb" in limits:
-        extract_limit = int(_number(source, "limits.fmu_extract_mb", limits["fmu_extract_mb"],
-                                    positive=True) * 2**20)
+    if "fmu_extract_mb" in limit_values:
+        extract_limit = int(limit_values["fmu_extract_mb"] * 2**20)
 
     return Scenario(
         name=name, source=source, start_time=start, stop_time=stop, base_step=base,
         n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
         components=components, connections=connections, metrics=metrics, data=data,
         metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
-        extract_limit_bytes=extract_limit,
+        extract_limit_bytes=extract_limit, limits=limit_values,
     )
 
 
@@ -636,7 +674,7 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
             or not 0 <= retries <= MAX_RETRIES:
         raise ScenarioError(source, f"{prefix}.retries", f"expected a whole number from 0 to "
                             f"{MAX_RETRIES}, got {retries!r}")
-    for fmu_only in ("retries", "interface", "rtol", "atol"):
+    for fmu_only in ("retries", "interface", "rtol", "atol", "isolation", "timeout_s"):
         if fmu_only in raw and kind != "fmu" and raw[fmu_only] != 0:
             raise ScenarioError(source, f"{prefix}.{fmu_only}", f"{fmu_only} is for FMUs; this "
                                 "component has 'type'")
@@ -648,10 +686,25 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
     for tk in ("rtol", "atol"):
         if tk in raw:
             tols[tk] = _number(source, f"{prefix}.{tk}", raw[tk], positive=True)
+    timeout = None
+    if "timeout_s" in raw:
+        timeout = _number(source, f"{prefix}.timeout_s", raw["timeout_s"], positive=True)
+    builtin = kind == "fmu" and target.strip().lower() in BUILTIN_FMU_NAMES
+    isolation = raw.get("isolation")
+    if isolation is None:
+        isolation = "process" if kind == "fmu" and (timeout is not None or not builtin) \
+            else "none"
+    elif isolation not in ISOLATIONS:
+        raise ScenarioError(source, f"{prefix}.isolation",
+                            f"expected one of {list(ISOLATIONS)}, got {isolation!r}")
+    if timeout is not None and isolation != "process":
+        raise ScenarioError(source, f"{prefix}.timeout_s", "a step timeout needs the FMU in a "
+                            "process of its own; expected isolation = \"process\" (or no "
+                            "isolation key)")
     return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
                          parameters=dict(params), map=dict(mapping), record=record,
                          retries=retries, interface=interface, rtol=tols.get("rtol"),
-                         atol=tols.get("atol"))
+                         atol=tols.get("atol"), isolation=isolation, timeout_s=timeout)
 
 
 def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]

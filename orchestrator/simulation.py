@@ -14,8 +14,6 @@ Example
 from __future__ import annotations
 
 import contextlib
-import json
-import os
 import signal
 import sys
 import threading
@@ -27,10 +25,18 @@ from typing import Any
 import numpy as np
 
 from .errors import ComponentError, ScenarioError
+from .fmi import host
 from .fmi.backend import keep_cwd
 from .master import Master
 from .metrics import TrackingMetrics, jsonable
 from .observers import CsvWriter, MemoryRecorder, PlotBuffer
+from .outdir import (
+    OutputLock,
+    check_output_size,
+    default_out_dir,
+    prepare_out_dir,
+    write_json_atomic,
+)
 from .scenario import Scenario, load_scenario
 from .system import build_system
 
@@ -95,6 +101,13 @@ class Simulation:
         Folders whose modules the scenario's ``type`` keys may name, besides the
         project's own components and registered packages
         (:mod:`orchestrator.python_component`).
+
+    Notes
+    -----
+    With ``out_dir``, the folder is the run's alone while it runs (a lock file; a second
+    run on it is refused), ``metrics.json`` exists from the start with ``completed =
+    false`` and is replaced in one step at the end. A Simulation is used by one thread
+    at a time: a call while another thread is inside it raises ``RuntimeError``.
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path | str | None = None,
@@ -103,17 +116,42 @@ class Simulation:
         self.scenario = scenario
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.plots = plots
-        self.system = build_system(scenario, allow_modules)
+        self._guard = threading.Lock()
+        self._lock: OutputLock | None = None
         self._made_out_dir = False
+        self.system = build_system(scenario, allow_modules)
         try:
+            keep = keep_in_memory or self.out_dir is None
+            n_rec = len(self.system.recorded)
+            check_output_size(scenario, n_rec if self.out_dir is not None else 0,
+                              n_rec if keep else None)
             if self.out_dir is not None:
-                self._made_out_dir = _prepare_out_dir(self.out_dir)
-            self.observers = self._observers(keep_in_memory or self.out_dir is None)
+                self._made_out_dir = prepare_out_dir(self.out_dir)
+                self._lock = OutputLock(self.out_dir)
+                self._lock.acquire()
+            self.observers = self._observers(keep)
             self.master = Master(self.system, list(self.observers.values()))
+            if self.out_dir is not None:
+                write_json_atomic(self.out_dir / "metrics.json", {
+                    "scenario": scenario.name, "completed": False, "error": None,
+                    "note": "the run has not ended yet"})
         except BaseException:
             self.system.terminate()
+            if self._lock is not None:
+                self._lock.release()
             raise
         self._results: Results | None = None
+
+    @contextlib.contextmanager
+    def _exclusive(self):
+        """One thread at a time inside this simulation."""
+        if not self._guard.acquire(blocking=False):
+            raise RuntimeError("this Simulation is in use by another thread; a Simulation "
+                               "runs one step at a time: use one per thread")
+        try:
+            yield
+        finally:
+            self._guard.release()
 
     def _observers(self, keep: bool) -> dict[str, object]:
         """The observers of this run: metrics always; the CSV, the plot buffer and the
@@ -152,7 +190,7 @@ class Simulation:
 
     def initialize(self) -> None:
         """Initialise the components (done by the first step if not called)."""
-        with keep_cwd():
+        with self._exclusive(), keep_cwd():
             self.master.initialize()
 
     def step(self) -> float:
@@ -162,8 +200,9 @@ class Simulation:
         (``results()`` reports it) and the simulation cannot be stepped further.
         """
         self.initialize()
-        self.master.step()
-        return self.master.time
+        with self._exclusive():
+            self.master.step()
+            return self.master.time
 
     def run_until(self, t: float) -> float:
         """Advance to time ``t`` (s), at most the stop time; return the new time.
@@ -171,13 +210,16 @@ class Simulation:
         Failures as for :meth:`step`.
         """
         self.initialize()
-        self.master.run_until(t)
-        return self.master.time
+        with self._exclusive():
+            self.master.run_until(t)
+            return self.master.time
 
     def close(self) -> None:
-        """Terminate the components and flush ``signals.csv`` (also done by :meth:`run`
+        """Terminate the components and close ``signals.csv`` (also done by :meth:`run`
         and :meth:`results`); stepping afterwards raises ``RuntimeError``."""
         self.master.close()
+        if self._lock is not None:
+            self._lock.release()
 
     def __enter__(self) -> Simulation:
         return self
@@ -195,17 +237,20 @@ class Simulation:
         return list(self.system.signals)
 
     # -- running to the end ----------------------------------------------------------
-    def run(self, progress: bool | None = None) -> Results:
+    def run(self, progress: bool | None = None, stream=None) -> Results:
         """Run to the stop time (or until a component fails) and collect the results.
 
         Parameters
         ----------
         progress : bool, optional
-            Show a progress line on stderr; default: only when stderr is a terminal.
+            Show a progress line; default: only when ``stream`` is a terminal.
+        stream : file, optional
+            Where the progress line goes (default ``sys.stderr``).
         """
-        show = sys.stderr.isatty() if progress is None else progress
-        reporter = _Progress(self.scenario) if show else None
-        with keep_cwd(), _stop_on_signals(self.master):
+        stream = stream if stream is not None else sys.stderr
+        show = stream.isatty() if progress is None else progress
+        reporter = _Progress(self.scenario, stream) if show else None
+        with self._exclusive(), keep_cwd(), _stop_on_signals(self.master):
             self.master.run(reporter)
         if reporter is not None:
             reporter.done()
@@ -216,7 +261,11 @@ class Simulation:
         if self._results is not None:
             return self._results
         m = self.master
-        m.close()  # results are final: close the CSV, terminate the components
+        try:
+            m.close()  # results are final: close the CSV, terminate the components
+        finally:
+            if self._lock is not None and self.out_dir is None:
+                self._lock.release()
         sc = self.scenario
         memory = self.observers.get("memory")
         if memory is not None:
@@ -257,7 +306,10 @@ class Simulation:
                       error=metrics["error"], out_dir=self.out_dir,
                       plot_data=buffer.arrays() if buffer is not None else None)
         if self.out_dir is not None:
-            res.files = self._write(res)
+            try:
+                res.files = self._write(res)
+            finally:
+                self._lock.release()
         self._results = res
         return res
 
@@ -266,8 +318,10 @@ class Simulation:
         (and the output folder, if this simulation created it and it is empty)."""
         self.master.close()
         if self.out_dir is not None:
-            csv_path = self.out_dir / "signals.csv"
-            csv_path.unlink(missing_ok=True)
+            for name in ("signals.csv", "metrics.json"):
+                (self.out_dir / name).unlink(missing_ok=True)
+            if self._lock is not None:
+                self._lock.release()
             if self._made_out_dir:
                 try:
                     self.out_dir.rmdir()
@@ -278,7 +332,7 @@ class Simulation:
         out = self.out_dir
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "signals.csv"]
-        (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
+        write_json_atomic(out / "metrics.json", res.metrics)
         files.append(out / "metrics.json")
         if res.plot_data is not None:
             from .plots import plot_run
@@ -294,17 +348,19 @@ class Simulation:
                 res.metrics["events"].append({
                     "time": res.metrics["end_time"], "component": "master",
                     "kind": "plot_failed", "message": f"{type(exc).__name__}: {exc}"})
-                (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
+                write_json_atomic(out / "metrics.json", res.metrics)
         return files
 
 
 def run_scenario(path: str | Path, out_dir: str | Path | None = None,
                  overrides: list[str] | None = None, progress: bool | None = None,
                  keep_in_memory: bool = True, plots: bool = True,
-                 allow_modules=()) -> Results:
+                 allow_modules=(), on_ready=None, progress_stream=None) -> Results:
     """Load, run and write one scenario; the function behind ``wmr-cosim run``.
 
-    ``out_dir`` defaults to ``results/<scenario name>``.
+    ``out_dir`` defaults to ``results/<scenario name>`` (the name made safe as a folder
+    name). ``on_ready(sim)``, if given, is called once the simulation is initialised,
+    before the first step (the supervisor's hook).
 
     Raises
     ------
@@ -315,7 +371,7 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
         step do not raise: the run stops, and its results so far are written.
     """
     scenario = load_scenario(path, overrides)
-    out = Path(out_dir) if out_dir is not None else Path("results") / scenario.name
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario.name)
     sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots,
                      allow_modules=allow_modules)
     try:
@@ -328,7 +384,9 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
             key += ".parameters"
         raise ScenarioError(scenario.source, key, f"component {exc.component!r} could not be "
                             f"initialised: {exc.message}") from None
-    return sim.run(progress)
+    if on_ready is not None:
+        on_ready(sim)
+    return sim.run(progress, progress_stream)
 
 
 @contextlib.contextmanager
@@ -343,13 +401,16 @@ def _stop_on_signals(master: Master):
         if master.stop_requested:
             raise KeyboardInterrupt(master.stop_requested)
         master.stop_requested = f"interrupted by {signal.Signals(signum).name}"
+        host.STOP.set()  # an FMU's process busy in a step is killed within half a second
 
+    host.STOP.clear()
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        host.STOP.clear()
 
 
 def _describe(error: BaseException, t: float) -> str:
@@ -359,26 +420,11 @@ def _describe(error: BaseException, t: float) -> str:
     return str(error) or type(error).__name__
 
 
-def _prepare_out_dir(out: Path) -> bool:
-    """Create the output folder if needed; True when it was created here.
-
-    Raises ScenarioError when it cannot be created or written, before anything ran.
-    """
-    existed = out.is_dir()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(str(out), "", "cannot be used as the output folder "
-                            f"({exc.strerror or exc}); expected a writable folder") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ScenarioError(str(out), "", "the output folder is not writable")
-    return not existed
-
-
 class _Progress:
-    """A one-line progress display on stderr, shown once a run takes over a second."""
+    """A one-line progress display on a stream, shown once a run takes over a second."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, stream=None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
         self.start = _time.perf_counter()
         self.t0 = scenario.start_time
         self.span = scenario.stop_time - scenario.start_time
@@ -393,12 +439,12 @@ class _Progress:
         frac = (t - self.t0) / self.span
         bar = "#" * int(30 * frac)
         rate = (t - self.t0) / (now - self.start)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.2f} s  "
-                         f"({rate:6.1f}x real time)")
-        sys.stderr.flush()
+        self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:8.2f} s  "
+                          f"({rate:6.1f}x real time)")
+        self.stream.flush()
         self.shown = True
 
     def done(self) -> None:
         if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+            self.stream.write("\n")
+            self.stream.flush()

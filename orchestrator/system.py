@@ -131,7 +131,8 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
                 built[cname] = FMUComponent(
                     path, cname, spec.parameters, spec.map, src, retries=spec.retries,
                     interface=spec.interface, stop_time=scenario.stop_time,
-                    tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes)
+                    tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes,
+                    isolation=spec.isolation, timeout_s=spec.timeout_s)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
@@ -161,15 +162,16 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
 def _check_once_per_process(scenario: Scenario, built: dict[str, Any]) -> None:
     seen: dict[tuple[str, str], str] = {}
     for cname, comp in built.items():
-        if not isinstance(comp, FMUComponent) or not comp.once_per_process:
+        if not isinstance(comp, FMUComponent) or not comp.once_per_process or \
+                comp.isolation == "process":
             continue
         key = (str(comp.path.resolve()), comp.info.model_identifier(comp.interface))
         if key in seen:
             raise ScenarioError(scenario.source, f"components.{cname}.fmu",
                                 f"{comp.info.name} declares canBeInstantiatedOnlyOncePer"
-                                f"Process, and component {seen[key]!r} already uses it; "
-                                "host one of them in its own process (isolation = "
-                                "\"process\") or use one instance")
+                                f"Process, and component {seen[key]!r} already uses it in "
+                                "this process; host one of them in its own process "
+                                "(isolation = \"process\") or use one instance")
         seen[key] = cname
 
 
@@ -184,9 +186,9 @@ def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
             if fact in holders and holders[fact][1] != value:
                 other = holders[fact][0]
                 raise ScenarioError(scenario.source, f"components.{cname}.parameters.{fact}",
-                                    f"{cname} and {other} hold different {fact}s ({value!r} vs "
-                                    f"{holders[fact][1]!r}); state it once in [shared] so "
-                                    "that every component uses the same")
+                                    f"{cname} and {other} hold different {fact} values "
+                                    f"({value!r} vs {holders[fact][1]!r}); state it once in "
+                                    "[shared] so that every component uses the same")
             holders.setdefault(fact, (cname, value))
 
 

@@ -279,13 +279,25 @@ def test_fixed_step_fmu_refuses_sub_step_retries(tmp_path, test_fmu, capsys):
     assert "canHandleVariableCommunicationStepSize" in capsys.readouterr().err
 
 
-def test_once_per_process_fmu_refuses_a_second_instance(tmp_path, test_fmu, capsys):
+def test_once_per_process_fmu_in_one_process_refuses_a_second_instance(tmp_path, test_fmu,
+                                                                         capsys):
     f = test_fmu("Once2")
-    body = (f'[components.a]\nfmu = "{f}"\nstep = 0.1\n[components.b]\nfmu = "{f}"\n'
-            f'step = 0.1\n')
+    body = (f'[components.a]\nfmu = "{f}"\nstep = 0.1\nisolation = "none"\n'
+            f'[components.b]\nfmu = "{f}"\nstep = 0.1\nisolation = "none"\n')
     assert main(["run", scenario(tmp_path, body), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "canBeInstantiatedOnlyOncePerProcess" in err and "'a'" in err
+
+
+def test_once_per_process_fmus_each_in_their_own_process_run(tmp_path, test_fmu):
+    """Process isolation (the default for FMU files) gives each instance its process."""
+    f = test_fmu("Once2")
+    body = (f'[components.a]\nfmu = "{f}"\nstep = 0.1\n[components.b]\nfmu = "{f}"\n'
+            f'step = 0.1\n')
+    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    assert code == 0
+    np.testing.assert_allclose(sig["a.y"], t, rtol=0, atol=TOL)
+    np.testing.assert_allclose(sig["b.y"], t, rtol=0, atol=TOL)
 
 
 def _rewrite_md(src, dst, edit):
@@ -498,7 +510,7 @@ def test_validate_runs_native_code_only_in_a_child(tmp_path, test_fmu, monkeypat
     assert pids and str(os.getpid()) not in pids  # loaded, but never in this process
 
 
-@pytest.mark.parametrize("mode, words", [(1, "SIGSEGV"), (2, "SIGABRT"), (3, "exit status 0"),
+@pytest.mark.parametrize("mode, words", [(1, "SIGSEGV"), (2, "SIGABRT"), (3, "status 0"),
                                          (5, "returned Error")])
 def test_validate_reports_a_crashing_fmu(tmp_path, test_fmu, capsys, mode, words):
     f = test_fmu("Faults2")

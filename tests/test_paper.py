@@ -44,7 +44,10 @@ def test_scenarios_carry_the_fixed_settings():
         assert (p["Np"], p["Nc"], p["Q"], p["R"], p["alpha"]) == (5, 1, [50.0, 30.0, 1.0],
                                                                   [0.005, 0.005], 0.92)
         assert (p["u_min"], p["u_max"], p["predictor"]) == (-12.0, 12.0, "fuzzy")
-        assert p["model"] == {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
+        assert sc.shared["model"] == {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
+        assert sc.shared["trajectory"] == {"kind": "circle", "center": [10.0, 25.0],
+                                           "radius": 7.5, "omega": 0.2}
+        assert "trajectory" not in p and "model" not in p  # stated once, in [shared]
         plant = sc.components["plant"].parameters
         assert (plant["x0"], plant["y0"], plant["theta0"]) == (19.0, 24.0, np.pi / 2)
         assert (plant["F_v_lin"], plant["F_c_lin"], plant["F_v_ang"], plant["F_c_ang"],

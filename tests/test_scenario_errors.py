@@ -159,3 +159,48 @@ def test_console_command_exit_status(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
     assert "components.driver.step" in proc.stderr
+
+
+SHARED = """
+name = "shared"
+connections = [["plant.x", "controller.x"], ["plant.y", "controller.y"],
+               ["plant.theta", "controller.theta"], ["plant.v", "controller.v"],
+               ["plant.omega", "controller.omega"],
+               ["controller.u_r", "plant.u_r"], ["controller.u_l", "plant.u_l"]]
+[simulation]
+stop_time = 0.2
+base_step = 0.02
+[shared]
+trajectory = { kind = "circle", radius = 7.5 }
+[components.reference]
+type = "components.references:ReferenceComponent"
+step = 0.02
+[components.controller]
+type = "components.baseline:LQRBaseline"
+step = 0.1
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.02
+"""
+
+
+def test_the_reference_is_stated_once(tmp_path, capsys):
+    """[shared] gives the trajectory to every component that takes one; giving one
+    component its own is refused, and so are two components holding different ones."""
+    from orchestrator import Simulation
+
+    p = tmp_path / "s.toml"
+    p.write_text(SHARED)
+    sim = Simulation.from_file(p)
+    ref = sim.system.components["reference"].trajectory
+    assert ref == sim.system.components["controller"].trajectory and ref.radius == 7.5
+    sim.close()
+    err = refuse(tmp_path, capsys, SHARED,
+                 "--set", "components.reference.parameters.trajectory.radius=5")
+    assert "components.reference.parameters.trajectory" in err and "[shared]" in err
+    two = (SHARED.replace('[shared]\ntrajectory = { kind = "circle", radius = 7.5 }\n', "")
+           .replace('type = "components.baseline:LQRBaseline"\nstep = 0.1',
+                    'type = "components.baseline:LQRBaseline"\nstep = 0.1\n'
+                    'parameters.trajectory = { kind = "circle", radius = 5.0 }'))
+    err = refuse(tmp_path, capsys, two)
+    assert "hold different trajectory values" in err and "[shared]" in err

@@ -1,0 +1,206 @@
+"""The output folder of a run: where it is, who uses it, and files written safely.
+
+- :func:`default_out_dir` keeps a run inside ``results/``: a scenario ``name`` such as
+  ``../../x`` or ``/abs/path`` becomes one safe folder name.
+- :class:`OutputLock` makes a folder one run's: a second run on a folder in use is
+  refused (exit 2) while the first runs; the lock file holds the owner's process id, so
+  a lock left by a killed run is recognised as stale and taken over.
+- :func:`write_json_atomic` replaces a file in one step (write a temporary file, then
+  rename), so a reader never sees half a ``metrics.json``.
+- :func:`check_output_size` estimates what a run will write and keep before it starts,
+  and refuses past the scenario's limits (``[limits] max_csv_mb``, ``max_memory_mb``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+
+__all__ = ["DEFAULT_MAX_CSV_MB", "DEFAULT_MAX_MEMORY_MB", "LOCK_NAME", "OutputLock",
+           "check_output_size", "default_out_dir", "prepare_out_dir", "safe_name",
+           "write_json_atomic"]
+
+LOCK_NAME = ".wmr-cosim.lock"
+#: Largest estimated ``signals.csv`` (MB) unless ``[limits] max_csv_mb`` says otherwise.
+DEFAULT_MAX_CSV_MB = 10_240.0
+#: Largest estimated in-memory results (MB) unless ``[limits] max_memory_mb`` says so.
+DEFAULT_MAX_MEMORY_MB = 4_096.0
+#: Bytes per value in the CSV (17 significant digits, sign, exponent, separator) and in
+#: memory (float64, or a pointer for other kinds).
+_CSV_BYTES, _MEMORY_BYTES = 24, 8
+
+
+def safe_name(name: str) -> str:
+    """``name`` as one folder name: path separators and other odd characters become
+    ``_``, leading dots are dropped (no ``..``, no hidden or absolute paths)."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).lstrip(".")
+    return cleaned[:120] or "scenario"
+
+
+def default_out_dir(scenario_name: str) -> Path:
+    """``results/<safe scenario name>`` below the working directory."""
+    return Path("results") / safe_name(scenario_name)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class OutputLock:
+    """Exclusive use of an output folder by one run (see the module docstring)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self.held = False
+
+    def acquire(self) -> None:
+        """Take the lock, or raise ScenarioError naming the run that holds it."""
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                try:
+                    pid = int(self.path.read_text().split()[0])
+                except (OSError, ValueError, IndexError):
+                    pid = -1
+                if pid > 0 and pid != os.getpid() and _alive(pid):
+                    raise ScenarioError(str(self.folder), "", f"the output folder is in use "
+                                        f"by another run (process {pid}); wait for it or "
+                                        "choose another --out") from None
+                # A lock of a run that is gone (killed, crashed): stale, take it over.
+                try:
+                    self.path.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            except OSError as exc:
+                raise ScenarioError(str(self.folder), "", "cannot be used as the output "
+                                    f"folder ({exc.strerror or exc}); expected a writable "
+                                    "folder") from None
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n")
+            self.held = True
+            return
+        raise ScenarioError(str(self.folder), "", "could not take the output folder's lock")
+
+    def handover(self, pid: int) -> None:
+        """Record ``pid`` (a worker process) as the owner of a held lock."""
+        if self.held:
+            self.path.write_text(f"{pid}\n")
+
+    def release(self) -> None:
+        """Give the folder back (safe to call twice)."""
+        if self.held:
+            self.held = False
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+
+
+def prepare_out_dir(out: Path) -> bool:
+    """Create the output folder if needed and check its result files can be written;
+    True when the folder was created here.
+
+    Raises
+    ------
+    ScenarioError
+        When it cannot be created or written, or a result file's name is taken by a
+        folder: found before anything ran.
+    """
+    out = Path(out)
+    existed = out.is_dir()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(str(out), "", "cannot be used as the output folder "
+                            f"({exc.strerror or exc}); expected a writable folder") from None
+    if not out.is_dir():
+        raise ScenarioError(str(out), "", "is not a folder; expected an output folder")
+    for name in ("signals.csv", "metrics.json"):
+        if (out / name).is_dir():
+            raise ScenarioError(str(out / name), "", "is a folder; the run writes a file of "
+                                "this name: remove it or choose another --out")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ScenarioError(str(out), "", "the output folder is not writable "
+                            f"({exc.strerror or exc})") from None
+    return not existed
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write ``data`` as JSON to ``path``, replacing it in one step.
+
+    Raises
+    ------
+    OSError
+        With the path in the message (a full disk names the file).
+    """
+    path = Path(path)
+    text = json.dumps(data, indent=2) + "\n"
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except (OSError, UnboundLocalError):
+            pass
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def check_output_size(scenario, n_csv_columns: int, n_memory_columns: int | None) -> None:
+    """Refuse a run whose estimated output exceeds the scenario's limits.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    n_csv_columns : int
+        Columns of ``signals.csv`` (0: no CSV).
+    n_memory_columns : int or None
+        Columns kept in memory (None: rows not kept).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the estimate, the limit and the key that raises it.
+    """
+    rows = scenario.n_ticks + 1
+    limits = scenario.limits
+    if n_csv_columns:
+        mb = rows * (n_csv_columns + 1) * _CSV_BYTES / 2**20
+        limit = limits.get("max_csv_mb", DEFAULT_MAX_CSV_MB)
+        if mb > limit:
+            raise ScenarioError(scenario.source, "limits.max_csv_mb", f"the run would write "
+                                f"about {mb:,.0f} MB of signals.csv ({rows:,} rows of "
+                                f"{n_csv_columns + 1} columns), more than the limit of "
+                                f"{limit:,.0f} MB; shorten the run, record fewer signals "
+                                "(record = [...]) or raise the limit")
+    if n_memory_columns is not None:
+        # The rows, and the metrics' samples (three per controller instant, as Python floats).
+        mb = (rows * (n_memory_columns + 1) * _MEMORY_BYTES + rows * 3 * 32) / 2**20
+        limit = limits.get("max_memory_mb", DEFAULT_MAX_MEMORY_MB)
+        if mb > limit:
+            raise ScenarioError(scenario.source, "limits.max_memory_mb", f"the run would keep "
+                                f"about {mb:,.0f} MB of results in memory ({rows:,} rows of "
+                                f"{n_memory_columns + 1} columns), more than the limit of "
+                                f"{limit:,.0f} MB; shorten the run, record fewer signals or "
+                                "raise the limit")
