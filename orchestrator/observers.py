@@ -90,7 +90,11 @@ class CsvWriter:
         self._idx = _select(signals, self.columns)
         names = [signals[i] for i in self._idx]
         kinds_sel = [kinds[i] for i in self._idx]
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError as exc:
+            raise OSError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") \
+                from None
         self._write(_csv_line(["time", *names]))
         idx = self._idx
         if all(k == "real" for k in kinds_sel):
@@ -105,9 +109,13 @@ class CsvWriter:
 
     def _write(self, text: str) -> None:
         data = text.encode("utf-8")
-        while data:
-            n = os.write(self._fd, data)
-            data = data[n:]
+        try:
+            while data:
+                n = os.write(self._fd, data)
+                data = data[n:]
+        except OSError as exc:  # a full disk, a removed mount: say which file
+            raise OSError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") \
+                from None
 
     def record(self, n: int, t: float, values: Sequence[Any]) -> None:
         """Write the row now (one ``write`` system call)."""

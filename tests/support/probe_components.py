@@ -116,3 +116,31 @@ class Typed:
 
     def terminate(self):
         pass
+
+
+class Stuck:
+    """A sampled source of ``u_r`` whose step never returns once ``t >= at`` (s): pure
+    Python, so only a process-level stop can end it."""
+
+    sampled = True
+    inputs = ()
+    outputs = ("u_r",)
+
+    def __init__(self, at: float = 0.5):
+        self.at = at
+
+    def initialize(self, t0, step):
+        pass
+
+    def set_inputs(self, values):
+        pass
+
+    def do_step(self, t, h):
+        while t >= self.at - 1e-12:
+            pass
+
+    def get_outputs(self):
+        return {"u_r": 1.0}
+
+    def terminate(self):
+        pass

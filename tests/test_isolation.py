@@ -1,0 +1,371 @@
+"""A bad FMU or a hostile scenario costs one run, never the results or the machine.
+
+Crashes, exits, aborts and hangs come from the kit's Faults2/Faults3 FMUs (tests/testfmus),
+chosen by their ``mode`` parameter, run through the real command (``python -m
+orchestrator run``: supervised) in a child process of the test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import Simulation
+from orchestrator.cli import main
+from orchestrator.observers import read_signals_csv
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX processes")
+
+MODES = {"segfault": (1, "signal SIGSEGV"), "abort": (2, "signal SIGABRT"),
+         "exit0": (3, "status 0"), "exit3": (6, "status 3")}
+
+
+def faults(tmp_path, fmu, mode: int, isolation: str, extra: str = "", stop: float = 1.0,
+           name: str = "faults") -> Path:
+    p = tmp_path / f"{name}.toml"
+    p.write_text(f'''name = "{name}"
+[simulation]
+stop_time = {stop}
+base_step = 0.1
+[components.f]
+fmu = "{fmu}"
+step = 0.1
+isolation = "{isolation}"
+parameters = {{ mode = {mode}, fault_time = 0.5 }}
+{extra}
+''')
+    return p
+
+
+def command(path, out, *extra, **kw):
+    """The real command in a child process (argv from the command line: supervised)."""
+    return subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out",
+                             str(out), "--no-plots", *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def finished(proc, timeout=60):
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+# -- 2. crashes, exits and aborts end the run with its results ------------------------
+@pytest.mark.parametrize("isolation", ["none", "process"])
+@pytest.mark.parametrize("fault", sorted(MODES))
+@pytest.mark.parametrize("fmu_name", ["Faults2", "Faults3"])
+def test_a_crash_costs_the_run_not_its_results(tmp_path, test_fmu, isolation, fault, fmu_name):
+    mode, words = MODES[fault]
+    out = tmp_path / "out"
+    code, _, err = finished(command(faults(tmp_path, test_fmu(fmu_name), mode, isolation), out))
+    assert code == 1, err
+    assert "'f'" in err and words in err and "0.5" in err, err
+    assert "Traceback" not in err
+    t, sig = read_signals_csv(out / "signals.csv")
+    np.testing.assert_allclose(t, np.arange(6) * 0.1, atol=1e-12)  # every completed step
+    np.testing.assert_allclose(sig["f.y"], t, atol=1e-12)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and words in m["error"] and m["end_time"] == 0.5
+    assert any(e["component"] == "f" for e in m["events"])
+
+
+def test_an_error_after_a_time_is_a_failed_run(tmp_path, test_fmu):
+    out = tmp_path / "out"
+    code, _, err = finished(command(faults(tmp_path, test_fmu("Faults2"), 5, "none"), out))
+    assert code == 1 and "fails on purpose" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and m["end_time"] == 0.5
+
+
+def test_a_hang_is_killed_after_timeout_s(tmp_path, test_fmu):
+    out = tmp_path / "out"
+    start = time.monotonic()
+    code, _, err = finished(command(faults(tmp_path, test_fmu("Faults2"), 4, "process",
+                                           extra="timeout_s = 1.0"), out))
+    assert code == 1 and "timeout_s = 1 s" in err and "'f'" in err
+    assert time.monotonic() - start < 30
+    t, _ = read_signals_csv(out / "signals.csv")
+    assert t[-1] == pytest.approx(0.5)
+
+
+# -- 3. signals end a run within a second, even while a step is stuck -----------------
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_sigterm_during_a_stuck_fmu_step(tmp_path, test_fmu, isolation):
+    out = tmp_path / "out"
+    proc = command(faults(tmp_path, test_fmu("Faults2"), 4, isolation, stop=10.0), out)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            csv = out / "signals.csv"
+            if csv.exists() and len(csv.read_text().splitlines()) >= 7:  # rows to t = 0.5
+                break
+            time.sleep(0.05)
+        time.sleep(0.3)  # now inside the step that never returns
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        code, _, err = finished(proc, timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 130, err
+    assert took < 1.5, took
+    assert "interrupted" in err
+    t, _ = read_signals_csv(out / "signals.csv")
+    assert t[-1] == pytest.approx(0.5)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False
+
+
+def test_sigterm_during_a_stuck_python_component(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('''name = "stuck"
+connections = [["probe.u_r", "plant.u_r"]]
+[simulation]
+stop_time = 10.0
+base_step = 0.1
+[components.probe]
+type = "probe_components:Stuck"
+step = 0.1
+parameters = { at = 0.5 }
+[components.plant]
+type = "components.plants:PythonRobotPlant"
+step = 0.1
+''')
+    out = tmp_path / "out"
+    proc = command(p, out)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            csv = out / "signals.csv"
+            if csv.exists() and len(csv.read_text().splitlines()) >= 6:
+                break
+            time.sleep(0.05)
+        time.sleep(0.3)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        code, _, err = finished(proc, timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 130 and took < 1.5, (code, took, err)
+    assert "'probe'" in err
+
+
+# -- 4. durability --------------------------------------------------------------------
+def test_metrics_json_exists_from_the_start(tmp_path, test_fmu):
+    out = tmp_path / "out"
+    sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 0, "none"), out_dir=out)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False
+    sim.run_until(0.3)
+    t, _ = read_signals_csv(out / "signals.csv")  # the rows so far, already on disk
+    assert len(t) == 3  # rows of t = 0, 0.1, 0.2; the row of 0.3 comes with its tick
+    res = sim.run(progress=False)
+    assert res.ok and json.loads((out / "metrics.json").read_text())["completed"] is True
+
+
+# -- 1. a scenario's type never runs arbitrary code -----------------------------------
+BASE = '''name = "t"
+[simulation]
+stop_time = 0.2
+base_step = 0.1
+[components.x]
+type = "{type}"
+step = 0.1
+parameters = {params}
+'''
+
+
+@pytest.mark.parametrize("target, params, words", [
+    ("os:system", '{{ command = "touch {marker}" }}', "not allowed"),
+    ("subprocess:getoutput", '{{ cmd = "touch {marker}" }}', "not allowed"),
+    ("builtins:open", '{{ file = "{marker}", mode = "w" }}', "not allowed"),
+    ("os:remove", '{{ path = "{marker}" }}', "not allowed"),
+    ("json:JSONDecoder", "{{}}", "not allowed"),
+    ("components.checks:finite", "{{}}", "not a class"),
+    ("components.checks:Mapping", "{{}}", "imported into"),
+])
+def test_type_names_only_allowed_classes(tmp_path, capsys, target, params, words):
+    marker = tmp_path / "marker"
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type=target, params=params.format(marker=marker)))
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "components.x.type" in err, err
+    assert not marker.exists()
+    # The same through --set, on a harmless scenario.
+    q = tmp_path / "q.toml"
+    q.write_text(BASE.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }"))
+    assert main(["run", str(q), "--out", str(tmp_path / "o2"), "--set",
+                 f"components.x.type={target}"]) == 2
+    assert not marker.exists()
+
+
+def test_allow_module_names_a_folder_of_ones_own(tmp_path, capsys):
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "mine_x7.py").write_text('''
+class Source:
+    sampled = True
+    inputs = ()
+    outputs = ("y",)
+    def initialize(self, t0, step): pass
+    def set_inputs(self, values): pass
+    def do_step(self, t, h): pass
+    def get_outputs(self): return {"y": 1.0}
+    def terminate(self): pass
+''')
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type="mine_x7:Source", params="{}"))
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert "--allow-module" in capsys.readouterr().err
+    assert main(["run", str(p), "--out", str(tmp_path / "o"), "--allow-module",
+                 str(mods)]) == 0
+
+
+# -- 5. escapes -----------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["../../escape", "/abs/path", "..", "a/b"])
+def test_a_scenario_name_stays_inside_results(tmp_path, name, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }").replace(
+        'name = "t"', f"name = {json.dumps(name)}"))
+    assert main(["run", str(p)]) == 0
+    written = [q for q in tmp_path.rglob("signals.csv")]
+    assert len(written) == 1 and (tmp_path / "results") in written[0].parents
+    assert written[0].parent.parent == tmp_path / "results"
+
+
+# -- 6. one run per output folder -----------------------------------------------------
+def test_a_second_run_on_a_folder_in_use_is_refused(tmp_path, test_fmu, capsys):
+    out = tmp_path / "out"
+    sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 0, "none"), out_dir=out)
+    other = subprocess.run([sys.executable, "-m", "orchestrator", "run",
+                            str(faults(tmp_path, test_fmu("Faults2"), 0, "none", name="b")),
+                            "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert other.returncode == 2 and "in use by another run" in other.stderr
+    sim.run(progress=False)
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none", name="c")),
+                 "--out", str(out), "--no-plots"]) == 0
+
+
+def test_a_stale_lock_is_taken_over(tmp_path, test_fmu):
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (out / ".wmr-cosim.lock").write_text(f"{dead.pid}\n")
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")),
+                 "--out", str(out), "--no-plots"]) == 0
+    assert not (out / ".wmr-cosim.lock").exists()
+
+
+# -- 7. resource bounds ---------------------------------------------------------------
+def test_an_fmu_that_expands_too_far_is_refused(tmp_path, test_fmu, capsys):
+    bomb = tmp_path / "bomb.fmu"
+    with zipfile.ZipFile(test_fmu("Loop2")) as src, \
+            zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            dst.writestr(item, src.read(item))
+        dst.writestr("resources/zeros.bin", bytes(64 * 2**20))  # 64 MB of zeros, ~64 KB
+    assert bomb.stat().st_size < 2**20
+    p = tmp_path / "s.toml"
+    p.write_text(f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n[limits]\n'
+                 f'fmu_extract_mb = 16\n[components.l]\nfmu = "{bomb}"\nstep = 0.1\n')
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "expands to 64" in err and "fmu_extract_mb" in err
+
+
+def test_a_run_too_large_to_write_is_refused(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }").replace(
+        "stop_time = 0.2", "stop_time = 2e7").replace("base_step = 0.1", "base_step = 0.02")
+        .replace("step = 0.1", "step = 0.02"))
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "limits.max_csv_mb" in err and "MB" in err
+    from orchestrator import load_scenario
+    from orchestrator.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="max_memory_mb"):
+        Simulation(load_scenario(p))  # in-memory results have their own bound
+    assert main(["run", str(p), "--out", str(tmp_path / "o"), "--set",
+                 "limits.max_csv_mb=1e9", "--set", "simulation.stop_time=0.2"]) == 0
+
+
+# -- 8. exit codes of bad input -------------------------------------------------------
+@pytest.mark.parametrize("text, key", [
+    (BASE.replace("stop_time = 0.2", "stop_time = " + "9" * 400), "simulation.stop_time"),
+    ("a = " + "[" * 1000 + "]" * 1000 + "\n", "nests"),
+])
+def test_absurd_values_are_bad_input(tmp_path, capsys, text, key):
+    p = tmp_path / "s.toml"
+    p.write_text(text.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }") if "{type}" in text else text)
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert key in err and "Error" not in err.split(":")[0]
+
+
+def test_bad_output_folders_are_bad_input(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }"))
+    assert main(["run", str(p), "--out", "/proc"]) == 2
+    assert "/proc" in capsys.readouterr().err
+    out = tmp_path / "o"
+    (out / "signals.csv").mkdir(parents=True)
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    assert "signals.csv" in capsys.readouterr().err
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + BASE.format(type="components.sources:Schedule",
+                                                 params="{ times = [0.0], u = [1.0] }").encode())
+    assert main(["run", str(p), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+
+
+def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink("/dev/full", out / "signals.csv")  # every write: No space left on device
+    code = main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")), "--out",
+                 str(out), "--no-plots"])
+    err = capsys.readouterr().err
+    assert code == 1 and "signals.csv" in err and "No space left" in err, err
+
+
+# -- 9. one thread at a time ----------------------------------------------------------
+def test_concurrent_use_of_one_simulation_is_refused(tmp_path, test_fmu):
+    sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 0, "none", stop=1000.0))
+    sim.initialize()
+    errors = []
+
+    def other():
+        try:
+            sim.run_until(500.0)
+        except RuntimeError as exc:
+            errors.append(str(exc))
+
+    th = threading.Thread(target=other)
+    with sim._exclusive():  # this thread is inside the simulation
+        th.start()
+        th.join()
+    assert errors and "another thread" in errors[0]
+    sim.close()
