@@ -3,12 +3,14 @@
 The plant FMU ``WMR`` is compiled from the C sources in ``fmus/wmr`` with the system C
 compiler and the FMI 2.0 headers shipped inside the installed ``fmpy`` package, then
 packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` and
-``sources/`` (so that it is also a source FMU): the FMI 2 glue ``fmu.c``, the
+``sources/`` (so that it is also a source FMU): the FMI 2 glue ``fmu.c`` (co-simulation
+and model exchange, one library), the
 FMI-independent instance logic ``instance.c``, the equations ``model.c`` and the header
 ``config.h``. ``modelDescription.xml`` and ``config.h`` are generated here, at build time,
 from the variable table ``fmus/wmr/variables.toml`` (:mod:`fmus.generate`).
 
-``WMR3`` is the FMI 3.0 co-simulation build of the same plant: the FMI 3 glue in
+``WMR3`` is the FMI 3.0 build (co-simulation and model exchange) of the same plant: the
+FMI 3 glue in
 ``fmus/wmr3/fmu3.c`` compiled together with the same ``fmus/wmr/instance.c`` and
 ``fmus/wmr/model.c`` against the FMI 3.0 headers of ``fmpy``, packed with
 ``binaries/<platform tuple>/WMR3.so`` (FMI 3 names binary folders by platform tuple, e.g.
@@ -51,8 +53,9 @@ _SHARED_H_FILES = ("instance.h", "model.h")
 
 _BUILD_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="{model}" description="FMI {v}.0 co-simulation; compile
-    all files into one shared library named {model} with the FMI {v} headers on the include path">
+  <BuildConfiguration modelIdentifier="{model}" description="FMI {v}.0 co-simulation and model
+    exchange; compile all files into one shared library named {model} with the FMI {v} headers
+    on the include path">
     <SourceFileSet language="C99">
 {files}    </SourceFileSet>
     <Library name="m"/>

@@ -1,7 +1,8 @@
 """The plant's variable table (``fmus/wmr/variables.toml``) as Python data.
 
 One table states every variable of the plant FMU ``WMR`` (and its FMI 3.0 build
-``WMR3``): name, value reference, start value, unit, bound and description. The model
+``WMR3``): name, value reference, start value, unit, bound and description, and for model
+exchange the continuous states, their derivatives and what each may depend on. The model
 descriptions and the C header ``config.h`` are generated from it at build time
 (:mod:`fmus.generate`), and the Python robot model (:mod:`components.robot_model`,
 :mod:`components.plants`) reads its defaults and bounds here, so that no second copy of
@@ -18,6 +19,10 @@ Example
 (36.0, 'kg')
 >>> t.check("K1", 0.0)
 'parameter K1 = 0 must be > 0'
+>>> [v.name for v in t.continuous_states]
+['x', 'y', 'theta', 'v', 'omega', 'i_r_state', 'i_l_state']
+>>> t.derivative_of("v").name, t.time_vr
+('der(v)', 35)
 """
 
 from __future__ import annotations
@@ -53,7 +58,8 @@ class Variable:
     vr : int
         Value reference (the same in the FMI 2.0 and 3.0 builds).
     causality : str
-        ``"parameter"``, ``"input"`` or ``"output"``.
+        ``"parameter"``, ``"input"``, ``"output"`` or ``"local"`` (the continuous states
+        that are not outputs, and the state derivatives).
     start : float or None
         Start value in SI units (parameters and inputs).
     unit : str
@@ -67,7 +73,10 @@ class Variable:
     tunable : bool
         Parameters only: may change after initialisation (from the next step on).
     depends : tuple of str
-        Outputs only: the inputs they depend on directly (direct feedthrough).
+        Outputs and derivatives: the inputs and continuous states they may depend on (for
+        either value of ``L_a``); the inputs among them are the direct feedthrough.
+    state : str or None
+        Derivatives only: the name of the continuous state it is the derivative of.
     """
 
     name: str
@@ -80,6 +89,7 @@ class Variable:
     bound: str | None = None
     tunable: bool = False
     depends: tuple[str, ...] = ()
+    state: str | None = None
 
     @property
     def min(self) -> float | None:
@@ -94,6 +104,10 @@ class PlantTable:
     Attributes
     ----------
     parameters, inputs, outputs : tuple of Variable
+    states : tuple of Variable
+        The continuous states that are not outputs (local variables: the motor currents).
+    derivatives : tuple of Variable
+        One per continuous state, in the order of the state vector.
     model : dict
         ``name``, ``description``, ``fmi2`` (``model_identifier``, ``guid``), ``fmi3``
         (``model_identifier``, ``instantiation_token``), ``default_experiment``
@@ -105,13 +119,42 @@ class PlantTable:
     parameters: tuple[Variable, ...]
     inputs: tuple[Variable, ...]
     outputs: tuple[Variable, ...]
+    states: tuple[Variable, ...] = ()
+    derivatives: tuple[Variable, ...] = ()
     model: dict = field(default_factory=dict)
     units: dict = field(default_factory=dict)
 
     @property
     def variables(self) -> tuple[Variable, ...]:
-        """Every variable, in value-reference order."""
-        return self.parameters + self.inputs + self.outputs
+        """Every variable, in value-reference order (:attr:`time_vr`, FMI 3's ``time``,
+        is not one of them)."""
+        return self.parameters + self.inputs + self.outputs + self.states + self.derivatives
+
+    @property
+    def time_vr(self) -> int:
+        """Value reference of the independent variable ``time`` of the FMI 3.0 build: the
+        one after the last output (FMI 2.0 has no variable of this reference)."""
+        return self.outputs[-1].vr + 1
+
+    @property
+    def continuous_states(self) -> tuple[Variable, ...]:
+        """The continuous states in the order of the state vector (that of the
+        derivatives): outputs (``x`` ... ``omega``) and :attr:`states`."""
+        return tuple(self.variable(d.state) for d in self.derivatives)
+
+    def variable(self, name: str) -> Variable:
+        """The variable ``name``; KeyError otherwise."""
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(f"the plant has no variable {name!r}")
+
+    def derivative_of(self, state: str) -> Variable:
+        """The derivative variable of the continuous state ``state``; KeyError otherwise."""
+        for d in self.derivatives:
+            if d.state == state:
+                return d
+        raise KeyError(f"{state!r} is not a continuous state of the plant")
 
     def parameter(self, name: str) -> Variable:
         """The parameter ``name``; KeyError naming the known ones otherwise."""
@@ -155,7 +198,7 @@ def _c_g(x: float) -> str:
 
 def _variable(row: dict, causality: str) -> Variable:
     known = {"name", "vr", "start", "unit", "description", "group", "bound", "tunable",
-             "depends"}
+             "depends", "state"}
     unknown = set(row) - known
     if unknown:
         raise ValueError(f"{TABLE_PATH}: variable {row.get('name')!r} has unknown "
@@ -170,7 +213,7 @@ def _variable(row: dict, causality: str) -> Variable:
                     unit=row.get("unit", ""), description=row.get("description", ""),
                     group=row.get("group", ""), bound=bound,
                     tunable=bool(row.get("tunable", False)),
-                    depends=tuple(row.get("depends", ())))
+                    depends=tuple(row.get("depends", ())), state=row.get("state"))
 
 
 @functools.cache
@@ -190,7 +233,11 @@ def table(path: Path | None = None) -> PlantTable:
     ------
     ValueError
         When value references are not 0, 1, 2, ... in the order parameters, inputs,
-        outputs (the C struct layout relies on it), a name repeats, or a column is unknown.
+        outputs, then (after the one reserved for FMI 3's ``time``) states, derivatives
+        (the C struct layout and config.h rely on it); a name repeats; a column is
+        unknown; a dependency is not an input or a continuous state; or the derivatives
+        do not cover each continuous state once (every state that is not an output has
+        one; an output with one is a state).
     """
     path = Path(path) if path is not None else TABLE_PATH
     data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -198,19 +245,32 @@ def table(path: Path | None = None) -> PlantTable:
         parameters=tuple(_variable(r, "parameter") for r in data["parameters"]),
         inputs=tuple(_variable(r, "input") for r in data["inputs"]),
         outputs=tuple(_variable(r, "output") for r in data["outputs"]),
+        states=tuple(_variable(r, "local") for r in data.get("states", [])),
+        derivatives=tuple(_variable(r, "local") for r in data.get("derivatives", [])),
         model=dict(data["model"]), units=dict(data.get("units", {})))
+    cs = t.parameters + t.inputs + t.outputs
+    me = t.states + t.derivatives
     vrs = [v.vr for v in t.variables]
-    if vrs != list(range(len(vrs))):
-        raise ValueError(f"{path}: value references must be 0..{len(vrs) - 1} in table "
-                         f"order (parameters, inputs, outputs), got {vrs}")
+    expected = list(range(len(cs))) + list(range(len(cs) + 1, len(cs) + 1 + len(me)))
+    if vrs != expected:
+        raise ValueError(f"{path}: value references must be 0..{len(cs) - 1} in table "
+                         f"order (parameters, inputs, outputs), then {len(cs)} is FMI 3's "
+                         f"time, then {len(cs) + 1}.. states and derivatives; got {vrs}")
     names = [v.name for v in t.variables]
-    if len(set(names)) != len(names):
-        raise ValueError(f"{path}: a variable name repeats: {sorted(names)}")
-    inputs = {v.name for v in t.inputs}
-    for v in t.outputs:
-        if not set(v.depends) <= inputs:
-            raise ValueError(f"{path}: output {v.name} depends on {list(v.depends)}, "
-                             f"which are not all inputs")
+    if len(set(names)) != len(names) or "time" in names:
+        raise ValueError(f"{path}: a variable name repeats (or is time): {sorted(names)}")
+    states_of = [d.state for d in t.derivatives]
+    outputs = {v.name for v in t.outputs}
+    if len(set(states_of)) != len(states_of) or not set(states_of) <= outputs | \
+            {v.name for v in t.states} or not {v.name for v in t.states} <= set(states_of):
+        raise ValueError(f"{path}: the derivatives must name each continuous state once "
+                         f"(an output or a row of states, each state with a derivative); "
+                         f"got {states_of}")
+    knowns = {v.name for v in t.inputs} | set(states_of)
+    for v in t.outputs + t.derivatives:
+        if not set(v.depends) <= knowns:
+            raise ValueError(f"{path}: {v.name} depends on {list(v.depends)}, which are "
+                             f"not all inputs or continuous states")
     for v in t.variables:
         if v.unit and v.unit not in t.units:
             raise ValueError(f"{path}: {v.name} has unit {v.unit!r}, not in [units]")

@@ -133,7 +133,9 @@ def test_model_description_matches_wmr(wmr3_fmu, wmr_fmu):
 
     md3 = read_model_description(str(wmr3_fmu))
     md2 = read_model_description(str(wmr_fmu))
-    assert md3.fmiVersion == "3.0" and md3.modelExchange is None
+    assert md3.fmiVersion == "3.0"
+    # Both interfaces, one library (model exchange: tests/test_fmu_me.py).
+    assert md3.modelExchange.modelIdentifier == "WMR3"
     cs = md3.coSimulation
     assert cs.modelIdentifier == "WMR3"
     assert cs.canHandleVariableCommunicationStepSize
@@ -156,7 +158,11 @@ def test_model_description_matches_wmr(wmr3_fmu, wmr_fmu):
                 for u in md.outputs]
 
     assert structure(md3) == structure(md2)
-    assert [u.variable.name for u in md3.initialUnknowns] == OUTPUTS
+    assert [(u.variable.name, u.variable.derivative.name) for u in md3.derivatives] == \
+        [(u.variable.name, u.variable.derivative.name) for u in md2.derivatives]
+    assert [u.variable.name for u in md3.initialUnknowns] == \
+        [u.variable.name for u in md2.initialUnknowns]
+    assert [u.variable.name for u in md3.initialUnknowns][:len(OUTPUTS)] == OUTPUTS
 
 
 def test_simulate_fmu_runs_and_reaches_operating_point(wmr3_fmu, wmr_fmu):
@@ -339,10 +345,11 @@ CHILD = textwrap.dedent(r'''
     try:
         if case == "event_mode_used":
             fmu.instantiate(logMessage=logger, eventModeUsed=True)
-        elif case == "model_exchange":
+        elif case == "model_exchange_wrong_token":
             cb = fmi3LogMessageCallback(logger)
             f = fmu._functions["fmi3InstantiateModelExchange"]
-            ptr = f(b"me", md.guid.encode(), b"", False, False, None, cb)
+            ptr = f(b"me", b"{00000000-0000-0000-0000-000000000000}", b"", False, False,
+                    None, cb)
             if not ptr:
                 raise Exception("fmi3InstantiateModelExchange returned NULL")
         else:
@@ -406,10 +413,11 @@ EXPECTED = {
     "set_time_me": r"fmi3SetTime: not supported .*model-exchange",
     "wrong_token": r"fmi3InstantiateCoSimulation: instantiationToken .* does not match",
     "event_mode_used": r"fmi3InstantiateCoSimulation: eventModeUsed = true",
-    "model_exchange": r"fmi3InstantiateModelExchange: not supported",
+    "model_exchange_wrong_token":
+        r"fmi3InstantiateModelExchange: instantiationToken .* does not match",
     "error_then_reset": r"usable after reset",
 }
-NULL_INSTANCE = {"wrong_token", "event_mode_used", "model_exchange"}
+NULL_INSTANCE = {"wrong_token", "event_mode_used", "model_exchange_wrong_token"}
 
 
 @pytest.fixture(scope="module")

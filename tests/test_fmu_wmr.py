@@ -286,10 +286,9 @@ def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
 
     with zipfile.ZipFile(wmr_fmu) as zf:
         xml = zf.read("modelDescription.xml").decode()
-    xml = re.sub(r'\s(canHandleVariableCommunicationStepSize|canInterpolateInputs|'
-                 r'maxOutputDerivativeOrder|canRunAsynchronuously)="[^"]*"', "", xml)
-    xml = xml.replace("<CoSimulation", "<ModelExchange").replace("</CoSimulation>",
-                                                                  "</ModelExchange>")
+    # WMR offers both interfaces: without its CoSimulation element it is model exchange only.
+    xml, n = re.subn(r"\s*<CoSimulation\b.*?</CoSimulation>", "", xml, flags=re.S)
+    assert n == 1 and "<ModelExchange" in xml
     me = tmp_path / "me.fmu"
     with zipfile.ZipFile(wmr_fmu) as src, zipfile.ZipFile(me, "w") as dst:
         for item in src.infolist():

@@ -46,10 +46,68 @@ def test_model_descriptions_state_the_table(fmu_fixture, request):
             assert float(v.min) == 0.0, row.name
     extra = set(by_name) - {r.name for r in T.variables} - {"time"}
     assert not extra, f"variables not in the table: {extra}"
+    if "time" in by_name:
+        assert by_name["time"].valueReference == T.time_vr
     outputs = {v.variable.name: v for v in md.outputs}
     for row in T.outputs:
         deps = sorted(d.name for d in (outputs[row.name].dependencies or []))
         assert deps == sorted(row.depends), row.name
+
+
+@pytest.mark.parametrize("fmu_fixture", ["wmr_fmu", "wmr3_fmu"])
+def test_model_exchange_structure_states_the_table(fmu_fixture, request):
+    """Model exchange: the derivatives (in the order of the state vector), the states they
+    belong to, their dependencies and the initial unknowns are the table's."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(request.getfixturevalue(fmu_fixture)))
+    assert md.modelExchange is not None
+    assert md.numberOfContinuousStates == len(T.derivatives)
+    assert [u.variable.name for u in md.derivatives] == [d.name for d in T.derivatives]
+    for u, row in zip(md.derivatives, T.derivatives, strict=True):
+        assert u.variable.derivative.name == row.state, row.name
+        assert u.variable.causality == "local" and u.variable.initial == "calculated"
+        assert sorted(d.name for d in u.dependencies) == sorted(row.depends), row.name
+    for row in T.states:
+        v = next(v for v in md.modelVariables if v.name == row.name)
+        assert (v.causality, v.variability, v.initial) == ("local", "continuous", "calculated")
+    expected = [v.name for v in (*T.outputs, *T.states, *T.derivatives)]
+    assert sorted(u.variable.name for u in md.initialUnknowns) == sorted(expected)
+    assert all(u.dependencies is None for u in md.initialUnknowns)
+
+
+def test_c_state_vector_is_the_tables(wmr_fmu):
+    """The C code maps the table's states and derivatives to the state vector in the
+    table's order: each state's variable reads its element of the vector, each
+    derivative's variable the element of the derivatives."""
+    import ctypes
+
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    n = len(T.derivatives)
+    with tempfile.TemporaryDirectory() as unzip:
+        zipfile.ZipFile(wmr_fmu).extractall(unzip)
+        md = read_model_description(str(wmr_fmu))
+        f = FMU2Model(guid=md.guid, unzipDirectory=unzip, modelIdentifier="WMR",
+                      instanceName="states")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.setReal([T.parameter("L_a").vr], [0.01])
+        f.exitInitializationMode()
+        f.newDiscreteStates()
+        f.enterContinuousTimeMode()
+        x = [0.5 + k for k in range(n)]
+        f.setContinuousStates((ctypes.c_double * n)(*x), n)
+        dx = (ctypes.c_double * n)()
+        f.getDerivatives(dx, n)
+        states = f.getReal([v.vr for v in T.continuous_states])
+        derivatives = f.getReal([d.vr for d in T.derivatives])
+        f.terminate()
+        f.freeInstance()
+    assert states == x
+    assert derivatives == list(dx) and len(set(derivatives)) == n
 
 
 def _instance(fmu: Path, unzip: str):
@@ -131,10 +189,34 @@ def test_unicycle_defaults_follow_the_table():
         p.inertia * p.r**2 / (2 * p.b**2 * p.K2), rel=1e-15)
 
 
-def test_table_refuses_a_broken_table(tmp_path):
+@pytest.mark.parametrize("old, new, match", [
+    ('name = "b", vr = 1,', 'name = "b", vr = 7,', "value references must be"),
+    # The value reference after the last output is FMI 3's time: not for a state.
+    ('name = "i_r_state", vr = 36,', 'name = "i_r_state", vr = 35,',
+     "value references must be"),
+    ('state = "theta",', 'state = "nope",', "must name each continuous state once"),
+    ('state = "i_l_state",', 'state = "i_r_state",', "must name each continuous state once"),
+    ('depends = ["omega"], unit = "rad/s", description = "dtheta',
+     'depends = ["w_r"], unit = "rad/s", description = "dtheta',
+     "not all inputs or continuous states"),
+    ('depends = ["v", "omega"], unit = "rad/s", description = "right wheel',
+     'depends = ["m_c"], unit = "rad/s", description = "right wheel',
+     "not all inputs or continuous states"),
+], ids=["parameter vr", "time vr", "unknown state", "state twice", "derivative depends",
+        "output depends"])
+def test_table_refuses_a_broken_table(tmp_path, old, new, match):
     text = TABLE_PATH.read_text(encoding="utf-8")
+    assert text.count(old) == 1, old
     broken = tmp_path / "variables.toml"
-    broken.write_text(text.replace('name = "b", vr = 1,', 'name = "b", vr = 7,'),
-                      encoding="utf-8")
-    with pytest.raises(ValueError, match="value references must be"):
+    broken.write_text(text.replace(old, new), encoding="utf-8")
+    with pytest.raises(ValueError, match=match):
         table.__wrapped__(broken)
+
+
+def test_table_state_vector():
+    assert [v.name for v in T.continuous_states] == ["x", "y", "theta", "v", "omega",
+                                                    "i_r_state", "i_l_state"]
+    assert T.time_vr == T.outputs[-1].vr + 1 == T.states[0].vr - 1
+    assert [d.vr for d in T.derivatives] == list(range(T.states[-1].vr + 1,
+                                                      T.states[-1].vr + 1 + len(T.derivatives)))
+    assert all(T.derivative_of(v.name).state == v.name for v in T.continuous_states)

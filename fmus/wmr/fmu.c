@@ -1,15 +1,23 @@
 /*
- * FMI 2.0 co-simulation interface of the plant FMU "WMR" (wheeled mobile robot with
- * DC motors). The equations live in model.c and what the FMI 2 and FMI 3 builds share
- * (instance data, variables, checks, doStep, FMU states) in instance.c; this file only
- * maps FMI 2 calls onto them.
+ * FMI 2.0 interface of the plant FMU "WMR" (wheeled mobile robot with DC motors):
+ * co-simulation and model exchange from one library; fmi2Instantiate's fmuType selects
+ * which. The equations live in model.c and what the FMI 2 and FMI 3 builds share
+ * (instance data, variables, checks, doStep, the continuous states of model exchange, FMU
+ * states) in instance.c; this file only maps FMI 2 calls onto them.
  *
  * Design choices worth knowing:
  *  - Everything lives in the instance struct: several instances are independent.
- *  - The FMI state machine is enforced. Any call that returns fmi2Error moves the
+ *  - The FMI state machine of the instance's interface is enforced on every call:
+ *    co-simulation instantiated -> initializationMode -> stepComplete -> terminated;
+ *    model exchange instantiated -> initializationMode -> eventMode <->
+ *    continuousTimeMode -> terminated; and error. A function of the other interface is
+ *    refused with a message saying so. Any call that returns fmi2Error moves the
  *    instance to the error state, as the standard prescribes; from there only
  *    fmi2Reset, fmi2SetFMUstate (of a state taken earlier), fmi2Get* (for debugging)
  *    and fmi2FreeInstance are accepted.
+ *  - Model exchange: 7 continuous states whatever L_a, no event indicators, no events
+ *    (see instance.h): fmi2NewDiscreteStates always reports nothing to do, and
+ *    fmi2CompletedIntegratorStep never asks for an event (completedIntegratorStepNotNeeded).
  *  - Errors are always reported through the logger (category "logStatusError"), even
  *    with loggingOn = false, because a silent fmi2Error is useless to the user.
  *  - Value references: parameters, then inputs, then outputs, as the variable table
@@ -28,29 +36,42 @@
 
 static const WmrFlavour flavour = {
     "WMR", 0x574d5253u /* "WMRS" */, "FMUstate", "fmi2ExitInitializationMode", 0, NULL,
+    "fmi2SetContinuousStates", "fmi2EnterEventMode",
 };
 
-/* The FMI 2.0 co-simulation states, as the shared phases. */
+/* The FMI 2.0 co-simulation and model-exchange states, as the shared phases. */
 typedef enum {
     ST_INSTANTIATED = WMR_PHASE_INSTANTIATED,
     ST_INIT = WMR_PHASE_INIT,
-    ST_STEP_COMPLETE = WMR_PHASE_STEP,
+    ST_STEP_COMPLETE = WMR_PHASE_STEP, /* co-simulation */
+    ST_EVENT = WMR_PHASE_EVENT,        /* model exchange */
+    ST_CONT = WMR_PHASE_CONT,          /* model exchange: continuousTimeMode */
     ST_TERMINATED = WMR_PHASE_TERMINATED,
     ST_ERROR = WMR_PHASE_ERROR
 } MachineState;
 
-#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_EVENT | ST_CONT \
+                | ST_TERMINATED | ST_ERROR)
+/* Model exchange: where the states, derivatives and event indicators can be read. */
+#define ME_READ_STATES (ST_INIT | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
 
 static const char *state_name(int st) {
     switch (st) {
     case ST_INSTANTIATED: return "instantiated";
     case ST_INIT: return "initializationMode";
     case ST_STEP_COMPLETE: return "stepComplete";
+    case ST_EVENT: return "eventMode";
+    case ST_CONT: return "continuousTimeMode";
     case ST_TERMINATED: return "terminated";
     case ST_ERROR: return "error";
     default: return "unknown";
     }
 }
+
+#define WHY_CS_ONLY "a co-simulation function, and the instance was created with fmuType = " \
+                    "fmi2ModelExchange"
+#define WHY_ME_ONLY "a model-exchange function, and the instance was created with fmuType = " \
+                    "fmi2CoSimulation"
 
 typedef struct {
     uint32_t magic;
@@ -90,8 +111,25 @@ static Instance *enter(fmi2Component c, const char *fn, int allowed) {
     return wmr_enter(&inst->w, fn, allowed, state_name(inst->w.cur.phase)) ? inst : NULL;
 }
 
+/* enter for a function of one interface only (WMR_CO_SIMULATION, WMR_MODEL_EXCHANGE). */
+static Instance *enter_only(fmi2Component c, const char *fn, WmrInterface iface, int allowed) {
+    Instance *inst = (Instance *)c;
+    if (inst == NULL || inst->magic != INSTANCE_MAGIC) return NULL;
+    return wmr_enter_interface(&inst->w, fn, iface, allowed, state_name(inst->w.cur.phase),
+                               iface == WMR_CO_SIMULATION ? WHY_CS_ONLY : WHY_ME_ONLY)
+               ? inst : NULL;
+}
+
 #define BEGIN(fn, allowed)                                  \
     Instance *inst = enter(c, fn, (allowed));               \
+    if (inst == NULL) return fmi2Error
+
+#define BEGIN_CS(fn, allowed)                                           \
+    Instance *inst = enter_only(c, fn, WMR_CO_SIMULATION, (allowed));   \
+    if (inst == NULL) return fmi2Error
+
+#define BEGIN_ME(fn, allowed)                                           \
+    Instance *inst = enter_only(c, fn, WMR_MODEL_EXCHANGE, (allowed));  \
     if (inst == NULL) return fmi2Error
 
 /* A call of the shared instance (returning 1 or 0 with the reason in inst->w.msg): on
@@ -121,6 +159,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean loggingOn) {
     Instance tmp;
     Instance *inst;
+    WmrInterface iface;
     const char *name = instanceName ? instanceName : "WMR";
     (void)fmuResourceLocation;
     (void)visible;
@@ -135,11 +174,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         fail(&tmp, "fmi2Instantiate: instanceName must be a non-empty string");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        fail(&tmp, "fmi2Instantiate: fmuType must be fmi2CoSimulation; WMR has no "
-                   "model-exchange interface");
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
+        fail(&tmp, "fmi2Instantiate: fmuType = %d must be fmi2ModelExchange (%d) or "
+                   "fmi2CoSimulation (%d)", (int)fmuType, (int)fmi2ModelExchange,
+             (int)fmi2CoSimulation);
         return NULL;
     }
+    iface = fmuType == fmi2ModelExchange ? WMR_MODEL_EXCHANGE : WMR_CO_SIMULATION;
     if (fmuGUID == NULL || strcmp(fmuGUID, WMR_GUID) != 0) {
         fail(&tmp, "fmi2Instantiate: fmuGUID \"%s\" does not match \"%s\" of this binary",
              fmuGUID ? fmuGUID : "(null)", WMR_GUID);
@@ -164,9 +205,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->magic = INSTANCE_MAGIC;
     inst->logger = functions->logger;
     inst->env = functions->componentEnvironment;
-    wmr_instance_init(&inst->w, &flavour, inst->alloc_mem, inst->free_mem);
+    wmr_instance_init(&inst->w, &flavour, iface, inst->alloc_mem, inst->free_mem);
     wmr_set_logger(&inst->w, emit, inst, 1, loggingOn ? 1 : 0);
-    wmr_log_call(&inst->w, "fmi2Instantiate: instance \"%s\" created", name);
+    wmr_log_call(&inst->w, "fmi2Instantiate: instance \"%s\" created for %s", name,
+                 iface == WMR_MODEL_EXCHANGE ? "model exchange" : "co-simulation");
     return (fmi2Component)inst;
 }
 
@@ -183,7 +225,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN("fmi2SetupExperiment", ST_INSTANTIATED);
-    (void)toleranceDefined; /* fixed-step RK4: the step is set by h_max, not a tolerance */
+    /* Co-simulation: fixed-step RK4, the step is set by h_max, not a tolerance; model
+     * exchange: the importer's integrator has the tolerance. */
+    (void)toleranceDefined;
     (void)tolerance;
     CHECK("fmi2SetupExperiment",
           wmr_set_start_time(&inst->w, startTime, stopTimeDefined, stopTime));
@@ -199,12 +243,14 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN("fmi2ExitInitializationMode", ST_INIT);
     CHECK("fmi2ExitInitializationMode", wmr_exit_initialization(&inst->w));
-    inst->w.cur.phase = ST_STEP_COMPLETE;
+    /* Model exchange starts with the event mode of the initial time. */
+    inst->w.cur.phase =
+        inst->w.interface == WMR_MODEL_EXCHANGE ? ST_EVENT : ST_STEP_COMPLETE;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN("fmi2Terminate", ST_STEP_COMPLETE);
+    BEGIN("fmi2Terminate", ST_STEP_COMPLETE | ST_EVENT | ST_CONT);
     inst->w.cur.phase = ST_TERMINATED;
     return fmi2OK;
 }
@@ -217,23 +263,28 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* ------------------------------------------------------- get and set */
 
+#define GET_STATES (ST_INIT | ST_STEP_COMPLETE | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
+/* Which variables can be set in which state is checked by wmr_set_real: in
+ * continuousTimeMode only inputs. */
+#define SET_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_EVENT | ST_CONT)
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    WmrOutputs y;
-    BEGIN("fmi2GetReal", ST_INIT | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR);
+    WmrValues v;
+    BEGIN("fmi2GetReal", GET_STATES);
     if (nvr == 0) return fmi2OK;
     if (vr == NULL || value == NULL)
         return fail(inst, "fmi2GetReal: vr or value is NULL with nvr = %zu", nvr);
-    wmr_current_outputs(&inst->w, &y);
+    wmr_values(&inst->w, &v);
     for (size_t i = 0; i < nvr; i++)
-        CHECK("fmi2GetReal", wmr_get_real(&inst->w, &y, vr[i], &value[i]));
+        CHECK("fmi2GetReal", wmr_get_real(&inst->w, &v, vr[i], &value[i]));
     return fmi2OK;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     WmrState staged;
-    BEGIN("fmi2SetReal", ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE);
+    BEGIN("fmi2SetReal", SET_STATES);
     if (nvr == 0) return fmi2OK;
     if (vr == NULL || value == NULL)
         return fail(inst, "fmi2SetReal: vr or value is NULL with nvr = %zu", nvr);
@@ -251,9 +302,6 @@ static fmi2Status no_such_type(Instance *inst, const char *fn, const fmi2ValueRe
     return fail(inst, "%s: unknown value reference %u (WMR has only Real variables)", fn,
                 vr ? (unsigned)vr[0] : 0u);
 }
-
-#define GET_STATES (ST_INIT | ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR)
-#define SET_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
@@ -299,7 +347,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ------------------------------------------------------- FMU state */
 
-#define SNAP_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_TERMINATED)
+#define SNAP_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_EVENT | ST_CONT \
+                     | ST_TERMINATED)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2GetFMUstate", SNAP_STATES);
@@ -356,7 +405,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
-    BEGIN("fmi2SetRealInputDerivatives", ST_ANY);
+    BEGIN_CS("fmi2SetRealInputDerivatives", ST_ANY);
     (void)vr; (void)nvr; (void)order; (void)value;
     return fail(inst, "fmi2SetRealInputDerivatives: WMR holds inputs constant "
                       "(canInterpolateInputs=\"false\")");
@@ -365,7 +414,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[]) {
-    BEGIN("fmi2GetRealOutputDerivatives", ST_ANY);
+    BEGIN_CS("fmi2GetRealOutputDerivatives", ST_ANY);
     (void)vr; (void)nvr; (void)order; (void)value;
     return fail(inst, "fmi2GetRealOutputDerivatives: not provided by WMR "
                       "(maxOutputDerivativeOrder=\"0\")");
@@ -373,7 +422,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    BEGIN("fmi2DoStep", ST_STEP_COMPLETE);
+    BEGIN_CS("fmi2DoStep", ST_STEP_COMPLETE);
     (void)noSetFMUStatePriorToCurrentPoint; /* states are small: nothing to release early */
     CHECK("fmi2DoStep",
           wmr_do_step(&inst->w, currentCommunicationPoint, communicationStepSize));
@@ -381,19 +430,19 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    BEGIN("fmi2CancelStep", ST_ANY);
+    BEGIN_CS("fmi2CancelStep", ST_ANY);
     return fail(inst, "fmi2CancelStep: WMR steps synchronously; there is no step to cancel");
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    BEGIN("fmi2GetStatus", ST_ANY);
+    BEGIN_CS("fmi2GetStatus", ST_ANY);
     (void)s;
     (void)value;
     return fmi2Discard; /* only meaningful for asynchronous doStep, which WMR has not */
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    BEGIN("fmi2GetRealStatus", ST_ANY);
+    BEGIN_CS("fmi2GetRealStatus", ST_ANY);
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = inst->w.cur.time;
         return fmi2OK;
@@ -402,22 +451,105 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    BEGIN("fmi2GetIntegerStatus", ST_ANY);
+    BEGIN_CS("fmi2GetIntegerStatus", ST_ANY);
     (void)s;
     (void)value;
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    BEGIN("fmi2GetBooleanStatus", ST_ANY);
+    BEGIN_CS("fmi2GetBooleanStatus", ST_ANY);
     (void)s;
     (void)value;
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    BEGIN("fmi2GetStringStatus", ST_ANY);
+    BEGIN_CS("fmi2GetStringStatus", ST_ANY);
     (void)s;
     (void)value;
     return fmi2Discard;
+}
+
+/* ------------------------------------------------------- model exchange */
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    BEGIN_ME("fmi2SetTime", ST_EVENT | ST_CONT);
+    CHECK("fmi2SetTime", wmr_me_set_time(&inst->w, time));
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    BEGIN_ME("fmi2SetContinuousStates", ST_CONT);
+    CHECK("fmi2SetContinuousStates", wmr_me_set_states(&inst->w, x, nx));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    BEGIN_ME("fmi2GetContinuousStates", ME_READ_STATES);
+    CHECK("fmi2GetContinuousStates", wmr_me_get_states(&inst->w, x, nx));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    BEGIN_ME("fmi2GetDerivatives", ME_READ_STATES);
+    CHECK("fmi2GetDerivatives", wmr_me_get_derivatives(&inst->w, derivatives, nx));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                             size_t nx) {
+    BEGIN_ME("fmi2GetNominalsOfContinuousStates", ST_INSTANTIATED | ME_READ_STATES);
+    CHECK("fmi2GetNominalsOfContinuousStates", wmr_me_get_nominals(&inst->w, x_nominal, nx));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    /* numberOfEventIndicators = 0: only an empty request is right. */
+    BEGIN_ME("fmi2GetEventIndicators", ME_READ_STATES);
+    CHECK("fmi2GetEventIndicators",
+          wmr_me_get_event_indicators(&inst->w, eventIndicators, ni));
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN_ME("fmi2EnterEventMode", ST_CONT);
+    inst->w.cur.phase = ST_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    WmrEventInfo info;
+    BEGIN_ME("fmi2NewDiscreteStates", ST_EVENT);
+    if (eventInfo == NULL) return fail(inst, "fmi2NewDiscreteStates: eventInfo is NULL");
+    /* No discrete states and no events: nothing to do, no next time event. */
+    wmr_me_update_discrete_states(&inst->w, &info);
+    eventInfo->newDiscreteStatesNeeded = info.discrete_states_need_update ? fmi2True : fmi2False;
+    eventInfo->terminateSimulation = info.terminate_simulation ? fmi2True : fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = info.nominals_changed ? fmi2True : fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = info.values_changed ? fmi2True : fmi2False;
+    eventInfo->nextEventTimeDefined = info.next_event_time_defined ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = info.next_event_time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BEGIN_ME("fmi2EnterContinuousTimeMode", ST_EVENT);
+    inst->w.cur.phase = ST_CONT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    BEGIN_ME("fmi2CompletedIntegratorStep", ST_CONT);
+    (void)noSetFMUStatePriorToCurrentPoint; /* states are small: nothing to release early */
+    if (enterEventMode == NULL || terminateSimulation == NULL)
+        return fail(inst, "fmi2CompletedIntegratorStep: enterEventMode or terminateSimulation "
+                          "is NULL");
+    /* No step events (completedIntegratorStepNotNeeded="true"): nothing to do. */
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
 }

@@ -21,7 +21,9 @@ typedef struct {
     WMR_PARAMETERS(WMR_DOUBLE_FIELD)
 } WmrParams;
 
-/* Indices into the state vector. With L_a == 0 the currents are not integrated. */
+/* Indices into the state vector (the order of the variable table's derivatives: model
+ * exchange's continuous states). With L_a == 0 the currents are not integrated: their
+ * derivatives are 0 and the output currents are algebraic (see instance.h). */
 enum { WMR_X, WMR_Y, WMR_THETA, WMR_V, WMR_OMEGA, WMR_IR, WMR_IL, WMR_NSTATES };
 
 /* Inputs held over one communication step: u_r, u_l (V), tau_d_v (N), tau_d_w (N m). */

@@ -1,17 +1,26 @@
 /*
- * FMI 3.0 co-simulation interface of the plant FMU "WMR3": the same wheeled mobile robot
- * with DC motors as the FMI 2.0 FMU "WMR". The equations are those of ../wmr/model.c,
- * compiled together with this file (never copied), as is ../wmr/instance.c, the instance
- * logic both builds share; this file only maps FMI 3 calls onto them.
+ * FMI 3.0 interface of the plant FMU "WMR3", co-simulation and model exchange from one
+ * library: the same wheeled mobile robot with DC motors as the FMI 2.0 FMU "WMR". The
+ * equations are those of ../wmr/model.c, compiled together with this file (never
+ * copied), as is ../wmr/instance.c, the instance logic both builds share; this file only
+ * maps FMI 3 calls onto them. fmi3InstantiateCoSimulation or
+ * fmi3InstantiateModelExchange selects the interface of an instance.
  *
  * Design choices worth knowing (mirroring ../wmr/fmu.c):
  *  - Everything lives in the instance struct: several instances are independent.
- *  - The FMI 3 co-simulation state machine is enforced for the modes WMR3 has:
- *    Instantiated -> InitializationMode -> StepMode -> Terminated, and Error. There is
- *    no event mode (hasEventMode="false"), no configuration mode, no clocks. Any call
+ *  - The FMI 3 state machine is enforced on every call for the modes WMR3 has:
+ *    co-simulation Instantiated -> InitializationMode -> StepMode -> Terminated (no
+ *    event mode in co-simulation: hasEventMode="false"); model exchange Instantiated ->
+ *    InitializationMode -> EventMode <-> ContinuousTimeMode -> Terminated; and Error.
+ *    There is no configuration mode and there are no clocks. A function of the other
+ *    interface is refused with a message saying so. Any call
  *    that returns fmi3Error moves the instance to the error state; from there only
  *    fmi3Reset, fmi3SetFMUState (of a state taken earlier), fmi3Get* (for debugging)
  *    and fmi3FreeInstance are accepted.
+ *  - Model exchange: 7 continuous states whatever L_a, no event indicators, no events
+ *    (see ../wmr/instance.h): fmi3UpdateDiscreteStates always reports nothing to do, and
+ *    fmi3CompletedIntegratorStep never asks for an event (needsCompletedIntegratorStep
+ *    ="false").
  *  - Errors are always reported through the logger (category "logStatusError"), even
  *    with loggingOn = false, because a silent fmi3Error is useless to the user.
  *  - Every function of fmi3Functions.h is exported (importers such as FMPy resolve all
@@ -32,25 +41,32 @@
 
 static const WmrFlavour flavour = {
     "WMR3", 0x574d3353u /* "WM3S" */, "FMUState", "fmi3ExitInitializationMode",
-    1, "fmi3EnterInitializationMode",
+    1, "fmi3EnterInitializationMode", "fmi3SetContinuousStates", "fmi3EnterEventMode",
 };
 
-/* The FMI 3 co-simulation states WMR3 has, as the shared phases. */
+/* The FMI 3 co-simulation and model-exchange states WMR3 has, as the shared phases. */
 typedef enum {
     ST_INSTANTIATED = WMR_PHASE_INSTANTIATED,
     ST_INIT = WMR_PHASE_INIT,
-    ST_STEP = WMR_PHASE_STEP,
+    ST_STEP = WMR_PHASE_STEP,   /* co-simulation */
+    ST_EVENT = WMR_PHASE_EVENT, /* model exchange */
+    ST_CONT = WMR_PHASE_CONT,   /* model exchange: ContinuousTimeMode */
     ST_TERMINATED = WMR_PHASE_TERMINATED,
     ST_ERROR = WMR_PHASE_ERROR
 } MachineState;
 
-#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_EVENT | ST_CONT | ST_TERMINATED \
+                | ST_ERROR)
+/* Model exchange: where the states, derivatives and event indicators can be read. */
+#define ME_READ_STATES (ST_INIT | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
 
 static const char *state_name(int st) {
     switch (st) {
     case ST_INSTANTIATED: return "Instantiated";
     case ST_INIT: return "InitializationMode";
     case ST_STEP: return "StepMode";
+    case ST_EVENT: return "EventMode";
+    case ST_CONT: return "ContinuousTimeMode";
     case ST_TERMINATED: return "Terminated";
     case ST_ERROR: return "Error";
     default: return "unknown";
@@ -93,8 +109,31 @@ static Instance *enter(fmi3Instance instance, const char *fn, int allowed) {
     return wmr_enter(&inst->w, fn, allowed, state_name(inst->w.cur.phase)) ? inst : NULL;
 }
 
+#define WHY_CS_ONLY "it is a co-simulation function and the instance was created by " \
+                    "fmi3InstantiateModelExchange"
+#define WHY_ME_ONLY "it is a model-exchange function and the instance was created by " \
+                    "fmi3InstantiateCoSimulation"
+
+/* enter for a function of one interface only (WMR_CO_SIMULATION, WMR_MODEL_EXCHANGE). */
+static Instance *enter_only(fmi3Instance instance, const char *fn, WmrInterface iface,
+                            int allowed) {
+    Instance *inst = (Instance *)instance;
+    if (inst == NULL || inst->magic != INSTANCE_MAGIC) return NULL;
+    return wmr_enter_interface(&inst->w, fn, iface, allowed, state_name(inst->w.cur.phase),
+                               iface == WMR_CO_SIMULATION ? WHY_CS_ONLY : WHY_ME_ONLY)
+               ? inst : NULL;
+}
+
 #define BEGIN(fn, allowed)                                  \
     Instance *inst = enter(instance, fn, (allowed));        \
+    if (inst == NULL) return fmi3Error
+
+#define BEGIN_CS(fn, allowed)                                                   \
+    Instance *inst = enter_only(instance, fn, WMR_CO_SIMULATION, (allowed));    \
+    if (inst == NULL) return fmi3Error
+
+#define BEGIN_ME(fn, allowed)                                                   \
+    Instance *inst = enter_only(instance, fn, WMR_MODEL_EXCHANGE, (allowed));   \
     if (inst == NULL) return fmi3Error
 
 /* A call of the shared instance (returning 1 or 0 with the reason in inst->w.msg): on
@@ -111,9 +150,16 @@ static Instance *enter(fmi3Instance instance, const char *fn, int allowed) {
         return fail(inst, "%s: not supported by WMR3 (%s)", fn, why);   \
     } while (0)
 
-#define WHY_ME "WMR3 has no model-exchange interface"
+/* 1 for a valid instance created by fmi3InstantiateCoSimulation: the event-mode functions
+ * WMR3 has in model exchange only are "not supported" there (hasEventMode="false"). */
+static int is_co_simulation(fmi3Instance instance) {
+    const Instance *inst = (const Instance *)instance;
+    return inst != NULL && inst->magic == INSTANCE_MAGIC
+           && inst->w.interface == WMR_CO_SIMULATION;
+}
+
 #define WHY_SE "WMR3 has no scheduled-execution interface"
-#define WHY_EVENTS "WMR3 has no event mode (hasEventMode=\"false\")"
+#define WHY_EVENTS "WMR3 has no event mode in co-simulation (hasEventMode=\"false\")"
 #define WHY_CLOCKS "WMR3 has no clocks"
 
 /* --------------------------------------------- inquire version, debug logging */
@@ -145,30 +191,64 @@ static void log_early(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env
     va_end(ap);
 }
 
+/* The checks both instantiate functions share: 1, or 0 after logging why. */
+static int valid_arguments(const char *fn, fmi3String instanceName,
+                           fmi3String instantiationToken,
+                           fmi3InstanceEnvironment instanceEnvironment,
+                           fmi3LogMessageCallback logMessage) {
+    if (instanceName == NULL || instanceName[0] == '\0') {
+        log_early(logMessage, instanceEnvironment, NULL,
+                  "%s: instanceName must be a non-empty string", fn);
+        return 0;
+    }
+    if (instantiationToken == NULL || strcmp(instantiationToken, WMR3_TOKEN) != 0) {
+        log_early(logMessage, instanceEnvironment, instanceName,
+                  "%s: instantiationToken \"%s\" does not match \"%s\" of this binary", fn,
+                  instantiationToken ? instantiationToken : "(null)", WMR3_TOKEN);
+        return 0;
+    }
+    return 1;
+}
+
+/* A new instance of the interface iface; NULL after logging when out of memory. */
+static Instance *create(const char *fn, WmrInterface iface, fmi3String instanceName,
+                        fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                        fmi3LogMessageCallback logMessage) {
+    Instance *inst = (Instance *)calloc(1, sizeof *inst);
+    if (inst == NULL) {
+        log_early(logMessage, instanceEnvironment, instanceName, "%s: out of memory", fn);
+        return NULL;
+    }
+    inst->name = (char *)malloc(strlen(instanceName) + 1);
+    if (inst->name == NULL) {
+        free(inst);
+        log_early(logMessage, instanceEnvironment, instanceName, "%s: out of memory", fn);
+        return NULL;
+    }
+    strcpy(inst->name, instanceName);
+    inst->magic = INSTANCE_MAGIC;
+    inst->logger = logMessage;
+    inst->env = instanceEnvironment;
+    wmr_instance_init(&inst->w, &flavour, iface, NULL, NULL);
+    wmr_set_logger(&inst->w, emit, inst, 0, loggingOn ? 1 : 0);
+    wmr_log_call(&inst->w, "%s: instance \"%s\" created", fn, instanceName);
+    return inst;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
     fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Instance *inst;
     (void)resourcePath;
     (void)visible;
     (void)earlyReturnAllowed; /* allowed, but WMR3 never returns early */
     (void)requiredIntermediateVariables;
     (void)intermediateUpdate; /* providesIntermediateUpdate="false": never called */
-    if (instanceName == NULL || instanceName[0] == '\0') {
-        log_early(logMessage, instanceEnvironment, NULL,
-                  "fmi3InstantiateCoSimulation: instanceName must be a non-empty string");
+    if (!valid_arguments("fmi3InstantiateCoSimulation", instanceName, instantiationToken,
+                         instanceEnvironment, logMessage))
         return NULL;
-    }
-    if (instantiationToken == NULL || strcmp(instantiationToken, WMR3_TOKEN) != 0) {
-        log_early(logMessage, instanceEnvironment, instanceName,
-                  "fmi3InstantiateCoSimulation: instantiationToken \"%s\" does not match "
-                  "\"%s\" of this binary",
-                  instantiationToken ? instantiationToken : "(null)", WMR3_TOKEN);
-        return NULL;
-    }
     if (eventModeUsed) {
         log_early(logMessage, instanceEnvironment, instanceName,
                   "fmi3InstantiateCoSimulation: eventModeUsed = true, but %s", WHY_EVENTS);
@@ -181,27 +261,8 @@ fmi3Instance fmi3InstantiateCoSimulation(
                   "(providesIntermediateUpdate=\"false\")", nRequiredIntermediateVariables);
         return NULL;
     }
-    inst = (Instance *)calloc(1, sizeof *inst);
-    if (inst == NULL) {
-        log_early(logMessage, instanceEnvironment, instanceName,
-                  "fmi3InstantiateCoSimulation: out of memory");
-        return NULL;
-    }
-    inst->name = (char *)malloc(strlen(instanceName) + 1);
-    if (inst->name == NULL) {
-        free(inst);
-        log_early(logMessage, instanceEnvironment, instanceName,
-                  "fmi3InstantiateCoSimulation: out of memory");
-        return NULL;
-    }
-    strcpy(inst->name, instanceName);
-    inst->magic = INSTANCE_MAGIC;
-    inst->logger = logMessage;
-    inst->env = instanceEnvironment;
-    wmr_instance_init(&inst->w, &flavour, NULL, NULL);
-    wmr_set_logger(&inst->w, emit, inst, 0, loggingOn ? 1 : 0);
-    wmr_log_call(&inst->w, "fmi3InstantiateCoSimulation: instance \"%s\" created", instanceName);
-    return (fmi3Instance)inst;
+    return (fmi3Instance)create("fmi3InstantiateCoSimulation", WMR_CO_SIMULATION, instanceName,
+                                loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -210,10 +271,13 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    log_early(logMessage, instanceEnvironment, instanceName,
-              "fmi3InstantiateModelExchange: not supported by WMR3 (%s)", WHY_ME);
-    return NULL;
+    (void)resourcePath;
+    (void)visible;
+    if (!valid_arguments("fmi3InstantiateModelExchange", instanceName, instantiationToken,
+                         instanceEnvironment, logMessage))
+        return NULL;
+    return (fmi3Instance)create("fmi3InstantiateModelExchange", WMR_MODEL_EXCHANGE,
+                                instanceName, loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -243,7 +307,9 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     BEGIN("fmi3EnterInitializationMode", ST_INSTANTIATED);
-    (void)toleranceDefined; /* fixed-step RK4: the step is set by h_max, not a tolerance */
+    /* Co-simulation: fixed-step RK4, the step is set by h_max, not a tolerance; model
+     * exchange: the importer's integrator has the tolerance. */
+    (void)toleranceDefined;
     (void)tolerance;
     CHECK("fmi3EnterInitializationMode",
           wmr_set_start_time(&inst->w, startTime, stopTimeDefined, stopTime));
@@ -254,17 +320,21 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN("fmi3ExitInitializationMode", ST_INIT);
     CHECK("fmi3ExitInitializationMode", wmr_exit_initialization(&inst->w));
-    /* Without event mode a co-simulation FMU goes straight to step mode. */
-    inst->w.cur.phase = ST_STEP;
+    /* Without event mode a co-simulation FMU goes straight to step mode; model exchange
+     * starts with the event mode of the initial time. */
+    inst->w.cur.phase = inst->w.interface == WMR_MODEL_EXCHANGE ? ST_EVENT : ST_STEP;
     return fmi3OK;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    NOT_SUPPORTED("fmi3EnterEventMode", WHY_EVENTS);
+    if (is_co_simulation(instance)) NOT_SUPPORTED("fmi3EnterEventMode", WHY_EVENTS);
+    BEGIN_ME("fmi3EnterEventMode", ST_CONT);
+    inst->w.cur.phase = ST_EVENT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN("fmi3Terminate", ST_STEP);
+    BEGIN("fmi3Terminate", ST_STEP | ST_EVENT | ST_CONT);
     inst->w.cur.phase = ST_TERMINATED;
     return fmi3OK;
 }
@@ -277,12 +347,14 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 /* --------------------------------------------- getting and setting Float64 */
 
-#define GET_STATES (ST_INIT | ST_STEP | ST_TERMINATED | ST_ERROR)
-#define SET_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP)
+#define GET_STATES (ST_INIT | ST_STEP | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
+/* Which variables can be set in which state is checked by wmr_set_real: in
+ * ContinuousTimeMode only inputs. */
+#define SET_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_EVENT | ST_CONT)
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    WmrOutputs y;
+    WmrValues v;
     BEGIN("fmi3GetFloat64", GET_STATES);
     if (nValues != nValueReferences)
         return fail(inst, "fmi3GetFloat64: nValues = %zu differs from nValueReferences = %zu "
@@ -291,9 +363,9 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (valueReferences == NULL || values == NULL)
         return fail(inst, "fmi3GetFloat64: valueReferences or values is NULL with "
                     "nValueReferences = %zu", nValueReferences);
-    wmr_current_outputs(&inst->w, &y);
+    wmr_values(&inst->w, &v);
     for (size_t i = 0; i < nValueReferences; i++)
-        CHECK("fmi3GetFloat64", wmr_get_real(&inst->w, &y, valueReferences[i], &values[i]));
+        CHECK("fmi3GetFloat64", wmr_get_real(&inst->w, &v, valueReferences[i], &values[i]));
     return fmi3OK;
 }
 
@@ -420,7 +492,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* --------------------------------------------- FMU state */
 
-#define SNAP_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED)
+#define SNAP_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_EVENT | ST_CONT | ST_TERMINATED)
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN("fmi3GetFMUState", SNAP_STATES);
@@ -570,70 +642,107 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined; (void)nextEventTime;
-    NOT_SUPPORTED("fmi3UpdateDiscreteStates", WHY_EVENTS);
+    WmrEventInfo info;
+    if (is_co_simulation(instance)) NOT_SUPPORTED("fmi3UpdateDiscreteStates", WHY_EVENTS);
+    BEGIN_ME("fmi3UpdateDiscreteStates", ST_EVENT);
+    /* No discrete states and no events: nothing to do, no next time event. */
+    wmr_me_update_discrete_states(&inst->w, &info);
+    if (discreteStatesNeedUpdate)
+        *discreteStatesNeedUpdate = info.discrete_states_need_update ? fmi3True : fmi3False;
+    if (terminateSimulation)
+        *terminateSimulation = info.terminate_simulation ? fmi3True : fmi3False;
+    if (nominalsOfContinuousStatesChanged)
+        *nominalsOfContinuousStatesChanged = info.nominals_changed ? fmi3True : fmi3False;
+    if (valuesOfContinuousStatesChanged)
+        *valuesOfContinuousStatesChanged = info.values_changed ? fmi3True : fmi3False;
+    if (nextEventTimeDefined)
+        *nextEventTimeDefined = info.next_event_time_defined ? fmi3True : fmi3False;
+    if (nextEventTime) *nextEventTime = info.next_event_time;
+    return fmi3OK;
 }
 
 /* --------------------------------------------- model exchange */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    NOT_SUPPORTED("fmi3EnterContinuousTimeMode", WHY_ME);
+    BEGIN_ME("fmi3EnterContinuousTimeMode", ST_EVENT);
+    inst->w.cur.phase = ST_CONT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    NOT_SUPPORTED("fmi3CompletedIntegratorStep", WHY_ME);
+    BEGIN_ME("fmi3CompletedIntegratorStep", ST_CONT);
+    (void)noSetFMUStatePriorToCurrentPoint; /* states are small: nothing to release early */
+    /* No step events (needsCompletedIntegratorStep="false"): nothing to do. */
+    if (enterEventMode) *enterEventMode = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    (void)time;
-    NOT_SUPPORTED("fmi3SetTime", WHY_ME);
+    BEGIN_ME("fmi3SetTime", ST_CONT);
+    CHECK("fmi3SetTime", wmr_me_set_time(&inst->w, time));
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
                                    const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    NOT_SUPPORTED("fmi3SetContinuousStates", WHY_ME);
+    BEGIN_ME("fmi3SetContinuousStates", ST_CONT);
+    CHECK("fmi3SetContinuousStates",
+          wmr_me_set_states(&inst->w, continuousStates, nContinuousStates));
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    (void)derivatives; (void)nContinuousStates;
-    NOT_SUPPORTED("fmi3GetContinuousStateDerivatives", WHY_ME);
+    BEGIN_ME("fmi3GetContinuousStateDerivatives", ME_READ_STATES);
+    CHECK("fmi3GetContinuousStateDerivatives",
+          wmr_me_get_derivatives(&inst->w, derivatives, nContinuousStates));
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    (void)eventIndicators; (void)nEventIndicators;
-    NOT_SUPPORTED("fmi3GetEventIndicators", WHY_ME);
+    /* No event indicators: only an empty request is right. */
+    BEGIN_ME("fmi3GetEventIndicators", ME_READ_STATES);
+    CHECK("fmi3GetEventIndicators",
+          wmr_me_get_event_indicators(&inst->w, eventIndicators, nEventIndicators));
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    NOT_SUPPORTED("fmi3GetContinuousStates", WHY_ME);
+    BEGIN_ME("fmi3GetContinuousStates", ME_READ_STATES);
+    CHECK("fmi3GetContinuousStates",
+          wmr_me_get_states(&inst->w, continuousStates, nContinuousStates));
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    (void)nominals; (void)nContinuousStates;
-    NOT_SUPPORTED("fmi3GetNominalsOfContinuousStates", WHY_ME);
+    BEGIN_ME("fmi3GetNominalsOfContinuousStates", ST_INSTANTIATED | ME_READ_STATES);
+    CHECK("fmi3GetNominalsOfContinuousStates",
+          wmr_me_get_nominals(&inst->w, nominals, nContinuousStates));
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    (void)nEventIndicators;
-    NOT_SUPPORTED("fmi3GetNumberOfEventIndicators", WHY_ME);
+    BEGIN_ME("fmi3GetNumberOfEventIndicators", ST_ANY);
+    if (nEventIndicators == NULL)
+        return fail(inst, "fmi3GetNumberOfEventIndicators: nEventIndicators is NULL");
+    *nEventIndicators = WMR_N_EVENT_INDICATORS; /* 0: the model has no events */
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    (void)nContinuousStates;
-    NOT_SUPPORTED("fmi3GetNumberOfContinuousStates", WHY_ME);
+    BEGIN_ME("fmi3GetNumberOfContinuousStates", ST_ANY);
+    if (nContinuousStates == NULL)
+        return fail(inst, "fmi3GetNumberOfContinuousStates: nContinuousStates is NULL");
+    *nContinuousStates = WMR_NSTATES; /* 7 whatever L_a: see ../wmr/instance.h */
+    return fmi3OK;
 }
 
 /* --------------------------------------------- co-simulation */
@@ -657,7 +766,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    BEGIN("fmi3DoStep", ST_STEP);
+    BEGIN_CS("fmi3DoStep", ST_STEP);
     (void)noSetFMUStatePriorToCurrentPoint; /* states are small: nothing to release early */
     /* The outputs are written first so that they are defined whatever happens below:
      * no events, no termination request, never an early return, and the last
