@@ -102,12 +102,19 @@ class FMUComponent:
         Passed to the FMU's experiment set-up (s).
     tolerance : float, optional
         Relative tolerance passed to the experiment set-up.
-    isolation : str
+    isolation : str or None
         ``"none"``: the FMU runs in this process; ``"process"``: in a child process of
         its own (:mod:`orchestrator.fmi.host`), so that its crash, exit or hang costs the
-        run, never this process.
+        run, never this process. None: ``"none"`` for a ``trusted`` FMU (the project's
+        own) and for model exchange (integrated by the master's solver), else
+        ``"process"``.
+    trusted : bool
+        The FMU is one of the project's own builds.
     timeout_s : float, optional
         With process isolation: the longest wall time of one step (s).
+    atol : float, optional
+        Model exchange: absolute tolerance of the states (default: ``rtol`` times each
+        state's nominal value).
 
     Raises
     ------
@@ -128,10 +135,10 @@ class FMUComponent:
                  mapping: Mapping[str, str] | None = None, source: str = "<scenario>",
                  retries: int = 0, interface: str | None = None,
                  stop_time: float | None = None, tolerance: float | None = None,
-                 extract_limit_bytes: int | None = None, isolation: str = "none",
-                 timeout_s: float | None = None) -> None:
+                 extract_limit_bytes: int | None = None, isolation: str | None = "none",
+                 timeout_s: float | None = None, atol: float | None = None,
+                 trusted: bool = False) -> None:
         self.path = Path(path)
-        self.isolation = isolation
         self.timeout_s = timeout_s
         self.name = name
         self.source = source
@@ -150,10 +157,25 @@ class FMUComponent:
             raise ScenarioError(source, f"{key}.fmu", f"{info.name} has clock variables "
                                 f"({', '.join(clocks)}); clocks and the event mode they need "
                                 "are not supported by this master")
-        if self.interface == "model-exchange":
-            raise ScenarioError(source, f"{key}.interface", f"{info.name} is run here as "
-                                "model exchange, which this master does not integrate yet; "
-                                "expected an FMU with a co-simulation interface")
+        self.model_exchange = self.interface == "model-exchange"
+        if isolation is None:
+            isolation = "none" if trusted or self.model_exchange else "process"
+        self.isolation = isolation
+        self.rtol = tolerance
+        self.atol = atol
+        if self.model_exchange and retries:
+            raise ScenarioError(source, f"{key}.retries", "retries redo a co-simulation step "
+                                "from a saved state; a model-exchange FMU is integrated by "
+                                "the master's solver, which controls its own error: expected "
+                                "retries = 0")
+        if self.model_exchange:
+            me = info.interface("model-exchange")
+            self.needs_completed_step = bool(getattr(me, "needsCompletedIntegratorStep",
+                                                     False)) if info.fmi_version == 3 else \
+                not bool(getattr(me, "completedIntegratorStepNotNeeded", False))
+        #: The integration group (set by the system builder for model-exchange FMUs).
+        self.group = None
+        self._deferred: list[tuple[str, Any]] = []
         self.map = dict(mapping or {})
         for ours, theirs in self.map.items():
             if theirs not in info.variables:
@@ -181,8 +203,9 @@ class FMUComponent:
                                 "canHandleVariableCommunicationStepSize = false, so a step "
                                 "cannot be redone in sub-steps; expected retries = 0")
         # FMI 3.0: no fmi3Get after fmi3Set without fmi3DoStep in Step Mode (only in
-        # initialisation or event mode, which this master does not use).
-        self.reread_after_set = self.fmi_version == 2
+        # initialisation or event mode, which this master does not use). Model exchange
+        # computes outputs on demand in continuous-time mode, both versions.
+        self.reread_after_set = self.fmi_version == 2 or self.model_exchange
         self.once_per_process = bool(info.flag(self.interface,
                                                "canBeInstantiatedOnlyOncePerProcess"))
         self.needs_execution_tool = bool(info.flag(self.interface, "needsExecutionTool"))
@@ -354,14 +377,39 @@ class FMUComponent:
                        logging_on=self.debug_logging)
 
     def exit_initialization(self) -> None:
-        """Leave initialisation mode (after the master set the connected inputs)."""
+        """Leave initialisation mode (after the master set the connected inputs); a
+        model-exchange FMU's group starts once all its members have left it."""
         try:
             self._backend.exit_initialization()
+            self._phase = "step"
+            if self.model_exchange:
+                if self.group is None:
+                    from .model_exchange import MEGroup
+
+                    self.group = MEGroup([self], [])
+                self.group.exited(self)
+                self._step = self._me_step
+            else:
+                self._step = self._backend.step_function()
         except FmiError as exc:
             raise ComponentError(self.name, self.time, self._explain("initialisation", exc)) \
                 from None
-        self._phase = "step"
-        self._step = self._backend.step_function()
+
+    def _me_step(self, t: float, h: float) -> bool:
+        self.group.advance(t, h)
+        return True
+
+    # -- model exchange: inputs at communication points ---------------------------------
+    def has_deferred(self) -> bool:
+        """Inputs waiting for event mode (they are not continuous reals)."""
+        return bool(self._deferred)
+
+    def take_deferred(self) -> list[tuple[str, Any]]:
+        out, self._deferred = self._deferred, []
+        return out
+
+    def _write_now(self, name: str, value: Any) -> None:
+        self._make_setter([name], direct=True)([value])
 
     def _first_step(self, t: float, h: float) -> bool:
         # Used without the master (which ends initialisation itself): end it here.
@@ -402,12 +450,34 @@ class FMUComponent:
                 return [vals[p] for p in positions]
             self._read = reorder
 
-    def _make_setter(self, names: Sequence[str]):
+    def _make_setter(self, names: Sequence[str], direct: bool = False):
         """``write(values)`` for inputs ``names`` (in that order), with range checks of
         integer inputs; whole arrays are written together (an array input is set by all
-        its elements at once, so a connection of some elements keeps the others' values)."""
+        its elements at once, so a connection of some elements keeps the others' values).
+
+        Model exchange (unless ``direct``): a continuous real input is set at once (the
+        group restarts its solver at the next step, the input having jumped); any other
+        input waits for event mode at the next step (an input event)."""
         if not names:
             return lambda values: None
+        if self.model_exchange and not direct:
+            cont = [n for n in names if self.kinds[n] == "real"
+                    and self._element[n][0].variability == "continuous"]
+            write_cont = self._make_setter(cont, direct=True) if cont else None
+            pos = [names.index(n) for n in cont]
+            later = [(i, n) for i, n in enumerate(names) if n not in cont]
+
+            def me_write(values):
+                if self._phase != "step":  # initialisation mode takes every input
+                    self._make_setter(names, direct=True)(values)
+                    return
+                if write_cont is not None:
+                    write_cont([values[p] for p in pos])
+                    if self.group is not None:
+                        self.group.dirty = True
+                self._deferred.extend((n, values[i]) for i, n in later)
+
+            return me_write
         # Every element of each variable touched is written; untouched elements keep the
         # values they were last given (their start values at first).
         groups, positions = self._groups(names)
@@ -584,8 +654,9 @@ class FMUComponent:
 
     # -- FMU states (rollback) -------------------------------------------------------
     def get_state(self):
-        """Save the FMU state; None if the FMU cannot."""
-        if not self._can_state:
+        """Save the FMU state; None if the FMU cannot (or is integrated as model
+        exchange, whose solver state is the master's)."""
+        if not self._can_state or self.model_exchange:
             return None
         return self._backend.get_state()
 
@@ -602,6 +673,8 @@ class FMUComponent:
     def terminate(self) -> None:
         """Terminate (when the instance is in a state that allows it), free the instance
         and release the extracted files. Safe to call twice and after any failure."""
+        if self.group is not None:
+            self.group.free()
         b, self._backend = self._backend, None
         if b is not None:
             if self._saved is not None:

@@ -42,6 +42,18 @@ Order of exchange at tick ``n`` (time ``t``)
 So a controller sampling at ``t = k * 0.1`` sees the plant state at exactly that time,
 and the voltage it computes drives the plant over ``[t, t + 0.1)`` with no extra delay.
 
+Error-controlled communication steps
+-----------------------------------
+With ``simulation.step_control``, the co-simulation FMUs that can save their state and
+take any step size, and that feed each other, step as one coupled set: after a step the
+values they exchange are compared with their linear extrapolation from the previous
+step, and a step whose difference exceeds ``atol + rtol * |value|`` is redone from the
+saved FMU states as two half steps with an exchange in between (recursively, at most
+``max_depth`` halvings). Inputs from other components stay held; sampled components
+(controllers) keep their fixed grid, and so do the recorded rows. Rejected steps are
+counted (``rejected_steps`` in ``metrics.json``). PyFMI's error-controlled master and
+OMSimulator's ``wc_mav`` are the models.
+
 A component that asks to end the simulation (an FMU's terminate request,
 :class:`~orchestrator.errors.StopRequested`) ends the run normally: a last row is
 recorded at the time it reached (its outputs then, the others as they stood), an event
@@ -122,6 +134,13 @@ class Master:
         self._gauss_seidel = sc.algorithm == "gauss-seidel"
         self._recorded_final = False
         self._loops = self._prepare_loops()
+        #: Steps redone from saved states by the step control.
+        self.rejected_steps = 0
+        self._controlled: list[_Entry] = []
+        self._coupled: list[int] = []
+        self._slope: dict[int, float] = {}
+        if sc.step_control is not None:
+            self._prepare_step_control()
 
     def _prepare_loops(self) -> list[_LoopPlan]:
         settings = self.scenario.loops
@@ -152,6 +171,30 @@ class Master:
             real = [self.system.kinds[i] == "real" for i in idx]
             plans.append(_LoopPlan(lp.describe(), members, idx, real))
         return plans
+
+    def _prepare_step_control(self) -> None:
+        sc = self.scenario
+        # Co-simulation FMUs that can save their state (model-exchange FMUs control their
+        # own integration error; Python components are not rolled back).
+        ctl = [e for e in self._continuous
+               if getattr(e.comp, "model_exchange", None) is False
+               and bool(getattr(e.comp, "_can_state", False))]
+        refused = [e.name for e in ctl if getattr(e.comp, "_variable_step", True) is False]
+        if refused:
+            raise ScenarioError(sc.source, "simulation.step_control", f"{refused[0]} cannot "
+                                "take steps of other sizes (canHandleVariableCommunicationStep"
+                                "Size = false), which step control needs")
+        names = {e.name for e in ctl}
+        coupled = sorted({i for e in ctl for _, i in self.system.sources[e.name]
+                          if self.system.signals[i].split(".")[0] in names
+                          and self.system.kinds[i] == "real"})
+        if ticks := {e.ticks for e in ctl}:
+            if len(ticks) > 1:
+                raise ScenarioError(sc.source, "simulation.step_control", "the co-simulation "
+                                    "FMUs under step control need one communication step; "
+                                    f"found {sorted(t * sc.base_step for t in ticks)} s")
+        self._controlled = ctl if coupled else []
+        self._coupled = coupled
 
     # -- clock -----------------------------------------------------------------------
     def time_of(self, n: int) -> float:
@@ -220,6 +263,10 @@ class Master:
                 exit_init = getattr(e.comp, "exit_initialization", None)
                 if callable(exit_init):
                     exit_init()
+            # Read only once everyone has left initialisation (a model-exchange group
+            # starts, with its initial event iteration, when its last member leaves).
+            for e in self._entries:
+                current = e
                 self._publish(e, t0)
             current = None
         except (ComponentError, ScenarioError):
@@ -325,13 +372,18 @@ class Master:
             self.last_recorded = t
             if final:
                 return
+            controlled = self._controlled
             for e in self._continuous:
                 if n % e.ticks == 0:
                     current = e
                     if beacon is not None:
                         beacon.mark(n, e.index)
-                    e.comp.do_step(t, e.step)
+                    if e not in controlled:
+                        e.comp.do_step(t, e.step)
                     self._pending.setdefault(n + e.ticks, []).append(e)
+            if controlled and n % controlled[0].ticks == 0:
+                current = controlled[0]
+                self._controlled_step(controlled, t, controlled[0].step, 0, first=True)
             current = None
             self.n = n + 1
             t_next = self.time_of(self.n)
@@ -348,6 +400,49 @@ class Master:
         except Exception as exc:
             name = current.name if current is not None else "master"
             raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+
+    def _controlled_step(self, entries: list[_Entry], t0: float, h: float, depth: int,
+                         first: bool = False) -> None:
+        """One communication step of the coupled set, halved while its error estimate
+        is too large (see the module docstring)."""
+        ctl = self.scenario.step_control
+        values, coupled = self.values, self._coupled
+        states = [e.comp.get_state() for e in entries]
+        try:
+            y0 = [values[i] for i in coupled]
+            if not first:
+                for e in entries:
+                    self._feed(e, values, force=True)
+            for e in entries:
+                e.comp.do_step(t0, h)
+            for e in entries:
+                self._publish(e, t0 + h)
+            worst = 0.0
+            for i, a in zip(coupled, y0):
+                pred = a + h * self._slope.get(i, 0.0)
+                b = values[i]
+                worst = max(worst, abs(b - pred) / (ctl.atol + ctl.rtol * abs(b)))
+            if worst > 1.0 and depth < ctl.max_depth:
+                self.rejected_steps += 1
+                for e, s in zip(entries, states):
+                    e.comp.set_state(s, t0)
+                for i, a in zip(coupled, y0):
+                    values[i] = a
+                for e in entries:  # their outputs as they stood at t0
+                    self._publish(e, t0)
+                half = h / 2
+                self._controlled_step(entries, t0, half, depth + 1)
+                self._controlled_step(entries, t0 + half, h - half, depth + 1)
+                return
+            for i, a in zip(coupled, y0):
+                self._slope[i] = (values[i] - a) / h
+        finally:
+            for e, s in zip(entries, states):
+                if s is not None:
+                    try:
+                        e.comp.free_state(s)
+                    except Exception:  # a state that cannot be freed costs memory only
+                        pass
 
     def _iterate(self, plan: _LoopPlan, n: int, t: float, initial: bool = False) -> None:
         """Fixed-point iteration of one algebraic loop at tick ``n`` (module docstring)."""

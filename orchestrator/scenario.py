@@ -80,7 +80,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
-__all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "apply_overrides",
+__all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "StepControl",
+           "apply_overrides",
            "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
 
 #: Entry-point group of the packages whose scenario folders ``run NAME`` searches.
@@ -89,7 +90,9 @@ SCENARIO_GROUP = "wmr_cosim.scenarios"
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics",
             "shared", "limits"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
-                   "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation"}
+                   "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation",
+                   "step_control"}
+STEP_CONTROL_KEYS = {"rtol", "atol", "max_depth"}
 COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries",
                   "interface", "rtol", "atol", "isolation", "timeout_s"}
 ISOLATIONS = ("none", "process")
@@ -149,10 +152,11 @@ class ComponentSpec:
     rtol, atol : float or None
         FMUs only: relative and absolute tolerance (model exchange integration; the
         relative one is also passed to the FMU's experiment set-up).
-    isolation : str
+    isolation : str or None
         FMUs only: ``"process"`` (a child process of its own: a crash, exit or hang costs
-        the run, not the tool) or ``"none"`` (this process). Default: ``"none"`` for the
-        built-in FMUs, ``"process"`` for every FMU file named by path.
+        the run, not the tool) or ``"none"`` (this process). None: the default, ``"none"``
+        for the built-in FMUs and model-exchange FMUs, ``"process"`` for co-simulation
+        FMU files named by path.
     timeout_s : float or None
         FMUs only: the longest wall time of one step (s); needs process isolation.
     """
@@ -169,8 +173,20 @@ class ComponentSpec:
     interface: str | None = None
     rtol: float | None = None
     atol: float | None = None
-    isolation: str = "none"
+    isolation: str | None = None
     timeout_s: float | None = None
+
+
+@dataclass(frozen=True)
+class StepControl:
+    """Error-controlled communication steps of the co-simulation FMUs (see
+    :mod:`orchestrator.master`): a step whose coupling error estimate exceeds
+    ``atol + rtol * |value|`` is redone from the saved FMU states as two half steps, at
+    most ``max_depth`` halvings deep."""
+
+    rtol: float = 1e-3
+    atol: float = 1e-6
+    max_depth: int = 6
 
 
 @dataclass(frozen=True)
@@ -212,6 +228,8 @@ class Scenario:
     u_limit : float or None
         Voltage bound (V) for the saturation metric.
     loops : LoopSettings
+    step_control : StepControl or None
+        Error-controlled communication steps, or None (fixed steps).
     shared : dict
         Values given to every Python component whose constructor takes that name.
     extract_limit_bytes : int or None
@@ -238,6 +256,7 @@ class Scenario:
     metric_windows: dict[str, float] = field(default_factory=dict)
     u_limit: float | None = None
     loops: LoopSettings = field(default_factory=LoopSettings)
+    step_control: StepControl | None = None
     shared: dict[str, Any] = field(default_factory=dict)
     extract_limit_bytes: int | None = None
     limits: dict[str, float] = field(default_factory=dict)
@@ -493,6 +512,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     settle = _number(source, "simulation.settle_time", sim.get("settle_time", 0.0),
                      nonnegative=True)
     loops = _loops(source, sim)
+    step_control = _step_control(source, sim)
 
     components: dict[str, ComponentSpec] = {}
     for cname, (prefix, craw) in raw_specs.items():
@@ -551,8 +571,27 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
         components=components, connections=connections, metrics=metrics, data=data,
         metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
-        extract_limit_bytes=extract_limit, limits=limit_values,
+        extract_limit_bytes=extract_limit, limits=limit_values, step_control=step_control,
     )
+
+
+def _step_control(source: str, sim: dict[str, Any]) -> StepControl | None:
+    if "step_control" not in sim:
+        return None
+    raw = sim["step_control"]
+    if raw is True:
+        return StepControl()
+    if raw is False:
+        return None
+    raw = _table(source, "simulation.step_control", raw)
+    _unknown(source, "simulation.step_control.", raw, STEP_CONTROL_KEYS)
+    rtol = _number(source, "simulation.step_control.rtol", raw.get("rtol", 1e-3), positive=True)
+    atol = _number(source, "simulation.step_control.atol", raw.get("atol", 1e-6), positive=True)
+    depth = raw.get("max_depth", 6)
+    if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= 20:
+        raise ScenarioError(source, "simulation.step_control.max_depth",
+                            f"expected a whole number from 1 to 20, got {depth!r}")
+    return StepControl(rtol=rtol, atol=atol, max_depth=depth)
 
 
 def _loops(source: str, sim: dict[str, Any]) -> LoopSettings:
@@ -689,11 +728,11 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
     timeout = None
     if "timeout_s" in raw:
         timeout = _number(source, f"{prefix}.timeout_s", raw["timeout_s"], positive=True)
-    builtin = kind == "fmu" and target.strip().lower() in BUILTIN_FMU_NAMES
     isolation = raw.get("isolation")
     if isolation is None:
-        isolation = "process" if kind == "fmu" and (timeout is not None or not builtin) \
-            else "none"
+        # Default (resolved with the FMU's interface, see FMUComponent); a step timeout
+        # needs the FMU in a process of its own.
+        isolation = "process" if timeout is not None else None
     elif isolation not in ISOLATIONS:
         raise ScenarioError(source, f"{prefix}.isolation",
                             f"expected one of {list(ISOLATIONS)}, got {isolation!r}")

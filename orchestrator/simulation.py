@@ -295,6 +295,7 @@ class Simulation:
         metrics["end_time"] = end
         metrics["completed"] = m.error is None and m.finished
         metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
+        metrics["rejected_steps"] = m.rejected_steps
         metrics["algebraic_loops"] = [
             {"signals": lp.signals, "handled": sc.loops.mode} for lp in self.system.loops]
         stop = m.stop_request

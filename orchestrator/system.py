@@ -33,7 +33,7 @@ from typing import Any
 from .errors import ScenarioError
 from .fmu_component import FMUComponent, resolve_fmu
 from .python_component import load_python_component
-from .scenario import Scenario
+from .scenario import BUILTIN_FMU_NAMES, Scenario
 
 __all__ = ["KINDS", "Loop", "System", "build_system"]
 
@@ -77,6 +77,8 @@ class System:
     feedthrough : dict of str to dict of str to tuple of str
         Per component: output -> the inputs it depends on directly.
     loops : list of Loop
+    me_groups : list of MEGroup
+        Model-exchange FMUs connected to each other, integrated together.
     """
 
     scenario: Scenario
@@ -89,6 +91,7 @@ class System:
     recorded: list[int] = field(default_factory=list)
     feedthrough: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
     loops: list[Loop] = field(default_factory=list)
+    me_groups: list[Any] = field(default_factory=list)
 
     @property
     def recorded_signals(self) -> list[str]:
@@ -132,7 +135,8 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
                     path, cname, spec.parameters, spec.map, src, retries=spec.retries,
                     interface=spec.interface, stop_time=scenario.stop_time,
                     tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes,
-                    isolation=spec.isolation, timeout_s=spec.timeout_s)
+                    isolation=spec.isolation, timeout_s=spec.timeout_s, atol=spec.atol,
+                    trusted=spec.target.strip().lower() in BUILTIN_FMU_NAMES)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
@@ -144,6 +148,7 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
         system = System(scenario=scenario, components=built)
         _wire(system)
         system.loops = find_loops(system)
+        system.me_groups = me_groups(system)
         if system.loops and scenario.loops.mode == "error":
             raise ScenarioError(src, "simulation.loops", "the system has algebraic loop(s): "
                                 + "; ".join(lp.describe() for lp in system.loops)
@@ -312,6 +317,70 @@ def _wire(system: System) -> None:
                                 f"{cname!r} are not connected; expected a connection "
                                 f"[\"<component>.<output>\", \"{cname}.{missing[0]}\"] "
                                 f"for each")
+
+
+def me_groups(system: System) -> list:
+    """Group the model-exchange FMUs that are connected to each other (each group is
+    integrated by one solver, :mod:`orchestrator.model_exchange`).
+
+    Raises
+    ------
+    ScenarioError
+        When connected model-exchange FMUs have different steps, or one is isolated in
+        a process of its own (its right-hand side would cross a pipe at every
+        evaluation: refused rather than slow).
+    """
+    from .model_exchange import MEGroup
+
+    sc = system.scenario
+    me = [c for c, comp in system.components.items()
+          if isinstance(comp, FMUComponent) and comp.model_exchange]
+    if not me:
+        return []
+    parent = {c: c for c in me}
+
+    def find(c):
+        while parent[c] != c:
+            parent[c] = parent[parent[c]]
+            c = parent[c]
+        return c
+
+    links = []
+    for fc, _fv, tc, _tv in sc.connections:
+        if fc in parent and tc in parent:
+            parent[find(fc)] = find(tc)
+    for fc, fv, tc, tv in sc.connections:
+        if fc in parent and tc in parent:
+            links.append((fc, fv, tc, tv))
+    groups: dict[str, list[str]] = {}
+    for c in me:
+        groups.setdefault(find(c), []).append(c)
+    out = []
+    for members in groups.values():
+        steps = {sc.components[c].ticks for c in members}
+        if len(steps) > 1:
+            raise ScenarioError(sc.source, f"components.{members[1]}.step", "model-exchange "
+                                f"FMUs connected to each other ({', '.join(members)}) are "
+                                "integrated together and need the same step")
+        for c in members:
+            if system.components[c].isolation == "process":
+                raise ScenarioError(sc.source, f"components.{c}.isolation", "a model-exchange "
+                                    "FMU is integrated by the master's solver, which calls it "
+                                    "at every evaluation; expected isolation = \"none\" "
+                                    "(co-simulation FMUs can be isolated)")
+        comps = [system.components[c] for c in members]
+        index = {c: i for i, c in enumerate(members)}
+        expanded = []
+        for fc, fv, tc, tv in links:
+            if fc in index and tc in index:
+                f_elems = _expand(comps[index[fc]], fv, tuple(comps[index[fc]].outputs))
+                t_elems = _expand(comps[index[tc]], tv, tuple(comps[index[tc]].inputs))
+                expanded += [(index[fc], fe, index[tc], te) for fe, te in zip(f_elems, t_elems)]
+        group = MEGroup(comps, expanded)
+        for comp in comps:
+            comp.group = group
+        out.append(group)
+    return out
 
 
 def find_loops(system: System) -> list[Loop]:

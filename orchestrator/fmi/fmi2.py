@@ -249,3 +249,54 @@ class Fmi2Backend:
         except Exception as exc:
             raise FmiError("fmi2DeSerializeFMUstate", ERROR, self._last() or str(exc)) \
                 from None
+
+    # -- model exchange ----------------------------------------------------------------
+    def set_time(self, t: float) -> None:
+        self._call("fmi2SetTime", t)
+
+    def set_continuous_states(self, x, n: int) -> None:
+        """``x``: a ctypes pointer to (or array of) ``n`` doubles."""
+        self._call("fmi2SetContinuousStates", x, n)
+
+    def get_continuous_states(self, x, n: int) -> None:
+        self._call("fmi2GetContinuousStates", x, n)
+
+    def get_derivatives(self, dx, n: int) -> None:
+        self._call("fmi2GetDerivatives", dx, n)
+
+    def get_event_indicators(self, z, n: int) -> None:
+        self._call("fmi2GetEventIndicators", z, n)
+
+    def get_nominals(self, x, n: int) -> None:
+        self._call("fmi2GetNominalsOfContinuousStates", x, n)
+
+    def enter_event_mode(self) -> None:
+        self._call("fmi2EnterEventMode")
+
+    def enter_continuous_time_mode(self) -> None:
+        self._call("fmi2EnterContinuousTimeMode")
+
+    def update_discrete_states(self) -> tuple[bool, bool, bool, bool, bool, float]:
+        """``fmi2NewDiscreteStates``: (more needed, terminate, nominals changed, values
+        changed, next event time defined, next event time)."""
+        from fmpy.fmi2 import fmi2EventInfo
+
+        info = fmi2EventInfo()
+        self._call("fmi2NewDiscreteStates", ctypes.byref(info))
+        return (bool(info.newDiscreteStatesNeeded), bool(info.terminateSimulation),
+                bool(info.nominalsOfContinuousStatesChanged),
+                bool(info.valuesOfContinuousStatesChanged), bool(info.nextEventTimeDefined),
+                float(info.nextEventTime))
+
+    def completed_integrator_step(self) -> tuple[bool, bool]:
+        """``fmi2CompletedIntegratorStep``: (enter event mode, terminate)."""
+        enter, term = ctypes.c_int(0), ctypes.c_int(0)
+        self._call("fmi2CompletedIntegratorStep", 1, ctypes.byref(enter), ctypes.byref(term))
+        return bool(enter.value), bool(term.value)
+
+    def number_of_states(self) -> tuple[int, int]:
+        """(continuous states, event indicators), as the model description says."""
+        md = self.info.md
+        return int(md.numberOfContinuousStates or len(md.derivatives)), \
+            int(md.numberOfEventIndicators or 0)
+

@@ -253,3 +253,53 @@ class Fmi3Backend:
         except Exception as exc:
             raise FmiError("fmi3DeserializeFMUState", ERROR, self._last() or str(exc)) \
                 from None
+
+    # -- model exchange ----------------------------------------------------------------
+    def set_time(self, t: float) -> None:
+        self._call("fmi3SetTime", t)
+
+    def set_continuous_states(self, x, n: int) -> None:
+        """``x``: a ctypes pointer to (or array of) ``n`` doubles."""
+        self._call("fmi3SetContinuousStates", x, n)
+
+    def get_continuous_states(self, x, n: int) -> None:
+        self._call("fmi3GetContinuousStates", x, n)
+
+    def get_derivatives(self, dx, n: int) -> None:
+        self._call("fmi3GetContinuousStateDerivatives", dx, n)
+
+    def get_event_indicators(self, z, n: int) -> None:
+        self._call("fmi3GetEventIndicators", z, n)
+
+    def get_nominals(self, x, n: int) -> None:
+        self._call("fmi3GetNominalsOfContinuousStates", x, n)
+
+    def enter_event_mode(self) -> None:
+        self._call("fmi3EnterEventMode")
+
+    def enter_continuous_time_mode(self) -> None:
+        self._call("fmi3EnterContinuousTimeMode")
+
+    def update_discrete_states(self) -> tuple[bool, bool, bool, bool, bool, float]:
+        """``fmi3UpdateDiscreteStates``: (more needed, terminate, nominals changed,
+        values changed, next event time defined, next event time)."""
+        flags = [ctypes.c_bool(False) for _ in range(5)]
+        nxt = ctypes.c_double(0.0)
+        self._call("fmi3UpdateDiscreteStates", *(ctypes.byref(f) for f in flags),
+                   ctypes.byref(nxt))
+        return (*(bool(f.value) for f in flags), float(nxt.value))
+
+    def completed_integrator_step(self) -> tuple[bool, bool]:
+        """``fmi3CompletedIntegratorStep``: (enter event mode, terminate)."""
+        enter, term = ctypes.c_bool(False), ctypes.c_bool(False)
+        self._call("fmi3CompletedIntegratorStep", True, ctypes.byref(enter),
+                   ctypes.byref(term))
+        return bool(enter.value), bool(term.value)
+
+    def number_of_states(self) -> tuple[int, int]:
+        """(continuous states, event indicators), asked of the instance."""
+        nx, nz = ctypes.c_size_t(0), ctypes.c_size_t(0)
+        self._call("fmi3GetNumberOfContinuousStates", ctypes.byref(nx))
+        self._call("fmi3GetNumberOfEventIndicators", ctypes.byref(nz))
+        return int(nx.value), int(nz.value)
+

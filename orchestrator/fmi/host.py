@@ -114,6 +114,8 @@ class ProcessBackend:
         os.close(r_req)
         os.close(w_rep)
         self._w, self._r = w_req, r_rep
+        os.set_blocking(r_rep, False)
+        self._buf = b""
         self._call("open", str(info.path), interface, str(folder), instance_name,
                    bool(logging_on), info.fmi_version, dict(structural or {}))
 
@@ -126,38 +128,42 @@ class ProcessBackend:
         except (BrokenPipeError, OSError):
             self._died("a request")
 
-    def _wait(self, what: str, timeout: float | None) -> None:
-        """Wait until a reply can be read, or the child dies, times out or is stopped."""
-        start = time.monotonic()
+    def _recv(self, what: str, timeout: float | None) -> tuple[bytes, bytes]:
+        """The next reply; waits until it is complete, the child dies, the call times
+        out or a stop is requested (see the module docstring)."""
+        buf = self._buf
+        start = None
         while True:
-            left = None if timeout is None else timeout - (time.monotonic() - start)
+            if len(buf) >= _HEAD.size:
+                n, code = _HEAD.unpack_from(buf)
+                end = _HEAD.size + n
+                if len(buf) >= end:
+                    self._buf = buf[end:]
+                    return code, bytes(buf[_HEAD.size:end])
+            try:
+                chunk = os.read(self._r, 65536)
+            except BlockingIOError:
+                chunk = None
+            if chunk:
+                buf = buf + chunk
+                continue
+            if chunk == b"":
+                self._buf = buf
+                self._died(what)
+            # Nothing yet: wait on the pipe, in slices so that a stop request is seen.
+            now = time.monotonic()
+            if start is None:
+                start = now
+            left = None if timeout is None else timeout - (now - start)
             if left is not None and left <= 0:
                 self._kill()
                 raise HostDied(f"{what} did not return within timeout_s = {timeout:g} s; the "
                                "FMU's process was killed")
-            ready, _, _ = select.select([self._r], [], [],
-                                        _POLL if left is None else min(_POLL, left))
-            if ready:
-                return
             if STOP.is_set():
                 self._kill()
                 raise KeyboardInterrupt(f"stopped while {what} was running; the FMU's "
                                         "process was killed")
-
-    def _exact(self, n: int, what: str) -> bytes:
-        parts, got = [], 0
-        while got < n:
-            chunk = os.read(self._r, n - got)
-            if not chunk:
-                self._died(what)
-            parts.append(chunk)
-            got += len(chunk)
-        return b"".join(parts)
-
-    def _recv(self, what: str, timeout: float | None) -> tuple[bytes, bytes]:
-        self._wait(what, timeout)
-        n, code = _HEAD.unpack(self._exact(_HEAD.size, what))
-        return code, (self._exact(n, what) if n else b"")
+            select.select([self._r], [], [], _POLL if left is None else min(_POLL, left))
 
     def _died(self, what: str):
         try:

@@ -32,26 +32,24 @@ _HEAD = HEAD
 class _Channel:
     def __init__(self, rfd: int, wfd: int) -> None:
         self.rfd, self.wfd = rfd, wfd
+        self.buf = b""
 
     def recv(self) -> tuple[bytes, bytes] | None:
-        head = self._exact(_HEAD.size)
-        if head is None:
-            return None
-        n, code = _HEAD.unpack(head)
-        payload = self._exact(n) if n else b""
-        if payload is None:
-            return None
-        return code, payload
-
-    def _exact(self, n: int) -> bytes | None:
-        parts, got = [], 0
-        while got < n:
-            chunk = os.read(self.rfd, n - got)
+        """The next request, or None when the parent closed the pipe. Reads as much as
+        is there in one call: a step's request and a preceding write often arrive
+        together."""
+        buf = self.buf
+        while True:
+            if len(buf) >= _HEAD.size:
+                n, code = _HEAD.unpack_from(buf)
+                end = _HEAD.size + n
+                if len(buf) >= end:
+                    self.buf = buf[end:]
+                    return code, buf[_HEAD.size:end]
+            chunk = os.read(self.rfd, 65536)
             if not chunk:
                 return None
-            parts.append(chunk)
-            got += len(chunk)
-        return b"".join(parts)
+            buf = buf + chunk
 
     def send(self, code: bytes, payload: bytes = b"") -> None:
         data = _HEAD.pack(len(payload), code) + payload
