@@ -399,6 +399,42 @@ class FMUComponent:
         self.group.advance(t, h)
         return True
 
+    # -- values set during a run (scenario events) ---------------------------------------
+    def settable_problem(self, name: str, value: Any, connected: set[str]) -> str | None:
+        """Why ``name`` cannot be set to ``value`` during the run, or None when it can:
+        a tunable parameter or an input no connection writes, with a value of its type."""
+        var = self.info.variables.get(self.map.get(name, name))
+        if var is None:
+            return f"{self.info.name} has no variable {name!r}"
+        if var.causality == "input":
+            if any(e in connected for e in element_names(name, var.shape)):
+                return f"{name!r} is a connected input: the connection sets it"
+        elif not (var.causality == "parameter" and var.variability == "tunable"):
+            return (f"{name!r} is a {var.variability} {var.causality} of {self.info.name}; "
+                    "only tunable parameters and inputs can change during a run")
+        flat = _flatten(value, var.shape)
+        if flat is None:
+            return f"{name!r} has shape {var.shape}; got {value!r}"
+        for x in flat:
+            problem = _value_problem(var, x)
+            if problem:
+                return f"{name!r} is a {var.fmi_type} variable; {problem}, got {value!r}"
+        return None
+
+    def set_values(self, values: Mapping[str, Any]) -> None:
+        """Set tunable parameters or inputs during the run (checked before it by
+        :meth:`settable_problem`); takes effect from this instant."""
+        for name, value in values.items():
+            var = self.info.variables[self.map.get(name, name)]
+            flat = [_fmi_value(var, x) for x in _flatten(value, var.shape)]
+            try:
+                self._backend.set(var.fmi_type, [var.vr], flat)
+            except FmiError as exc:
+                raise ComponentError(self.name, self.time, self._explain(
+                    f"setting {name}", exc)) from None
+            if self.model_exchange and self.group is not None:
+                self.group.dirty = True
+
     # -- model exchange: inputs at communication points ---------------------------------
     def has_deferred(self) -> bool:
         """Inputs waiting for event mode (they are not continuous reals)."""

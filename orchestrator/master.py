@@ -141,6 +141,16 @@ class Master:
         self._slope: dict[int, float] = {}
         if sc.step_control is not None:
             self._prepare_step_control()
+        by_name = {e.name: e for e in self._entries}
+        #: Scenario events by tick: [(entry, {name: value}, event)].
+        self._events: dict[int, list] = {}
+        for ev in sc.events:
+            per: dict[str, dict[str, Any]] = {}
+            for target, value in ev.values.items():
+                cname, _, var = target.partition(".")
+                per.setdefault(cname, {})[var] = value
+            for cname, vals in per.items():
+                self._events.setdefault(ev.tick, []).append((by_name[cname], vals, ev))
 
     def _prepare_loops(self) -> list[_LoopPlan]:
         settings = self.scenario.loops
@@ -345,6 +355,15 @@ class Master:
         beacon = self.beacon
         current = None
         try:
+            if n in self._events:
+                for e, vals, ev in self._events[n]:
+                    current = e
+                    setter = getattr(e.comp, "set_values", None) or e.comp.set_parameters
+                    setter(dict(vals))
+                    self.events.append({"time": t, "component": e.name, "kind":
+                                        "scenario_event", "message": f"events[{ev.index}] set "
+                                        + ", ".join(f"{k} = {v!r}" for k, v in vals.items())})
+                current = None
             snapshot = values if gs else list(values)
             for e in self._sampled:
                 if n % e.ticks == 0:

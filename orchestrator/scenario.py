@@ -80,7 +80,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
 
-__all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "StepControl",
+__all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "ScenarioEvent",
+           "StepControl",
            "apply_overrides",
            "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
 
@@ -88,7 +89,7 @@ __all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "StepC
 SCENARIO_GROUP = "wmr_cosim.scenarios"
 
 TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics",
-            "shared", "limits"}
+            "shared", "limits", "events"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
                    "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation",
                    "step_control"}
@@ -178,6 +179,19 @@ class ComponentSpec:
 
 
 @dataclass(frozen=True)
+class ScenarioEvent:
+    """``[[events]]``: at ``time`` (s; tick ``tick``), set values by ``component.name``:
+    an FMU's tunable parameter or unconnected input, a Python component's parameter
+    (through its ``set_parameters(dict)``). Applied before the components run at that
+    instant, as libcosim's scenario files do."""
+
+    time: float
+    tick: int
+    values: dict[str, Any]
+    index: int
+
+
+@dataclass(frozen=True)
 class StepControl:
     """Error-controlled communication steps of the co-simulation FMUs (see
     :mod:`orchestrator.master`): a step whose coupling error estimate exceeds
@@ -230,6 +244,8 @@ class Scenario:
     loops : LoopSettings
     step_control : StepControl or None
         Error-controlled communication steps, or None (fixed steps).
+    events : list of ScenarioEvent
+        Values set at given times (``[[events]]``), in time order.
     shared : dict
         Values given to every Python component whose constructor takes that name.
     extract_limit_bytes : int or None
@@ -257,6 +273,7 @@ class Scenario:
     u_limit: float | None = None
     loops: LoopSettings = field(default_factory=LoopSettings)
     step_control: StepControl | None = None
+    events: list[ScenarioEvent] = field(default_factory=list)
     shared: dict[str, Any] = field(default_factory=dict)
     extract_limit_bytes: int | None = None
     limits: dict[str, float] = field(default_factory=dict)
@@ -526,6 +543,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                             f"got {order!r}")
 
     connections = _connections(source, data.get("connections", []), components)
+    events = _events(source, data.get("events", []), components, start, stop, base, n_ticks)
 
     metrics_raw = _table(source, "metrics", data.get("metrics", {}))
     _unknown(source, "metrics.", metrics_raw, METRIC_KEYS)
@@ -572,7 +590,42 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         components=components, connections=connections, metrics=metrics, data=data,
         metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
         extract_limit_bytes=extract_limit, limits=limit_values, step_control=step_control,
+        events=events,
     )
+
+
+def _events(source: str, raw: Any, components: dict[str, ComponentSpec], start: float,
+            stop: float, base: float, n_ticks: int) -> list[ScenarioEvent]:
+    if not isinstance(raw, list):
+        raise ScenarioError(source, "events", "expected [[events]] tables with time and set")
+    out = []
+    for i, ev in enumerate(raw):
+        key = f"events[{i}]"
+        ev = _table(source, key, ev)
+        _unknown(source, f"{key}.", ev, {"time", "set"})
+        if "time" not in ev or "set" not in ev:
+            raise ScenarioError(source, key, "an event takes 'time' (s) and 'set' (a table "
+                                "of \"component.name\" = value)")
+        t = _number(source, f"{key}.time", ev["time"])
+        if not start <= t <= stop:
+            raise ScenarioError(source, f"{key}.time", f"{t} s is outside the run "
+                                f"[{start}, {stop}] s")
+        tick = ticks_of(t - start, base) if t > start else 0
+        if tick is None:
+            raise ScenarioError(source, f"{key}.time", f"{t} s is not on the grid of "
+                                f"simulation.base_step ({base} s)")
+        values = _table(source, f"{key}.set", ev["set"])
+        if not values:
+            raise ScenarioError(source, f"{key}.set", "sets nothing; expected at least one "
+                                "\"component.name\" = value")
+        for target in values:
+            cname, dot, var = str(target).partition(".")
+            if not dot or not var or cname not in components:
+                raise ScenarioError(source, dotted(f"{key}.set", target), "expected "
+                                    "\"component.name\" naming one of the components "
+                                    f"{list(components)}")
+        out.append(ScenarioEvent(time=t, tick=tick, values=dict(values), index=i))
+    return sorted(out, key=lambda e: (e.tick, e.index))
 
 
 def _step_control(source: str, sim: dict[str, Any]) -> StepControl | None:

@@ -149,6 +149,7 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
         _wire(system)
         system.loops = find_loops(system)
         system.me_groups = me_groups(system)
+        _check_events(system)
         if system.loops and scenario.loops.mode == "error":
             raise ScenarioError(src, "simulation.loops", "the system has algebraic loop(s): "
                                 + "; ".join(lp.describe() for lp in system.loops)
@@ -178,6 +179,27 @@ def _check_once_per_process(scenario: Scenario, built: dict[str, Any]) -> None:
                                 "this process; host one of them in its own process "
                                 "(isolation = \"process\") or use one instance")
         seen[key] = cname
+
+
+def _check_events(system: System) -> None:
+    """Every value an ``[[events]]`` table sets can be set during the run."""
+    sc = system.scenario
+    connected = {c: {name for name, _ in pairs} for c, pairs in system.sources.items()}
+    for ev in sc.events:
+        for target, value in ev.values.items():
+            cname, _, var = target.partition(".")
+            comp = system.components[cname]
+            key = f"events[{ev.index}].set.{target}" if target.replace(".", "").replace(
+                "_", "").isalnum() else f"events[{ev.index}].set"
+            if isinstance(comp, FMUComponent):
+                problem = comp.settable_problem(var, value, connected[cname])
+            elif not callable(getattr(comp, "set_parameters", None)):
+                problem = (f"{cname} ({type(comp).__name__}) cannot change parameters during "
+                           "a run: it has no set_parameters(dict) method")
+            else:
+                problem = None
+            if problem:
+                raise ScenarioError(sc.source, key, problem)
 
 
 def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
