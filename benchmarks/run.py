@@ -1,7 +1,8 @@
 """Run every benchmark and write ``bench.json`` and ``bench.md``: ``wmr-cosim bench``.
 
 Order: fuzzy model, QP solvers, master overhead, then paper case 1 (the longest, and the
-one whose controller latency depends on everything before it being warm).
+one whose controller latency depends on everything before it being warm), then the
+interoperability section (case 1 in other masters, the NMPC as an FMU).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import bench_case1, bench_fuzzy, bench_master, bench_qp
+from . import bench_case1, bench_fuzzy, bench_interop, bench_master, bench_qp
 from .common import machine
 
 __all__ = ["run_benchmarks", "markdown"]
@@ -22,8 +23,9 @@ SECTIONS = (
     ("master", "Master overhead (plant FMU alone)", bench_master),
     ("qp", "QP cost (NMPC QPs of case 1)", bench_qp),
     ("fuzzy", "Fuzzy model", bench_fuzzy),
+    ("interop", "Interoperability (case 1 in other masters, NMPC as an FMU)", bench_interop),
 )
-RUN_ORDER = ("fuzzy", "qp", "master", "case1")
+RUN_ORDER = ("fuzzy", "qp", "master", "case1", "interop")
 
 
 def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:
@@ -43,7 +45,7 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     -------
     dict
         What ``bench.json`` holds: ``machine``, ``settings``, one entry per section
-        (``case1``, ``master``, ``qp``, ``fuzzy``) with its ``figures``, ``targets``
+        (``case1``, ``master``, ``qp``, ``fuzzy``, ``interop``) with its ``figures``, ``targets``
         (every figure that has one, with PASS/MISS) and ``notes``.
     """
     repeat = max(1, int(repeat))

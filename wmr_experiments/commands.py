@@ -9,7 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["register_report"]
+__all__ = ["register_crosscheck", "register_export_fmu", "register_export_ssp",
+           "register_report"]
 
 
 def register_report(sub) -> None:
@@ -29,3 +30,100 @@ def _report(args: argparse.Namespace) -> int:
 
     make_report(args.out, jobs=args.jobs, stop_time=args.stop_time)
     return 0
+
+
+def _common(p) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value by its dotted path (repeatable)")
+    p.add_argument("--allow-module", dest="allow_modules", action="append", default=[],
+                   type=Path, metavar="PATH",
+                   help="a folder whose Python modules the scenario's type keys may name")
+
+
+def register_export_fmu(sub) -> None:
+    """``wmr-cosim export-fmu SCENARIO --component NAME -o OUT.fmu [--fmi-version 2|3]``."""
+    p = sub.add_parser("export-fmu", help="a Python component of a scenario as a "
+                       "co-simulation FMU (PythonFMU)")
+    p.add_argument("scenario", type=Path, help="a scenario file or a shipped scenario's name")
+    p.add_argument("--component", required=True, help="the component's name in the scenario")
+    p.add_argument("-o", "--out", type=Path, required=True, help="the .fmu file to write")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="2: PythonFMU (default); 3: PythonFMU3")
+    p.add_argument("--model-identifier", default=None,
+                   help="the FMU's model identifier (default: the component's name)")
+    _common(p)
+    p.set_defaults(handler=_export_fmu)
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    from .export_fmu import export_fmu
+
+    path = export_fmu(args.scenario, args.component, args.out, overrides=args.overrides,
+                      fmi_version=args.fmi_version, model_identifier=args.model_identifier,
+                      allow_modules=args.allow_modules)
+    print(path)
+    return 0
+
+
+def register_export_ssp(sub) -> None:
+    """``wmr-cosim export-ssp SCENARIO -o SYSTEM.ssp [--rates scenario|single]``."""
+    p = sub.add_parser("export-ssp", help="a scenario as an SSP 1.0 archive (every component "
+                       "an FMU)")
+    p.add_argument("scenario", type=Path, help="a scenario file or a shipped scenario's name")
+    p.add_argument("-o", "--out", type=Path, required=True, help="the .ssp file to write")
+    p.add_argument("--rates", choices=("scenario", "single"), default="scenario",
+                   help="component steps: the scenario's (default) or every one at the base "
+                        "step (for single-rate masters)")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
+                   help="the algorithm to annotate (default: the scenario's)")
+    p.add_argument("--no-initial-inputs", action="store_true",
+                   help="do not give connected inputs start values from an initialisation "
+                        "in our master")
+    _common(p)
+    p.set_defaults(handler=_export_ssp)
+
+
+def _export_ssp(args: argparse.Namespace) -> int:
+    from .ssp import export_ssp
+
+    path = export_ssp(args.scenario, args.out, overrides=args.overrides, rates=args.rates,
+                      algorithm=args.algorithm, allow_modules=args.allow_modules,
+                      initial_inputs=not args.no_initial_inputs)
+    print(path)
+    return 0
+
+
+def register_crosscheck(sub) -> None:
+    """``wmr-cosim crosscheck SYSTEM [--masters LIST] [--out DIR] [--tolerance T]``."""
+    from .crosscheck import DEFAULT_TIMEOUT, DEFAULT_TOLERANCE, MASTERS
+
+    p = sub.add_parser("crosscheck", help="run one system (scenario or SSP) in every "
+                       "co-simulation master here and compare")
+    p.add_argument("system", type=Path, help="a scenario (file or shipped name) or an .ssp")
+    p.add_argument("--masters", default=None,
+                   help=f"comma-separated, some of {','.join(MASTERS)} (default: all)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/crosscheck/<name>)")
+    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+                   help=f"largest difference that passes (default {DEFAULT_TOLERANCE:g})")
+    p.add_argument("--stop-time", type=float, default=None,
+                   help="shorten every run to this time (s)")
+    p.add_argument("--rates", choices=("single", "scenario"), default="single",
+                   help="a scenario's export: every FMU at the base step (default; FMPy "
+                        "needs it) or at the scenario's steps")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT,
+                   help=f"longest run of one foreign master in s (default {DEFAULT_TIMEOUT:g})")
+    _common(p)
+    p.set_defaults(handler=_crosscheck)
+
+
+def _crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import crosscheck
+
+    masters = [m.strip() for m in args.masters.split(",") if m.strip()] if args.masters \
+        else None
+    report = crosscheck(args.system, masters=masters, out=args.out, tolerance=args.tolerance,
+                        overrides=args.overrides, stop_time=args.stop_time, rates=args.rates,
+                        timeout=args.timeout, allow_modules=args.allow_modules)
+    print((Path(report["out_dir"]) / "crosscheck.md").read_text(), end="")
+    return 0 if report["ok"] else 1
