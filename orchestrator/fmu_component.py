@@ -18,6 +18,7 @@ not supported.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -110,6 +111,9 @@ class FMUComponent:
         ``"process"``.
     trusted : bool
         The FMU is one of the project's own builds.
+    thread_safe : bool, optional
+        Instances of this FMU file may step concurrently on several threads (default: only
+        the project's own FMUs, known to keep no global state).
     timeout_s : float, optional
         With process isolation: the longest wall time of one step (s).
     atol : float, optional
@@ -137,8 +141,10 @@ class FMUComponent:
                  stop_time: float | None = None, tolerance: float | None = None,
                  extract_limit_bytes: int | None = None, isolation: str | None = "none",
                  timeout_s: float | None = None, atol: float | None = None,
-                 trusted: bool = False) -> None:
+                 trusted: bool = False, thread_safe: bool | None = None) -> None:
         self.path = Path(path)
+        #: Instances of this FMU file may step on several threads at once.
+        self.reentrant = bool(trusted if thread_safe is None else thread_safe)
         self.timeout_s = timeout_s
         self.name = name
         self.source = source
@@ -398,6 +404,56 @@ class FMUComponent:
     def _me_step(self, t: float, h: float) -> bool:
         self.group.advance(t, h)
         return True
+
+    # -- the master's batch stepper (orchestrator.fmi.native) --------------------------
+    def native_job(self) -> dict | None:
+        """What the C batch stepper needs to step this instance, or None when it cannot
+        (isolated, model exchange, retries, outputs that are not all 64-bit reals)."""
+        from .fmi.fmi2 import Fmi2Backend
+        from .fmi.fmi3 import Fmi3Backend
+
+        b = self._backend
+        if self.model_exchange or self.retries or not isinstance(b, (Fmi2Backend, Fmi3Backend)):
+            return None
+        groups, positions = self._groups(self.outputs)
+        if len(groups) > 1 or positions != list(range(len(positions))):
+            return None
+        if groups and groups[0].fmi_type not in ("Real", "Float64"):
+            return None
+        dll = b._dll
+        step_fn, get_fn = ("fmi2DoStep", "fmi2GetReal") if self.fmi_version == 2 else \
+            ("fmi3DoStep", "fmi3GetFloat64")
+        g = groups[0] if groups else None
+        return {"comp": b._comp, "do_step": ctypes.cast(getattr(dll, step_fn),
+                                                        ctypes.c_void_p).value,
+                "get": ctypes.cast(getattr(dll, get_fn), ctypes.c_void_p).value,
+                "vrs": list(g.vrs) if g else [], "n_values": g.n_values if g else 0,
+                "fmi": self.fmi_version, "binary": str(self.path.resolve()),
+                "reentrant": self.reentrant}
+
+    def native_outcome(self, job, t: float, h: float) -> None:
+        """Raise what a batch step that did not simply succeed means (as :meth:`do_step`
+        would have)."""
+        if job.stage == 1:
+            raise ComponentError(self.name, t + h, self._explain(
+                "get outputs", FmiError("get outputs", job.status)))
+        if job.stage == 0:
+            if self.fmi_version == 3:
+                if job.status > 2:
+                    raise ComponentError(self.name, t, self._explain(
+                        "doStep", FmiError("fmi3DoStep", job.status)))
+                reached = job.last if job.flags & 2 else t + h
+                status = "terminate" if job.flags & 1 else (
+                    "discard" if job.status == 2 else "early")
+                self._outcome(StepOutcome(status, reached if status == "terminate"
+                                          else job.last), t, h)
+            else:
+                try:
+                    outcome = self._backend._outcome(job.status, t)
+                except FmiError as exc:
+                    raise ComponentError(self.name, t, self._explain("doStep", exc)) \
+                        from None
+                self._outcome(outcome, t, h)
 
     # -- values set during a run (scenario events) ---------------------------------------
     def settable_problem(self, name: str, value: Any, connected: set[str]) -> str | None:

@@ -42,6 +42,21 @@ Order of exchange at tick ``n`` (time ``t``)
 So a controller sampling at ``t = k * 0.1`` sees the plant state at exactly that time,
 and the voltage it computes drives the plant over ``[t, t + 0.1)`` with no extra delay.
 
+Parallel work within a tick
+---------------------------
+Neither changes a value (tests check bit-identity with one-after-the-other):
+
+- In step 1, a Python component in a process of its own
+  (:mod:`orchestrator.python_host`) is sent its step and the master goes on; its reply
+  is collected before anything that reads its outputs at ``t`` runs (under Gauss-Seidel;
+  nothing does under Jacobi) and before step 2, so up to ``workers`` such steps run at
+  once.
+- In step 5, the co-simulation FMUs in this process whose outputs are all reals are
+  stepped by the C batch stepper (:mod:`orchestrator.fmi.native`), one call per thread
+  for each rate; their inputs were all set in step 2 and no step reads another's
+  outputs, so they may run at the same time. Instances of an FMU file not known to be
+  reentrant stay on one thread.
+
 Error-controlled communication steps
 -----------------------------------
 With ``simulation.step_control``, the co-simulation FMUs that can save their state and
@@ -63,6 +78,7 @@ names it, and the run counts as completed.
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from collections.abc import Callable
 from typing import Any
@@ -131,6 +147,11 @@ class Master:
         self._sampled = [e for e in self._entries if e.sampled]
         self._continuous = [e for e in self._entries if not e.sampled]
         self._pending: dict[int, list[_Entry]] = {}
+        self._plans: list = []
+        #: components in processes of their own whose steps may run at once
+        self._max_parallel = sc.workers or _usable_cores()
+        self._pending_batches: dict[int, list] = {}
+        self._stepped: list[_Entry] = []
         self._gauss_seidel = sc.algorithm == "gauss-seidel"
         self._recorded_final = False
         self._loops = self._prepare_loops()
@@ -284,9 +305,46 @@ class Master:
         except Exception as exc:
             name = current.name if current is not None else "master"
             raise ComponentError(name, t0, f"initialisation failed: {exc}") from exc
+        self._prepare_batches()
         for o in self.observers:
             o.start(self.system.signals, self.system.kinds, t0)
         self.initialized = True
+
+    def _prepare_batches(self) -> None:
+        """Co-simulation FMUs the C batch stepper can step (:mod:`orchestrator.fmi.native`),
+        grouped by rate; each group is stepped by one call per thread per tick."""
+        from .fmi.native import BatchPlan, stepper
+
+        self._plans = []
+        self._stepped = list(self._continuous)
+        candidates: dict[int, list[tuple[_Entry, dict]]] = {}
+        for e in self._continuous:
+            if e in self._controlled:
+                continue
+            job = getattr(e.comp, "native_job", None)
+            part = job() if callable(job) else None
+            if part is not None:
+                candidates.setdefault(e.ticks, []).append((e, part))
+        if not candidates or stepper() is None:
+            return
+        cores = _usable_cores()
+        for ticks, pairs in candidates.items():
+            n = len(pairs)
+            workers = self.scenario.workers or (min(cores, n // 4) if n >= 8 else 1)
+            plan = BatchPlan([p for _, p in pairs], min(max(1, workers), n))
+            entries = [e for e, _ in pairs]
+            for i, e in enumerate(entries):
+                e.batched = (lambda plan=plan, i=i: plan.values(i))
+            plan.route([list(e.out_idx) for e in entries])
+            self._plans.append((ticks, entries[0].step, plan, entries))
+        self._stepped = [e for e in self._continuous if e.batched is None]
+
+    @property
+    def batches(self) -> list[dict]:
+        """The FMUs stepped together by the C batch stepper: per group, the component
+        names, their communication step (s) and the threads that share them."""
+        return [{"components": [e.name for e in entries], "step": h,
+                 "threads": len(plan.slices)} for _, h, plan, entries in self._plans]
 
     def _init_order(self) -> list[_Entry]:
         """Continuous components, each after the continuous sources of its
@@ -307,8 +365,8 @@ class Master:
             left.remove(pick)
         return done
 
-    def _publish(self, e: _Entry, t: float) -> None:
-        vals = e.read()
+    def _publish(self, e: _Entry, t: float, read: Callable | None = None) -> None:
+        vals = (read or e.read)()
         if e.all_real:
             if not all(map(math.isfinite, vals)):
                 for var, v in zip(e.comp.outputs, vals):
@@ -365,16 +423,40 @@ class Master:
                                         + ", ".join(f"{k} = {v!r}" for k, v in vals.items())})
                 current = None
             snapshot = values if gs else list(values)
+            started: list[_Entry] = []  # steps running in the components' own processes
+            waiting: set[int] = set()  # the outputs they will publish
             for e in self._sampled:
                 if n % e.ticks == 0:
+                    if started and gs and not waiting.isdisjoint(e.in_idx):
+                        for s in started:  # e reads what they are computing
+                            current = s
+                            s.comp.finish_step()
+                            self._publish(s, t)
+                        started, waiting = [], set()
                     current = e
                     if beacon is not None:
                         beacon.mark(n, e.index)
                     if e.in_loop:
                         e.saved = e.comp.get_state()
                     self._feed(e, snapshot)
-                    e.comp.do_step(t, e.step)
-                    self._publish(e, t)
+                    if e.parallel:
+                        if len(started) >= self._max_parallel:
+                            s = started.pop(0)  # as many in flight as workers allow
+                            current = s
+                            s.comp.finish_step()
+                            self._publish(s, t)
+                            waiting.difference_update(s.out_idx)
+                            current = e
+                        e.comp.start_step(t, e.step)
+                        started.append(e)
+                        waiting.update(e.out_idx)
+                    else:
+                        e.comp.do_step(t, e.step)
+                        self._publish(e, t)
+            for s in started:
+                current = s
+                s.comp.finish_step()
+                self._publish(s, t)
             source = values if gs else list(values)
             for e in self._continuous:
                 if n % e.ticks == 0:
@@ -392,7 +474,7 @@ class Master:
             if final:
                 return
             controlled = self._controlled
-            for e in self._continuous:
+            for e in self._stepped:
                 if n % e.ticks == 0:
                     current = e
                     if beacon is not None:
@@ -400,6 +482,23 @@ class Master:
                     if e not in controlled:
                         e.comp.do_step(t, e.step)
                     self._pending.setdefault(n + e.ticks, []).append(e)
+            for batch in self._plans:
+                ticks, h, plan, entries = batch
+                if n % ticks == 0:
+                    current = entries[0]
+                    if beacon is not None:
+                        beacon.mark(n, entries[0].index)
+                    odd = plan.step(t, h)
+                    t_end = t + h
+                    for e in entries:
+                        e.comp.time = t_end
+                    if odd:
+                        for i, e in enumerate(entries):
+                            job = plan.job(i)
+                            if job.stage != 2:
+                                current = e
+                                e.comp.native_outcome(job, t, h)
+                    self._pending_batches.setdefault(n + ticks, []).append((batch, odd))
             if controlled and n % controlled[0].ticks == 0:
                 current = controlled[0]
                 self._controlled_step(controlled, t, controlled[0].step, 0, first=True)
@@ -409,6 +508,12 @@ class Master:
             for e in self._pending.pop(self.n, ()):
                 current = e
                 self._publish(e, t_next)
+            for (_, _, plan, entries), odd in self._pending_batches.pop(self.n, ()):
+                if odd:  # a non-finite output among them: the usual check names it
+                    for e in entries:
+                        current = e
+                        self._publish(e, t_next, e.batched)
+                plan.publish(values)
             if beacon is not None:
                 beacon.clear()
         except StopRequested as exc:
@@ -576,6 +681,8 @@ class Master:
         if self.closed:
             return
         self.closed = True
+        for _, _, plan, _ in getattr(self, "_plans", ()):
+            plan.close()
         for o in self.observers:
             try:
                 o.close()
@@ -620,6 +727,14 @@ class Master:
         return np.asarray(getattr(comp, "step_times", []) or [], dtype=float)
 
 
+def _usable_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _event_time(ev: dict[str, Any]) -> float:
     try:
         return float(ev.get("time", 0.0))
@@ -643,7 +758,7 @@ class _Entry:
 
     __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
                  "read", "write", "kinds", "all_real", "holds_inputs", "last_in", "reread",
-                 "in_loop", "saved", "feedthrough", "index")
+                 "in_loop", "saved", "feedthrough", "index", "batched", "parallel")
 
     def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx, kinds,
                  feedthrough):
@@ -668,6 +783,11 @@ class _Entry:
             bool(getattr(comp, "reread_after_set", True))
         self.in_loop = False
         self.saved = None
+        #: the component steps in a process of its own: started, then collected
+        self.parallel = callable(getattr(comp, "start_step", None))
+        #: None, or how to read the outputs the C batch stepper fetched after its step
+        #: (the outputs after a later set of inputs are read from the FMU as usual)
+        self.batched = None
         self.read = self.write = None
 
     def bind(self) -> None:

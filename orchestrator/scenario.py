@@ -16,6 +16,10 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     loop_tolerance = 1e-10            # iteration stops when every loop signal changes
     loop_max_iterations = 100         #   by less than tol * (1 + |value|)
     loop_relaxation = 1.0             # new = old + w (computed - old), 0 < w <= 1
+    workers = "auto"                  # threads stepping co-simulation FMUs within a
+                                      # tick, and components in processes of their own
+                                      # stepping at once (1: one after the other)
+    step_control = { rtol = 1e-3 }    # optional: error-controlled communication steps
 
     [shared]                          # optional: stated once, given to every Python
     trajectory = { kind = "circle" }  # component whose constructor takes that name
@@ -45,6 +49,7 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     type = "components.nmpc:NMPCController"   # "module:Class" of a Python component
     step = 0.1
     parameters = { Np = 5 }           # passed as keyword arguments
+    isolation = "process"             # optional: a process of its own (steps in parallel)
 
 Where the scenario gives no ``stop_time``, ``base_step`` or a component ``step``, the
 first FMU's ``DefaultExperiment`` (stop time, step size) does; a component's step then
@@ -92,10 +97,10 @@ TOP_KEYS = {"name", "description", "simulation", "components", "connections", "m
             "shared", "limits", "events"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
                    "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation",
-                   "step_control"}
+                   "step_control", "workers"}
 STEP_CONTROL_KEYS = {"rtol", "atol", "max_depth"}
 COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries",
-                  "interface", "rtol", "atol", "isolation", "timeout_s"}
+                  "interface", "rtol", "atol", "isolation", "timeout_s", "thread_safe"}
 ISOLATIONS = ("none", "process")
 LIMIT_KEYS = {"fmu_extract_mb", "max_csv_mb", "max_memory_mb"}
 LOOP_MODES = ("iterate", "delay", "error")
@@ -154,12 +159,16 @@ class ComponentSpec:
         FMUs only: relative and absolute tolerance (model exchange integration; the
         relative one is also passed to the FMU's experiment set-up).
     isolation : str or None
-        FMUs only: ``"process"`` (a child process of its own: a crash, exit or hang costs
-        the run, not the tool) or ``"none"`` (this process). None: the default, ``"none"``
-        for the built-in FMUs and model-exchange FMUs, ``"process"`` for co-simulation
-        FMU files named by path.
+        ``"process"`` (a child process of its own: a crash, exit or hang costs the run,
+        not the tool; Python components in processes also step in parallel) or
+        ``"none"`` (this process). None: the default, ``"none"`` for Python components,
+        the built-in FMUs and model-exchange FMUs, ``"process"`` for co-simulation FMU
+        files named by path.
     timeout_s : float or None
-        FMUs only: the longest wall time of one step (s); needs process isolation.
+        The longest wall time of one step (s); needs process isolation.
+    thread_safe : bool or None
+        FMUs only: instances of this FMU file may step on several threads at once
+        (None: only the project's own FMUs are known to be reentrant).
     """
 
     name: str
@@ -176,6 +185,7 @@ class ComponentSpec:
     atol: float | None = None
     isolation: str | None = None
     timeout_s: float | None = None
+    thread_safe: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -246,6 +256,10 @@ class Scenario:
         Error-controlled communication steps, or None (fixed steps).
     events : list of ScenarioEvent
         Values set at given times (``[[events]]``), in time order.
+    workers : int or None
+        Threads that step co-simulation FMUs within a tick, and how many Python
+        components in processes of their own step at the same time (None: chosen from
+        the cores and the number of FMUs; 1: one after the other).
     shared : dict
         Values given to every Python component whose constructor takes that name.
     extract_limit_bytes : int or None
@@ -274,6 +288,7 @@ class Scenario:
     loops: LoopSettings = field(default_factory=LoopSettings)
     step_control: StepControl | None = None
     events: list[ScenarioEvent] = field(default_factory=list)
+    workers: int | None = None
     shared: dict[str, Any] = field(default_factory=dict)
     extract_limit_bytes: int | None = None
     limits: dict[str, float] = field(default_factory=dict)
@@ -530,6 +545,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                      nonnegative=True)
     loops = _loops(source, sim)
     step_control = _step_control(source, sim)
+    workers = sim.get("workers", "auto")
+    if workers == "auto":
+        workers = None
+    elif isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
+        raise ScenarioError(source, "simulation.workers", "expected \"auto\" or a whole "
+                            f"number of threads from 1 to 256, got {workers!r}")
 
     components: dict[str, ComponentSpec] = {}
     for cname, (prefix, craw) in raw_specs.items():
@@ -590,7 +611,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         components=components, connections=connections, metrics=metrics, data=data,
         metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
         extract_limit_bytes=extract_limit, limits=limit_values, step_control=step_control,
-        events=events,
+        events=events, workers=workers,
     )
 
 
@@ -682,14 +703,18 @@ class _DefaultExperiment:
 
             self._found = {}
             base_dir = Path(self.source).parent if Path(self.source).suffix else Path.cwd()
+            seen: dict[str, dict] = {}
             for cname, (_prefix, raw) in self.raw.items():
                 target = raw.get("fmu")
                 if not isinstance(target, str) or not target.strip():
                     continue
-                try:
-                    de = read_fmu(resolve_fmu(target, base_dir)).default_experiment()
-                except (FmuFileError, OSError, RuntimeError):
-                    continue  # the component check reports an unusable FMU itself
+                if target not in seen:
+                    try:
+                        seen[target] = read_fmu(resolve_fmu(target, base_dir)
+                                                ).default_experiment()
+                    except (FmuFileError, OSError, RuntimeError):
+                        seen[target] = {}  # the component check reports it itself
+                de = seen[target]
                 for k, v in de.items():
                     self._found.setdefault(k, (v, cname))
         return self._found
@@ -766,7 +791,7 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
             or not 0 <= retries <= MAX_RETRIES:
         raise ScenarioError(source, f"{prefix}.retries", f"expected a whole number from 0 to "
                             f"{MAX_RETRIES}, got {retries!r}")
-    for fmu_only in ("retries", "interface", "rtol", "atol", "isolation", "timeout_s"):
+    for fmu_only in ("retries", "interface", "rtol", "atol", "thread_safe"):
         if fmu_only in raw and kind != "fmu" and raw[fmu_only] != 0:
             raise ScenarioError(source, f"{prefix}.{fmu_only}", f"{fmu_only} is for FMUs; this "
                                 "component has 'type'")
@@ -783,20 +808,25 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
         timeout = _number(source, f"{prefix}.timeout_s", raw["timeout_s"], positive=True)
     isolation = raw.get("isolation")
     if isolation is None:
-        # Default (resolved with the FMU's interface, see FMUComponent); a step timeout
-        # needs the FMU in a process of its own.
+        # Default (for an FMU resolved with its interface, see FMUComponent; a Python
+        # component runs in this process); a step timeout needs a process of its own.
         isolation = "process" if timeout is not None else None
     elif isolation not in ISOLATIONS:
         raise ScenarioError(source, f"{prefix}.isolation",
                             f"expected one of {list(ISOLATIONS)}, got {isolation!r}")
     if timeout is not None and isolation != "process":
-        raise ScenarioError(source, f"{prefix}.timeout_s", "a step timeout needs the FMU in a "
-                            "process of its own; expected isolation = \"process\" (or no "
-                            "isolation key)")
+        raise ScenarioError(source, f"{prefix}.timeout_s", "a step timeout needs the "
+                            "component in a process of its own; expected isolation = "
+                            "\"process\" (or no isolation key)")
+    thread_safe = raw.get("thread_safe")
+    if thread_safe is not None and not isinstance(thread_safe, bool):
+        raise ScenarioError(source, f"{prefix}.thread_safe",
+                            f"expected true or false, got {thread_safe!r}")
     return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
                          parameters=dict(params), map=dict(mapping), record=record,
                          retries=retries, interface=interface, rtol=tols.get("rtol"),
-                         atol=tols.get("atol"), isolation=isolation, timeout_s=timeout)
+                         atol=tols.get("atol"), isolation=isolation, timeout_s=timeout,
+                         thread_safe=thread_safe)
 
 
 def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]

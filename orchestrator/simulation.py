@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from . import child
 from .errors import ComponentError, ScenarioError
-from .fmi import host
 from .fmi.backend import keep_cwd
 from .master import Master
 from .metrics import TrackingMetrics, jsonable
@@ -296,6 +296,7 @@ class Simulation:
         metrics["completed"] = m.error is None and m.finished
         metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
         metrics["rejected_steps"] = m.rejected_steps
+        metrics["batch_stepping"] = m.batches
         metrics["algebraic_loops"] = [
             {"signals": lp.signals, "handled": sc.loops.mode} for lp in self.system.loops]
         stop = m.stop_request
@@ -402,16 +403,16 @@ def _stop_on_signals(master: Master):
         if master.stop_requested:
             raise KeyboardInterrupt(master.stop_requested)
         master.stop_requested = f"interrupted by {signal.Signals(signum).name}"
-        host.STOP.set()  # an FMU's process busy in a step is killed within half a second
+        child.STOP.set()  # an FMU's process busy in a step is killed within half a second
 
-    host.STOP.clear()
+    child.STOP.clear()
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
-        host.STOP.clear()
+        child.STOP.clear()
 
 
 def _describe(error: BaseException, t: float) -> str:

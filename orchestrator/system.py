@@ -28,6 +28,7 @@ and the master solves them by fixed-point iteration (or, with
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
@@ -126,23 +127,39 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
     """
     src = scenario.source
     built: dict[str, Any] = {}
+    paths: dict[str, Path] = {}  # target -> file: a built-in is checked for rebuild once
     try:
         for cname in scenario.order:
             spec = scenario.components[cname]
             if spec.kind == "fmu":
-                path = resolve_fmu(spec.target, scenario.base_dir)
+                path = paths.get(spec.target)
+                if path is None:
+                    path = paths[spec.target] = resolve_fmu(spec.target, scenario.base_dir)
                 built[cname] = FMUComponent(
                     path, cname, spec.parameters, spec.map, src, retries=spec.retries,
                     interface=spec.interface, stop_time=scenario.stop_time,
                     tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes,
                     isolation=spec.isolation, timeout_s=spec.timeout_s, atol=spec.atol,
-                    trusted=spec.target.strip().lower() in BUILTIN_FMU_NAMES)
+                    trusted=spec.target.strip().lower() in BUILTIN_FMU_NAMES,
+                    thread_safe=spec.thread_safe)
             else:
                 if spec.map:
                     raise ScenarioError(src, f"components.{cname}.map",
                                         "map is for FMUs; a Python component uses its own names")
-                built[cname] = load_python_component(spec.target, spec.parameters, cname,
-                                                     src, allow_modules, scenario.shared)
+                if spec.isolation == "process":
+                    from .python_host import ProcessComponent
+
+                    built[cname] = ProcessComponent(spec.target, spec.parameters, cname, src,
+                                                    allow_modules, scenario.shared,
+                                                    timeout_s=spec.timeout_s)
+                else:
+                    built[cname] = load_python_component(spec.target, spec.parameters,
+                                                         cname, src, allow_modules,
+                                                         scenario.shared)
+        for comp in built.values():  # components building in their own processes
+            ready = getattr(comp, "ready", None)
+            if callable(ready):
+                ready()
         _check_once_per_process(scenario, built)
         _check_shared_facts(scenario, built)
         system = System(scenario=scenario, components=built)
@@ -204,19 +221,25 @@ def _check_events(system: System) -> None:
 
 def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
     """Facts that components must agree on (each lists its own in ``shared_facts``, e.g.
-    the reference trajectory of a controller and of the reference component): two
-    components holding different values are refused."""
-    holders: dict[str, tuple[str, Any]] = {}
+    the reference trajectory of a controller and of the reference component): a
+    component that was not told the fact (it holds its default) and another holding a
+    different value are refused. Components each given their own value in their
+    ``parameters`` table may differ: several robots, each with its own trajectory."""
+    holders: dict[str, list[tuple[str, Any, bool]]] = {}
     for cname, comp in built.items():
+        told = scenario.components[cname].parameters
         for fact in getattr(comp, "shared_facts", ()) or ():
             value = getattr(comp, fact, None)
-            if fact in holders and holders[fact][1] != value:
-                other = holders[fact][0]
+            mine = fact in told
+            for other, held, theirs in holders.get(fact, ()):
+                if mine and theirs or held == value:
+                    continue
                 raise ScenarioError(scenario.source, f"components.{cname}.parameters.{fact}",
                                     f"{cname} and {other} hold different {fact} values "
-                                    f"({value!r} vs {holders[fact][1]!r}); state it once in "
-                                    "[shared] so that every component uses the same")
-            holders.setdefault(fact, (cname, value))
+                                    f"({value!r} vs {held!r}); state it once in [shared] "
+                                    "so that every component uses the same, or give each "
+                                    "its own in its parameters")
+            holders.setdefault(fact, []).append((cname, value, mine))
 
 
 def _kinds(comp) -> dict[str, str]:

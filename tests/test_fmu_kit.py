@@ -122,8 +122,8 @@ def test_names_are_the_published_ones():
     assert NAMES == (
         "Types2", "Feedthrough2", "Loop2", "Stop2", "Faults2", "NullInstance2", "Once2",
         "FixedStep2", "Experiment2", "Names2", "BouncingBall2", "Stiff2", "TimeEvents2",
-        "Integrator2", "Types3", "Arrays3", "Stop3", "Faults3", "Scheduled3", "BouncingBall3",
-        "Clocked3",
+        "Integrator2", "Overlap2", "Types3", "Arrays3", "Stop3", "Faults3", "Scheduled3",
+        "BouncingBall3", "Clocked3",
     )
     with pytest.raises(KitBuildError, match="unknown test FMU"):
         build("NoSuchFMU", Path("/nonexistent"))
@@ -597,6 +597,16 @@ def test_integrator2_constant_input(test_fmu, fmi_type):
     r = simulate_fmu(str(test_fmu("Integrator2")), fmi_type=fmi_type, input=signals,
                      start_values={"gain": gain, "x0": x0}, output=["y"])
     np.testing.assert_allclose(r["y"], x0 + gain * u * r["time"], rtol=0, atol=1e-9)
+
+
+def test_overlap2_alone_never_overlaps(test_fmu):
+    """One thread (FMPy's loop): y = u t and overlap stays 1; the master's thread tests
+    (tests/test_parallel.py) see it reach 2 when steps do run together."""
+    r = simulate_fmu(str(test_fmu("Overlap2")), fmi_type="CoSimulation", stop_time=0.2,
+                     output_interval=0.01, start_values={"u": 1.5, "hold_us": 10.0},
+                     output=["y", "overlap"])
+    np.testing.assert_allclose(r["y"], 1.5 * r["time"], rtol=0, atol=1e-12)
+    assert set(r["overlap"][1:]) == {1.0}
 
 
 def test_integrator2_pair_in_a_loop(test_fmu, tmp_path):

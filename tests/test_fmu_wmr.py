@@ -279,7 +279,9 @@ def test_unknown_fmu_name(tmp_path):
         build_fmu("nope", tmp_path)
 
 
-def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
+def test_validate_fmu_file_accepts_model_exchange_only(wmr_fmu, tmp_path):
+    """Without its CoSimulation element WMR is a model-exchange FMU, which the master
+    integrates itself: valid, and its smoke run passes."""
     import re
 
     from orchestrator.validate import validate_fmu_file
@@ -294,8 +296,7 @@ def test_validate_fmu_file_refuses_model_exchange_only(wmr_fmu, tmp_path):
         for item in src.infolist():
             data = xml.encode() if item.filename == "modelDescription.xml" else src.read(item)
             dst.writestr(item, data)
-    problems = validate_fmu_file(me)
-    assert len(problems) == 1 and "model exchange" in problems[0], problems
+    assert validate_fmu_file(me) == []
 
 
 @pytest.mark.parametrize("fixture, binary", [("wmr_fmu", "linux64/WMR.so"),

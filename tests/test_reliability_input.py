@@ -449,11 +449,11 @@ def _rewrite(src: Path, dst: Path, edit) -> Path:
     return dst
 
 
-def _model_exchange_only(name, data):
+def _no_interface(name, data):
     if name == "modelDescription.xml":
-        text = data.decode()
-        text = re.sub(r"<CoSimulation\b", "<ModelExchange", text)
-        text = text.replace("</CoSimulation>", "</ModelExchange>")
+        text = re.sub(r"\s*<(CoSimulation|ModelExchange)\b[^>]*[^/]>.*?</\1>", "",
+                      data.decode(), flags=re.S)
+        text = re.sub(r"\s*<(CoSimulation|ModelExchange)\b[^>]*/>", "", text)
         return name, text.encode()
     return name, data
 
@@ -477,9 +477,8 @@ FMU_CASES = {
         lambda tmp, fmu: _rewrite(fmu, tmp / "w.fmu", lambda n, d: (n.replace(
             "binaries/linux64/WMR.so", "binaries/darwin64/WMR.dylib"), d)),
         "no binary for this platform"),
-    "model exchange only": (lambda tmp, fmu: _rewrite(fmu, tmp / "me.fmu",
-                                                      _model_exchange_only),
-                            "model exchange"),
+    "no interface": (lambda tmp, fmu: _rewrite(fmu, tmp / "none.fmu", _no_interface),
+                     "offers no interface"),
     "corrupt binary": (
         lambda tmp, fmu: _rewrite(fmu, tmp / "c.fmu", lambda n, d: (n, b"\x7fELF garbage")
                                   if n.endswith(".so") else (n, d)),

@@ -22,7 +22,7 @@ import tempfile
 import threading
 import zipfile
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 __all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "Extraction", "check_archive",
@@ -130,6 +130,7 @@ class Extraction:
 
     folder: Path
     users: int = 0
+    checked: set = field(default_factory=set)  #: limits the archive was checked against
 
 
 _lock = threading.Lock()
@@ -157,6 +158,17 @@ def extract(path: Path, limit_bytes: int | None = None) -> Extraction:
     ArchiveError
     """
     path = Path(path)
+    try:
+        st = path.stat()
+    except OSError:
+        st = None
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns) if st is not None else None
+    with _lock:
+        found = _cache.get(key)
+        if found is not None and found.folder.is_dir() and limit_bytes in found.checked:
+            _cache.move_to_end(key)
+            found.users += 1
+            return found
     check_archive(path, limit_bytes)
     st = path.stat()
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
@@ -165,6 +177,7 @@ def extract(path: Path, limit_bytes: int | None = None) -> Extraction:
         if found is not None and found.folder.is_dir():
             _cache.move_to_end(key)
             found.users += 1
+            found.checked.add(limit_bytes)
             return found
         folder = Path(tempfile.mkdtemp(prefix=f"{path.stem[:40]}-", dir=_cache_root()))
         try:
@@ -173,7 +186,7 @@ def extract(path: Path, limit_bytes: int | None = None) -> Extraction:
         except (OSError, zipfile.BadZipFile) as exc:
             shutil.rmtree(folder, ignore_errors=True)
             raise ArchiveError(f"{str(path)!r}: extracting failed ({exc})") from None
-        entry = Extraction(folder, users=1)
+        entry = Extraction(folder, users=1, checked={limit_bytes})
         _cache[key] = entry
         _evict()
         return entry

@@ -25,8 +25,10 @@ array of 3 contributes 3 values for its one value reference. A failed call raise
 from __future__ import annotations
 
 import contextlib
+import copy
 import ctypes
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -134,6 +136,57 @@ def keep_cwd() -> Iterator[None]:
             with contextlib.suppress(OSError):
                 if os.getcwd() != cwd:
                     os.chdir(cwd)
+
+
+_LOADERS: dict[tuple[str, str, str], list] = {}
+_LOADERS_LOCK = threading.Lock()
+
+
+def load_library(cls: type, folder: str, identifier: str, token: str,
+                 instance_name: str) -> tuple[Any, tuple[str, str, str]]:
+    """FMPy's loader object (``cls``: ``FMU2Slave``, ``FMU3Model``, ...) for one instance.
+
+    The first instance of an extracted FMU loads its shared library and lets FMPy declare
+    the API's argument types; later instances of the same extraction get a copy of that
+    loader (the same library handle and declared functions, their own instance name and
+    component), which makes the hundredth instance as cheap to create as a call to
+    ``instantiate``. Pass the returned key to :func:`unload_library` when the instance is
+    freed: the library is unloaded with its last instance.
+
+    Raises
+    ------
+    Exception
+        Whatever FMPy raises when the library cannot be loaded.
+    """
+    key = (cls.__name__, os.path.realpath(folder), identifier)
+    with _LOADERS_LOCK:
+        entry = _LOADERS.get(key)
+        if entry is None:
+            with keep_cwd():
+                template = cls(guid=token, unzipDirectory=str(folder),
+                               modelIdentifier=identifier, instanceName=instance_name)
+            entry = _LOADERS[key] = [template, 0]
+        entry[1] += 1
+        loader = copy.copy(entry[0])
+    loader.instanceName = instance_name
+    loader.component = None
+    loader.callbacks = None
+    return loader, key
+
+
+def unload_library(key: tuple[str, str, str]) -> None:
+    """One instance fewer of the library loaded by :func:`load_library`; the last one
+    unloads it (an unloadable library is left to the operating system)."""
+    with _LOADERS_LOCK:
+        entry = _LOADERS.get(key)
+        if entry is None:
+            return
+        entry[1] -= 1
+        if entry[1] > 0:
+            return
+        del _LOADERS[key]
+    with contextlib.suppress(Exception):
+        entry[0].freeLibrary()
 
 
 def bind_io(inputs: Sequence[IoGroup], outputs: Sequence[IoGroup],

@@ -29,6 +29,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -284,8 +285,18 @@ def _start_int(raw: Any) -> int | None:
     return int(value) if value.is_integer() else None
 
 
+_READ: dict[tuple, FmuInfo] = {}
+_READ_LOCK = threading.Lock()
+_READ_KEEP = 64  # files remembered; a system rarely holds more distinct FMU files
+
+
 def read_fmu(path: Path | str, limit_bytes: int | None = None) -> FmuInfo:
-    """Check an FMU file and read its model description.
+    """Check an FMU file and read its model description, once per file.
+
+    The result is remembered by the file's resolved path, size and modification time (and
+    the limit), so a hundred instances of one FMU cost one check and one parse, and a
+    rebuilt file is read anew. The returned object is shared: treat it as read-only
+    (:meth:`FmuInfo.resolve_shapes` returns a new one).
 
     Parameters
     ----------
@@ -306,6 +317,25 @@ def read_fmu(path: Path | str, limit_bytes: int | None = None) -> FmuInfo:
         resolved.
     """
     path = Path(path)
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns, limit_bytes)
+    except OSError:
+        key = None  # check_archive names what is wrong with the file
+    with _READ_LOCK:
+        found = _READ.get(key) if key is not None else None
+    if found is not None:
+        return found
+    info = _read_fmu(path, limit_bytes)
+    if key is not None:
+        with _READ_LOCK:
+            if len(_READ) >= _READ_KEEP:
+                _READ.pop(next(iter(_READ)))
+            _READ[key] = info
+    return info
+
+
+def _read_fmu(path: Path, limit_bytes: int | None) -> FmuInfo:
     try:
         members = check_archive(path, limit_bytes)
     except ArchiveError as exc:

@@ -25,7 +25,8 @@ from .backend import (
     IoGroup,
     StepOutcome,
     bind_io,
-    keep_cwd,
+    load_library,
+    unload_library,
 )
 from .description import FmuInfo
 
@@ -55,8 +56,9 @@ class Fmi2Backend:
 
     Notes
     -----
-    Constructing the backend loads the shared library, which runs its constructors:
-    native code of the FMU runs from here on.
+    Constructing the first backend of an extracted FMU loads its shared library, which
+    runs its constructors: native code of the FMU runs from here on. Later instances
+    share the loaded library (:func:`.backend.load_library`).
     """
 
     fmi_version = 2
@@ -74,10 +76,8 @@ class Fmi2Backend:
         self._env = None
         self._fmu = None
         try:
-            with keep_cwd():
-                self._fmu = cls(guid=info.token, unzipDirectory=str(folder),
-                                modelIdentifier=info.model_identifier(interface),
-                                instanceName=instance_name)
+            self._fmu, self._library = load_library(
+                cls, str(folder), info.model_identifier(interface), info.token, instance_name)
         except Exception as exc:  # FMPy raises bare Exceptions when loading fails
             raise FmiError("loading the shared library", ERROR, str(exc)) from None
         self._dll = self._fmu.dll
@@ -143,11 +143,8 @@ class Fmi2Backend:
             logs.unregister(self._env)
             self._env = None
         if self._fmu is not None:
-            fmu, self._fmu = self._fmu, None
-            try:
-                fmu.freeLibrary()
-            except Exception:  # an unloadable library is the operating system's to clean
-                pass
+            self._fmu = None
+            unload_library(self._library)
 
     # -- values ----------------------------------------------------------------------
     def _raw(self, direction: str, fmi_type: str):

@@ -24,7 +24,8 @@ from .backend import (
     IoGroup,
     StepOutcome,
     bind_io,
-    keep_cwd,
+    load_library,
+    unload_library,
 )
 from .description import FmuInfo
 
@@ -58,10 +59,8 @@ class Fmi3Backend:
         self._fmu = None
         self._experiment = (0.0, None, None)
         try:
-            with keep_cwd():
-                self._fmu = cls(guid=info.token, unzipDirectory=str(folder),
-                                modelIdentifier=info.model_identifier(interface),
-                                instanceName=instance_name)
+            self._fmu, self._library = load_library(
+                cls, str(folder), info.model_identifier(interface), info.token, instance_name)
         except Exception as exc:  # FMPy raises bare Exceptions when loading fails
             raise FmiError("loading the shared library", ERROR, str(exc)) from None
         self._dll = self._fmu.dll
@@ -128,11 +127,8 @@ class Fmi3Backend:
             finally:
                 self._fmu.component = None
         if self._fmu is not None:
-            fmu, self._fmu = self._fmu, None
-            try:
-                fmu.freeLibrary()
-            except Exception:  # an unloadable library is the operating system's to clean
-                pass
+            self._fmu = None
+            unload_library(self._library)
 
     # -- values ----------------------------------------------------------------------
     def _raw(self, direction: str, fmi_type: str):

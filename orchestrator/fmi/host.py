@@ -20,31 +20,19 @@ from __future__ import annotations
 
 import base64
 import json
-import os
-import select
-import signal
 import struct
-import subprocess
-import sys
-import threading
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..child import STOP, ChildProcess
 from . import logs
 from .backend import ERROR, FmiError, IoGroup, StepOutcome
 from .description import FmuInfo
-from .protocol import CALL, ERR, HEAD, OUTCOME, READ, STEP, STEPPED, WRITE
+from .protocol import CALL, ERR, OUTCOME, READ, STEP, STEPPED, WRITE
 
 __all__ = ["HostDied", "ProcessBackend", "STOP"]
 
-#: Set (by the run's signal handler) to make waiting calls give up: the child is killed
-#: and the call raises KeyboardInterrupt within half a second.
-STOP = threading.Event()
-_HEAD = HEAD
-#: Seconds between checks of :data:`STOP` while waiting for the child.
-_POLL = 0.1
 #: Longest wait for calls other than a step when a step timeout is set (s).
 _CALL_TIMEOUT_MIN = 60.0
 
@@ -58,17 +46,6 @@ class HostDied(FmiError):
 
     def __str__(self) -> str:
         return self.detail
-
-
-def _how(code: int | None) -> str:
-    if code is None:
-        return "is still running"
-    if code < 0:
-        try:
-            return f"was ended by signal {signal.Signals(-code).name}"
-        except ValueError:
-            return f"was ended by signal {-code}"
-    return f"exited with status {code}"
 
 
 class ProcessBackend:
@@ -101,86 +78,13 @@ class ProcessBackend:
         self._step_io: int | None = None
         self._step_packed = True
         self._pending: StepOutcome | None = None
-        r_req, w_req = os.pipe()
-        r_rep, w_rep = os.pipe()
-        env = dict(os.environ)
-        # The child imports this package from where this process found it.
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "orchestrator.fmi.host_child", str(r_req), str(w_rep)],
-            pass_fds=(r_req, w_rep), env=env, stdin=subprocess.DEVNULL,
-            start_new_session=True)
-        os.close(r_req)
-        os.close(w_rep)
-        self._w, self._r = w_req, r_rep
-        os.set_blocking(r_rep, False)
-        self._buf = b""
+        self._child = ChildProcess("orchestrator.fmi.host_child", "the FMU's process",
+                                   HostDied)
+        self._send, self._recv = self._child.send, self._child.recv
         self._call("open", str(info.path), interface, str(folder), instance_name,
                    bool(logging_on), info.fmi_version, dict(structural or {}))
 
-    # -- transport ---------------------------------------------------------------------
-    def _send(self, code: bytes, payload: bytes = b"") -> None:
-        data = _HEAD.pack(len(payload), code) + payload
-        try:
-            while data:
-                data = data[os.write(self._w, data):]
-        except (BrokenPipeError, OSError):
-            self._died("a request")
-
-    def _recv(self, what: str, timeout: float | None) -> tuple[bytes, bytes]:
-        """The next reply; waits until it is complete, the child dies, the call times
-        out or a stop is requested (see the module docstring)."""
-        buf = self._buf
-        start = None
-        while True:
-            if len(buf) >= _HEAD.size:
-                n, code = _HEAD.unpack_from(buf)
-                end = _HEAD.size + n
-                if len(buf) >= end:
-                    self._buf = buf[end:]
-                    return code, bytes(buf[_HEAD.size:end])
-            try:
-                chunk = os.read(self._r, 65536)
-            except BlockingIOError:
-                chunk = None
-            if chunk:
-                buf = buf + chunk
-                continue
-            if chunk == b"":
-                self._buf = buf
-                self._died(what)
-            # Nothing yet: wait on the pipe, in slices so that a stop request is seen.
-            now = time.monotonic()
-            if start is None:
-                start = now
-            left = None if timeout is None else timeout - (now - start)
-            if left is not None and left <= 0:
-                self._kill()
-                raise HostDied(f"{what} did not return within timeout_s = {timeout:g} s; the "
-                               "FMU's process was killed")
-            if STOP.is_set():
-                self._kill()
-                raise KeyboardInterrupt(f"stopped while {what} was running; the FMU's "
-                                        "process was killed")
-            select.select([self._r], [], [], _POLL if left is None else min(_POLL, left))
-
-    def _died(self, what: str):
-        try:
-            code = self._proc.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            self._kill()
-            code = self._proc.returncode
-        raise HostDied(f"the FMU's process {_how(code)} during {what}")
-
-    def _kill(self) -> None:
-        if self._proc.poll() is None:
-            try:
-                os.killpg(self._proc.pid, signal.SIGKILL)
-            except OSError:
-                self._proc.kill()
-            self._proc.wait()
-
+    # -- transport (orchestrator.child) ---------------------------------------------
     def _timeout(self, step: bool) -> float | None:
         if self.timeout_s is None:
             return None
@@ -315,26 +219,17 @@ class ProcessBackend:
 
     def free(self) -> None:
         """Free the instance and end the child (killed if it does not end at once)."""
-        if self._proc.poll() is None:
+        if self._child.alive():
             try:
                 self._call("free")
             except (FmiError, HostDied, KeyboardInterrupt):
                 pass
-        for fd in (self._w, self._r):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        self._w = self._r = -1
-        try:
-            self._proc.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            self._kill()
+        self._child.close()
 
     @property
     def pid(self) -> int:
         """The child's process id."""
-        return self._proc.pid
+        return self._child.pid
 
 
 def _enc(value: Any) -> Any:

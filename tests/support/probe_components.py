@@ -144,3 +144,85 @@ class Stuck:
 
     def terminate(self):
         pass
+
+
+class Busy:
+    """A sampled component whose step takes ``hold_s`` seconds of wall time and reports
+    when it ran: outputs ``start`` and ``end`` (``time.monotonic()`` at the step's start
+    and end, a clock shared by every process of the machine), ``y = gain * (u + t)``.
+    Used to see that steps of components in their own processes run at the same time."""
+
+    sampled = True
+    inputs = ("u",)
+    outputs = ("y", "start", "end")
+    optional_inputs = ("u",)
+
+    def __init__(self, gain: float = 1.0, hold_s: float = 0.0):
+        self.gain = gain
+        self.hold_s = hold_s
+        self.u = 0.0
+        self.out = {"y": 0.0, "start": 0.0, "end": 0.0}
+        self.step_times: list[float] = []
+        self.events: list[dict] = []
+
+    def initialize(self, t0, step):
+        self.events.append({"time": t0, "kind": "busy_ready", "message": "initialised"})
+
+    def set_inputs(self, values):
+        self.u = float(values.get("u", self.u))
+
+    def do_step(self, t, h):
+        import time
+
+        start = time.monotonic()
+        if self.hold_s > 0:
+            time.sleep(self.hold_s)
+        self.out = {"y": self.gain * (self.u + t), "start": start, "end": time.monotonic()}
+        self.step_times.append(self.out["end"] - start)
+
+    def get_outputs(self):
+        return dict(self.out)
+
+    def set_parameters(self, values):
+        self.gain = float(values.get("gain", self.gain))
+
+    def terminate(self):
+        pass
+
+
+class Dies:
+    """A sampled source of ``u_r`` that ends its own process at ``t >= at`` (s):
+    ``how`` is ``"exit"`` (``os._exit(3)``), ``"segfault"`` (SIGSEGV to itself) or
+    ``"raise"`` (a ValueError)."""
+
+    sampled = True
+    inputs = ()
+    outputs = ("u_r",)
+
+    def __init__(self, at: float = 0.5, how: str = "exit"):
+        if how not in ("exit", "segfault", "raise"):
+            raise ValueError(f"how must be 'exit', 'segfault' or 'raise', got {how!r}")
+        self.at, self.how = at, how
+
+    def initialize(self, t0, step):
+        pass
+
+    def set_inputs(self, values):
+        pass
+
+    def do_step(self, t, h):
+        import os
+        import signal
+
+        if t >= self.at - 1e-12:
+            if self.how == "exit":
+                os._exit(3)
+            if self.how == "segfault":
+                os.kill(os.getpid(), signal.SIGSEGV)
+            raise ValueError(f"Dies was asked to fail at t = {self.at}")
+
+    def get_outputs(self):
+        return {"u_r": 1.0}
+
+    def terminate(self):
+        pass

@@ -57,6 +57,7 @@ _SPECS: dict[str, _Spec] = {
     "Stiff2": _Spec(2, "stiff2.c"),
     "TimeEvents2": _Spec(2, "time_events2.c"),
     "Integrator2": _Spec(2, "integrator2.c"),
+    "Overlap2": _Spec(2, "overlap2.c"),
     # FMI 3.0
     "Types3": _Spec(3, "types3.c"),
     "Arrays3": _Spec(3, "arrays3.c"),

@@ -1,0 +1,164 @@
+"""Many FMUs per tick: the C batch stepper and its threads (orchestrator.fmi.native).
+
+Stepping the co-simulation FMUs of one rate in one C call per thread must change nothing
+but the speed: every recorded value equals the one-at-a-time Python path bit for bit, for
+Jacobi and Gauss-Seidel, one thread or several. Instances of an FMU file that is not known
+to be reentrant must never step at the same moment (Overlap2 of the test kit counts it).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.fmi import native
+from orchestrator.observers import read_signals_csv
+
+
+def fleet(tmp_path, n: int, *, algorithm: str = "jacobi", workers="auto", fmu: str = "wmr",
+          extra: str = "", name: str = "fleet") -> str:
+    """A scenario of ``n`` WMR plants, each driven by its own voltage schedule and with its
+    own mass, so that a mix-up between instances would show."""
+    times = [0.0, 0.4, 0.9]
+    outs = []
+    for i in range(n):
+        outs.append(f"r{i} = [{6.0 + i}, {-2.0 + 0.5 * i}, 3.0]")
+        outs.append(f"l{i} = [{3.0 - 0.25 * i}, 4.0, {-1.0 - i}]")
+    conns = ", ".join(f'["drive.r{i}", "p{i}.u_r"], ["drive.l{i}", "p{i}.u_l"]'
+                      for i in range(n))
+    workers_line = f'workers = "{workers}"' if workers == "auto" else f"workers = {workers}"
+    lines = [f'name = "{name}"', f"connections = [{conns}]", "[simulation]",
+             "stop_time = 1.2", "base_step = 0.02", f'algorithm = "{algorithm}"',
+             workers_line, "[components.drive]", 'type = "components.sources:Schedule"',
+             "step = 0.1", f"parameters = {{ times = {times}, {', '.join(outs)} }}"]
+    for i in range(n):
+        lines += [f"[components.p{i}]", f'fmu = "{fmu}"', "step = 0.02",
+                  f"parameters = {{ m_c = {30.0 + 2.0 * i} }}", extra]
+    p = tmp_path / f"{name}.toml"
+    p.write_text("\n".join(lines) + "\n")
+    return str(p)
+
+
+def run(path, out):
+    code = main(["run", str(path), "--out", str(out), "--no-plots"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    return code, read_signals_csv(out / "signals.csv"), metrics
+
+
+@pytest.fixture
+def python_path(monkeypatch):
+    """Make the master step every FMU from Python, as without a C compiler."""
+    def off():
+        monkeypatch.setattr(native, "stepper", lambda: None)
+    return off
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_batch_stepping_is_bit_identical_to_one_at_a_time(tmp_path, python_path, algorithm):
+    path = fleet(tmp_path, 10, algorithm=algorithm, workers=2)
+    code, (t, batched), m = run(path, tmp_path / "batched")
+    assert code == 0 and m["completed"]
+    [group] = m["batch_stepping"]
+    assert sorted(group["components"]) == sorted(f"p{i}" for i in range(10))
+    assert group["threads"] == 2 and group["step"] == pytest.approx(0.02)
+
+    code1, (_, one_thread), m1 = run(fleet(tmp_path, 10, algorithm=algorithm, workers=1,
+                                           name="one"), tmp_path / "one")
+    assert code1 == 0 and m1["batch_stepping"][0]["threads"] == 1
+
+    python_path()
+    code2, (t2, plain), m2 = run(fleet(tmp_path, 10, algorithm=algorithm, workers=2,
+                                       name="plain"), tmp_path / "plain")
+    assert code2 == 0 and m2["batch_stepping"] == []
+    np.testing.assert_array_equal(t, t2)
+    assert set(batched) == set(plain) == set(one_thread)
+    for key in plain:
+        np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
+        np.testing.assert_array_equal(one_thread[key], plain[key], err_msg=key)
+    # the instances really differ, so a mix-up would have shown
+    assert len({float(batched[f"p{i}.x"][-1]) for i in range(10)}) == 10
+
+
+def test_fmi3_plants_are_batched_too(tmp_path, python_path):
+    code, (_, batched), m = run(fleet(tmp_path, 8, fmu="wmr3", workers=2), tmp_path / "b")
+    assert code == 0 and len(m["batch_stepping"][0]["components"]) == 8
+    python_path()
+    code, (_, plain), _ = run(fleet(tmp_path, 8, fmu="wmr3", name="p"), tmp_path / "p")
+    assert code == 0
+    for key in plain:
+        np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
+
+
+def test_auto_workers_keep_small_systems_on_one_thread(tmp_path):
+    code, _, m = run(fleet(tmp_path, 3), tmp_path / "out")
+    assert code == 0 and m["batch_stepping"][0]["threads"] == 1
+
+
+def overlap_system(tmp_path, overlap_fmu, n: int, thread_safe: bool | None) -> str:
+    safe = "" if thread_safe is None else f"thread_safe = {str(thread_safe).lower()}"
+    lines = ['name = "overlap"', "[simulation]", "stop_time = 0.2", "base_step = 0.01",
+             "workers = 2"]
+    for i in range(n):
+        lines += [f"[components.o{i}]", f'fmu = "{overlap_fmu}"', "step = 0.01",
+                  'isolation = "none"', f"parameters = {{ u = {1.0 + i}, hold_us = 300 }}",
+                  safe]
+    p = tmp_path / f"overlap-{thread_safe}.toml"
+    p.write_text("\n".join(lines) + "\n")
+    return str(p)
+
+
+def test_fmu_not_known_to_be_reentrant_never_steps_concurrently(tmp_path, test_fmu):
+    f = test_fmu("Overlap2")
+    code, (t, sig), m = run(overlap_system(tmp_path, f, 8, None), tmp_path / "out")
+    assert code == 0 and m["completed"]
+    assert len(m["batch_stepping"][0]["components"]) == 8
+    assert max(sig[f"o{i}.overlap"].max() for i in range(8)) == 1.0
+    for i in range(8):  # y = (1 + i) t exactly, on every row
+        np.testing.assert_allclose(sig[f"o{i}.y"], (1.0 + i) * t, rtol=0, atol=1e-12)
+
+
+def test_thread_safe_fmu_steps_on_two_threads_at_once(tmp_path, test_fmu):
+    """The other side of the test above: declared reentrant, the same instances do run
+    concurrently, so the counter can see it."""
+    f = test_fmu("Overlap2")
+    code, (t, sig), m = run(overlap_system(tmp_path, f, 8, True), tmp_path / "out")
+    assert code == 0 and m["batch_stepping"][0]["threads"] == 2
+    assert max(sig[f"o{i}.overlap"].max() for i in range(8)) == 2.0
+    for i in range(8):
+        np.testing.assert_allclose(sig[f"o{i}.y"], (1.0 + i) * t, rtol=0, atol=1e-12)
+
+
+def test_failing_fmu_in_a_batch_is_named(tmp_path, test_fmu):
+    """Faults2 mode 5 returns fmi2Error at t >= 0.5 from inside the batch: the run ends
+    with exit 1 naming that component and time, rows before it kept."""
+    f, ok = test_fmu("Faults2"), test_fmu("Overlap2")
+    lines = ['name = "fault"', "[simulation]", "stop_time = 1.0", "base_step = 0.1",
+             "workers = 2"]
+    for i in range(7):
+        lines += [f"[components.o{i}]", f'fmu = "{ok}"', "step = 0.1", 'isolation = "none"',
+                  "parameters = { hold_us = 0 }"]
+    lines += ["[components.bad]", f'fmu = "{f}"', "step = 0.1", 'isolation = "none"',
+              "parameters = { mode = 5, fault_time = 0.5 }"]
+    p = tmp_path / "fault.toml"
+    p.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    code = main(["run", str(p), "--out", str(out), "--no-plots"])
+    assert code == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False
+    assert "bad" in m["error"] and "0.5" in m["error"]
+    t, _ = read_signals_csv(out / "signals.csv")
+    assert t[-1] == pytest.approx(0.5)
+
+
+def test_workers_key_checked(tmp_path):
+    p = fleet(tmp_path, 2, workers=0)
+    assert main(["run", p, "--out", str(tmp_path / "o"), "--no-plots"]) == 2
+
+
+def test_thread_safe_key_checked(tmp_path):
+    p = fleet(tmp_path, 2, extra='thread_safe = "yes"')
+    assert main(["run", p, "--out", str(tmp_path / "o"), "--no-plots"]) == 2
