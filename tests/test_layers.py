@@ -116,3 +116,80 @@ def test_components_import_each_other_at_module_level(name):
     late = [f"line {node.lineno}: {target}" for target, node in _imports(tree)
             if target.startswith(PACKAGE + ".") and id(node) not in top]
     assert not late, f"{name} imports components late: {late}"
+
+
+# -- the engine: orchestrator/ (with orchestrator/fmi/) imports nothing above it ---------------
+ENGINE = Path(__file__).resolve().parents[1] / "orchestrator"
+#: What the engine must never import: the layers built on it.
+ABOVE_ENGINE = ("components", "wmr_experiments", "wmr_benchmarks", "benchmarks")
+
+
+def _engine_modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted(ENGINE.rglob("*.py")):
+        parts = p.relative_to(ENGINE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = p
+    return out
+
+
+def _engine_imports(name: str, path: Path) -> list[str]:
+    package = name if path.stem == "__init__" else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out += [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[:len(anchor) - (node.level - 1)]
+                base = ".".join([*anchor, base] if base else anchor)
+            out.append(base)
+            out += [f"{base}.{alias.name}" for alias in node.names]
+    return out
+
+
+def test_the_engine_graph_is_read():
+    mods = _engine_modules()
+    assert {"orchestrator.master", "orchestrator.fmi.fmi2", "orchestrator.fmi"} <= set(mods)
+    imported = _engine_imports("orchestrator.fmi.host", mods["orchestrator.fmi.host"])
+    assert "orchestrator.child" in imported and "orchestrator.fmi.backend" in imported
+
+
+@pytest.mark.parametrize("name", sorted(_engine_modules()))
+def test_the_engine_imports_nothing_above_it(name):
+    bad = sorted({t for t in _engine_imports(name, _engine_modules()[name])
+                  if t.split(".")[0] in ABOVE_ENGINE})
+    assert not bad, f"{name} imports {bad}: the engine must not depend on the components, " \
+                    "the experiments or the benchmarks built on it"
+
+
+def test_no_import_cycle_in_the_engine_at_module_level():
+    """Module-level imports only (a late import inside a function is how the engine keeps
+    its start-up light, and is not a cycle at import time)."""
+    mods = _engine_modules()
+    graph = {}
+    for name, path in mods.items():
+        tree = ast.parse(path.read_text(), str(path))
+        top = ast.Module(body=[n for n in tree.body if isinstance(n, (ast.Import,
+                                                                      ast.ImportFrom))],
+                         type_ignores=[])
+        package = name if path.stem == "__init__" else name.rpartition(".")[0]
+        names = []
+        for node in top.body:
+            if isinstance(node, ast.ImportFrom) and node.level:
+                anchor = package.split(".")[:len(package.split(".")) - (node.level - 1)]
+                base = ".".join([*anchor, node.module] if node.module else anchor)
+                names += [base] + [f"{base}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names += [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
+            else:
+                names += [a.name for a in node.names]
+        graph[name] = {n for n in names if n in mods and n != name}
+    cycles = [c for c in find_cycles(graph)
+              if not any(m.endswith("__init__") for m in c)]
+    # a package's __init__ importing its own modules is not a cycle to worry about
+    cycles = [c for c in cycles if not (len(c) == 3 and c[0].startswith(c[1] + "."))]
+    assert not cycles, "import cycles in the engine: " + "; ".join(" -> ".join(c)
+                                                                   for c in cycles)

@@ -1,4 +1,4 @@
-"""The paper's experiments (issue 6): scenarios, controller ordering, targets, report."""
+"""The paper's experiments: scenarios, controller ordering, targets, report."""
 
 from __future__ import annotations
 
@@ -141,7 +141,7 @@ def test_variant_only_changes_the_controller():
 @pytest.mark.slow
 @pytest.mark.parametrize("path, pos_max", [(CASE1, 1e-5), (CASE2, 1e-4)], ids=["case1", "case2"])
 def test_full_paper_runs_meet_the_targets(path, pos_max):
-    """Issue 6: the full 60 s runs, as the scenario files have them."""
+    """The full 60 s runs, as the scenario files have them."""
     adaptive = run_variant(path, "adaptive")
     fixed = run_variant(path, "non_adaptive")
     assert adaptive.ok and fixed.ok
