@@ -6,7 +6,10 @@ with sign changes) is stepped ``n_steps`` times by
 
 - ``orchestrator``: a scenario with the FMU and a :class:`components.sources.Schedule`
   driver, run by :class:`orchestrator.Simulation` with in-memory recording of every
-  signal (the master's own loop: scheduling, zero-order hold, checks, recording);
+  signal (the master's own loop: scheduling, zero-order hold, checks, recording). The
+  FMU is named by path, which would put it in a child process by default
+  (``isolation = "process"``); the scenario asks for ``isolation = "none"``, so this
+  is the in-process master, like the FMPy loops below;
 - ``fmpy_bare``: the loop a user would write with FMPy's ``FMU2Slave``: ``setReal`` of
   the 4 inputs, ``doStep``, ``getReal`` of the 9 outputs per step, nothing recorded;
 - ``fmpy_ctypes``: the same with pre-built ctypes arrays and the raw ``fmi2*`` calls,
@@ -40,7 +43,9 @@ from typing import Any
 
 from .common import figure, main_for, median
 
-TARGET_OVERHEAD = 1.3       # orchestrator <= 1.3x a bare FMPy loop
+# orchestrator <= 1.1x a bare FMPy loop for a Real-only system (the FMI-semantics
+# requirement; it was 1.3).
+TARGET_OVERHEAD = 1.1
 H = 0.02
 INPUTS = ("u_r", "u_l", "tau_d_v", "tau_d_w")
 OUTPUTS = ("x", "y", "theta", "v", "omega", "i_r", "i_l", "w_r", "w_l")
@@ -91,6 +96,7 @@ def scenario_text(fmu: Path, n_steps: int) -> str:
         parameters = {{ times = {times}, u_r = {u_r}, u_l = {u_l} }}
         [components.plant]
         fmu = "{fmu.as_posix()}"
+        isolation = "none"
         step = {H!r}
         parameters = {{ {ptxt} }}
         """)

@@ -1,7 +1,8 @@
 """Run every benchmark and write ``bench.json`` and ``bench.md``: ``wmr-cosim bench``.
 
-Order: fuzzy model, QP solvers, master overhead, then paper case 1 (the longest, and the
-one whose controller latency depends on everything before it being warm), then the
+Order: fuzzy model, QP solvers, master overhead, FMI types, Model Exchange, then paper
+case 1 (the longest, and the one whose controller latency depends on everything before
+it being warm), many FMUs against libcosim and the eight robots, then the
 interoperability section (case 1 in other masters, the NMPC as an FMU).
 """
 
@@ -13,7 +14,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import bench_case1, bench_fuzzy, bench_interop, bench_master, bench_qp
+from . import (
+    bench_case1,
+    bench_fmi,
+    bench_fuzzy,
+    bench_interop,
+    bench_many,
+    bench_master,
+    bench_me,
+    bench_qp,
+)
 from .common import machine
 
 __all__ = ["run_benchmarks", "markdown"]
@@ -21,11 +31,14 @@ __all__ = ["run_benchmarks", "markdown"]
 SECTIONS = (
     ("case1", "Paper case 1, end to end", bench_case1),
     ("master", "Master overhead (plant FMU alone)", bench_master),
+    ("fmi", "FMI types (integer/boolean connections, Types2 pair)", bench_fmi),
+    ("me", "Model Exchange and error-controlled communication steps", bench_me),
+    ("many", "Many FMUs (N WMR plants vs libcosim) and eight robots", bench_many),
     ("qp", "QP cost (NMPC QPs of case 1)", bench_qp),
     ("fuzzy", "Fuzzy model", bench_fuzzy),
     ("interop", "Interoperability (case 1 in other masters, NMPC as an FMU)", bench_interop),
 )
-RUN_ORDER = ("fuzzy", "qp", "master", "case1", "interop")
+RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "interop")
 
 
 def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:

@@ -26,6 +26,11 @@ Events, as the FMI standard prescribes:
 - *input events*: an input that is not a continuous real changed at a communication
   point.
 
+Between communication points CVODE keeps its own step size: it may step past a
+communication point and interpolate back (as FMPy's loop does between output points),
+and it stops exactly only at time events, at the end of the run and where an input
+jumped (it then restarts from the state at that time).
+
 At an event every member of the group enters event mode, the discrete states are
 updated (connected values propagated) until no member needs another iteration, and the
 integration restarts from the new states. A member's terminate request ends the run
@@ -138,14 +143,20 @@ class Cvode:
         self._stop.restype = ctypes.c_int
         self.n_roots = n_roots
 
-    def solve(self, t_stop: float) -> tuple[float, bool]:
-        """Integrate to ``t_stop`` (s), not past it; return the time reached and whether
-        a root (state event) stopped the integration there."""
+    def solve(self, t_out: float, t_stop: float | None = None) -> tuple[float, bool]:
+        """Integrate to ``t_out`` (s) and return the state there (in ``xv``), the time
+        reached and whether a root (state event) stopped the integration first.
+
+        CVODE may step past ``t_out`` and interpolate back (its dense output, error
+        controlled like its steps), but never past ``t_stop`` (a time event, an input
+        that may jump, the end of the run); None leaves the stop time as it was.
+        """
         from fmpy.sundials import CV_NORMAL, CV_ROOT_RETURN, CVode
 
-        _ok(self._stop(self.mem, t_stop), "CVodeSetStopTime")
+        if t_stop is not None:
+            _ok(self._stop(self.mem, t_stop), "CVodeSetStopTime")
         tret = ctypes.c_double(0.0)
-        flag = CVode(self.mem, t_stop, self.x, ctypes.byref(tret), CV_NORMAL)
+        flag = CVode(self.mem, t_out, self.x, ctypes.byref(tret), CV_NORMAL)
         if flag < 0:
             if self.error is not None:
                 err, self.error = self.error, None
@@ -196,6 +207,7 @@ class MEGroup:
         self.time = None
         self.done_until: float | None = None
         self.next_event: float | None = None
+        self.horizon: float | None = None
         self.dirty = False
         self.events = 0
         self._exited: set[int] = set()
@@ -232,6 +244,9 @@ class MEGroup:
             atol[:] = 1.0
         self.solver = Cvode(self.nx, self._rhs, max(self.nz, 0), self._roots, t0, x0, rtol,
                             atol)
+        stops = [m.stop_time for m in self.members if m.stop_time is not None]
+        #: the end of the run (s): CVODE never integrates past it
+        self.horizon = min(stops) if stops else None
         self.started = True
         self.done_until = t0
 
@@ -368,10 +383,15 @@ class MEGroup:
         time = t
         tiny = 1e-12 * max(1.0, abs(t_end))
         while time < t_end - tiny:
-            stop = t_end
+            # Inputs held over the step and no event before the next one: CVODE keeps
+            # its step size across communication points (stopping at each would cut
+            # every step to the communication grid); a jump of an input restarts it
+            # from the state at that time (dirty, above).
+            out = t_end
+            stop = self.next_event if self.next_event is not None else self.horizon
             if self.next_event is not None and self.next_event < t_end - tiny:
-                stop = max(self.next_event, time)
-            time, state_event = solver.solve(stop)
+                out = stop = max(self.next_event, time)
+            time, state_event = solver.solve(out, stop)
             self._set_point(time, solver.px)
             step_event = False
             for m in self.members:

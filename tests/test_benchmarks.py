@@ -3,9 +3,11 @@ checked against their targets by the report itself, never by tests)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 
+import pytest
 from wmr_benchmarks.run import run_benchmarks
 
 EXPECTED = {
@@ -18,10 +20,18 @@ EXPECTED = {
            "qp_maxdiff_clarabel_persistent"),
     "fuzzy": ("fuzzy_eval_grad_us", "fuzzy_step_derivatives_us", "fuzzy_adapt_us",
               "fuzzy_observe_us"),
+    "me": ("me_orchestrator_wall_s", "me_fmpy_wall_s", "me_ratio_vs_fmpy"),
+    "many": ("many_N32_ours_us_per_plant_step", "many_N32_setup_s", "robots8_rtf_workers1",
+             "robots8_rtf_workers2"),
 }
-TARGETS = {"case1_realtime_factor", "controller_step_ms_p99", "master_ratio_vs_fmpy_bare"}
+TARGETS = {"case1_realtime_factor", "controller_step_ms_p99", "master_ratio_vs_fmpy_bare",
+           "me_ratio_vs_fmpy"}
+if importlib.util.find_spec("libcosimpy") is not None:  # the many-FMU peer
+    TARGETS |= {"many_N32_ratio_vs_libcosim", "many_N1_setup_ratio_vs_libcosim",
+                "many_N8_setup_ratio_vs_libcosim", "many_N32_setup_ratio_vs_libcosim"}
 
 
+@pytest.mark.slow  # every section, quick mode: a few minutes on two cores
 def test_quick_benchmark_writes_json_and_markdown(tmp_path):
     result = run_benchmarks(tmp_path, repeat=1, quick=True)
     data = json.loads((tmp_path / "bench.json").read_text())
