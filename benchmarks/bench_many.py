@@ -110,7 +110,9 @@ LIBCOSIM_CHILD = textwrap.dedent(r'''
     start = time.perf_counter()
     assert ex.simulate_until(spec["steps"] * h_ns)
     run = time.perf_counter() - start
-    final = [obs.last_real_values(idx[i], [vr["x"]])[0] for i in (0, len(idx) - 1)]
+    # without an observer nothing was read: only the observed run's end is compared
+    final = [obs.last_real_values(idx[i], [vr["x"]])[0] for i in (0, len(idx) - 1)] \
+        if spec["observer"] else []
     print(json.dumps({"import_s": imports, "setup_s": setup, "run_s": run, "final": final}))
 ''')
 
