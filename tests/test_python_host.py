@@ -53,6 +53,7 @@ connections = [{conns}]
 stop_time = 0.5
 base_step = 0.1
 algorithm = "{algorithm}"
+workers = {workers}
 [components.a]
 type = "probe_components:Busy"
 step = 0.1
@@ -71,19 +72,30 @@ parameters = {{ gain = 5.0, hold_s = {hold} }}
 '''
 
 
-def test_steps_in_processes_overlap_in_time(tmp_path):
-    """Jacobi, three components holding their step 0.3 s each: the three steps'
-    wall-clock intervals overlap (they ran at the same time). Stepped one after the
-    other they never would; a heavily loaded machine may start a child late now and
-    then, so most ticks, not all, are asked of it."""
-    p = write(tmp_path, BUSY.format(conns="", algorithm="jacobi", hold=0.3, iso_b="process"))
-    code, (t, sig), m = run(p, tmp_path / "out")
+def _overlaps(tmp_path, workers: int) -> np.ndarray:
+    """Per tick, whether all three components' step intervals overlapped in wall time."""
+    p = write(tmp_path, BUSY.format(conns="", algorithm="jacobi", hold=0.3, iso_b="process",
+                                    workers=workers), f"w{workers}")
+    code, (t, sig), m = run(p, tmp_path / f"out{workers}")
     assert code == 0 and m["completed"]
+    assert {e["kind"] for e in m["events"]} >= {"busy_ready"}
     starts = np.vstack([sig[f"{c}.start"] for c in "abc"])
     ends = np.vstack([sig[f"{c}.end"] for c in "abc"])
-    overlapped = starts.max(axis=0) < ends.min(axis=0)
+    return starts.max(axis=0) < ends.min(axis=0)
+
+
+def test_steps_in_processes_overlap_in_time(tmp_path):
+    """Jacobi, three components holding (sleeping, not computing) their step 0.3 s each,
+    three workers: the three steps' wall-clock intervals overlap. A heavily loaded
+    machine may start a child late now and then, so most ticks, not all, are asked."""
+    overlapped = _overlaps(tmp_path, 3)
     assert overlapped.sum() >= len(overlapped) / 2, overlapped
-    assert {e["kind"] for e in m["events"]} >= {"busy_ready"}
+
+
+def test_workers_bound_the_steps_in_flight(tmp_path):
+    """With two workers at most two of the three steps are in flight at once, so the
+    three never overlap all together (the default on a 2-core machine)."""
+    assert not _overlaps(tmp_path, 2).any()
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
@@ -92,10 +104,10 @@ def test_dependencies_within_a_tick_are_kept(tmp_path, algorithm):
     b in this process and a, c in their own: the values equal the all-in-process run."""
     conns = '["a.y", "b.u"], ["b.y", "c.u"]'
     hosted = write(tmp_path, BUSY.format(conns=conns, algorithm=algorithm, hold=0.0,
-                                         iso_b="none"), "hosted")
-    local = write(tmp_path, BUSY.format(conns=conns, algorithm=algorithm, hold=0.0,
-                                        iso_b="none").replace('isolation = "process"',
-                                                              'isolation = "none"'), "local")
+                                         iso_b="none", workers='"auto"'), "hosted")
+    text = BUSY.format(conns=conns, algorithm=algorithm, hold=0.0, iso_b="none",
+                       workers='"auto"')
+    local = write(tmp_path, text.replace('isolation = "process"', 'isolation = "none"'), "local")
     code, (t, a), _ = run(hosted, tmp_path / "h")
     code2, (_, b), _ = run(local, tmp_path / "l")
     assert code == code2 == 0
@@ -179,7 +191,8 @@ def test_timeout_needs_a_process(tmp_path, capsys):
 
 
 def test_events_reach_a_component_in_a_process(tmp_path):
-    p = write(tmp_path, BUSY.format(conns="", algorithm="jacobi", hold=0.0, iso_b="process")
+    p = write(tmp_path, BUSY.format(conns="", algorithm="jacobi", hold=0.0, iso_b="process",
+                                    workers='"auto"')
               + '[[events]]\ntime = 0.2\nset = { "a.gain" = 10.0 }\n')
     code, (t, sig), m = run(p, tmp_path / "out")
     assert code == 0
