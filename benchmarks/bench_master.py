@@ -75,8 +75,22 @@ def _fmu() -> Path:
 
 
 # -- orchestrator ------------------------------------------------------------------
-def scenario_text(fmu: Path, n_steps: int) -> str:
-    """TOML of the open-loop scenario: ``Schedule`` driver -> WMR FMU."""
+def scenario_text(fmu: Path | str, n_steps: int, *, name: str = "bench_master",
+                  plant: dict[str, Any] | None = None) -> str:
+    """TOML of the open-loop scenario: ``Schedule`` driver -> WMR FMU.
+
+    Parameters
+    ----------
+    fmu : Path or str
+        The plant's ``fmu`` (a file, or a built-in name such as ``"wmr"``).
+    n_steps : int
+        Number of 0.02 s steps.
+    name : str
+        The scenario's name.
+    plant : dict, optional
+        More keys of the plant's table (strings or numbers); ``isolation = "none"``
+        unless given.
+    """
     times, u_r, u_l, k = [], [], [], 0
     for n, a, b in schedule(n_steps):
         times.append(round(k * H, 10))
@@ -84,8 +98,11 @@ def scenario_text(fmu: Path, n_steps: int) -> str:
         u_l.append(b)
         k += n
     ptxt = ", ".join(f"{key} = {val!r}" for key, val in PARAMS.items())
+    keys = {"isolation": "none", **(plant or {})}
+    ktxt = "".join(f"\n{key} = {json.dumps(val)}" for key, val in keys.items())
+    fmu_txt = fmu.as_posix() if isinstance(fmu, Path) else fmu
     return textwrap.dedent(f"""\
-        name = "bench_master"
+        name = "{name}"
         connections = [["driver.u_r", "plant.u_r"], ["driver.u_l", "plant.u_l"]]
         [simulation]
         stop_time = {n_steps * H!r}
@@ -95,11 +112,9 @@ def scenario_text(fmu: Path, n_steps: int) -> str:
         step = {H!r}
         parameters = {{ times = {times}, u_r = {u_r}, u_l = {u_l} }}
         [components.plant]
-        fmu = "{fmu.as_posix()}"
-        isolation = "none"
+        fmu = "{fmu_txt}"
         step = {H!r}
-        parameters = {{ {ptxt} }}
-        """)
+        parameters = {{ {ptxt} }}""") + ktxt + "\n"
 
 
 def time_orchestrator(scenario: Path) -> tuple[float, list[float]]:

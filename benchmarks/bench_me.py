@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from .bench_fmi import kit_fmu
-from .bench_master import PARAMS, H, _fmu, schedule
+from .bench_master import PARAMS, H, _fmu, scenario_text, schedule
 from .common import figure, main_for, median
 
 TARGET_ME_RATIO = 1.2   # orchestrator <= 1.2x FMPy's own Model Exchange loop
@@ -71,31 +71,8 @@ SC_MAX_HALVINGS = 6     # the step control's default max_depth: search as deep a
 # -- Model Exchange ------------------------------------------------------------------
 def me_scenario_text(fmu: Path, n_steps: int, rtol: float) -> str:
     """TOML of the open-loop scenario with the plant as model exchange."""
-    times, u_r, u_l, k = [], [], [], 0
-    for n, a, b in schedule(n_steps):
-        times.append(round(k * H, 10))
-        u_r.append(a)
-        u_l.append(b)
-        k += n
-    ptxt = ", ".join(f"{key} = {val!r}" for key, val in PARAMS.items())
-    return textwrap.dedent(f"""\
-        name = "bench_me"
-        connections = [["driver.u_r", "plant.u_r"], ["driver.u_l", "plant.u_l"]]
-        [simulation]
-        stop_time = {n_steps * H!r}
-        base_step = {H!r}
-        [components.driver]
-        type = "components.sources:Schedule"
-        step = {H!r}
-        parameters = {{ times = {times}, u_r = {u_r}, u_l = {u_l} }}
-        [components.plant]
-        fmu = "{fmu.as_posix()}"
-        interface = "model-exchange"
-        rtol = {rtol!r}
-        atol = {rtol!r}
-        step = {H!r}
-        parameters = {{ {ptxt} }}
-        """)
+    return scenario_text(fmu, n_steps, name="bench_me",
+                         plant={"interface": "model-exchange", "rtol": rtol, "atol": rtol})
 
 
 def input_table(n_steps: int) -> np.ndarray:

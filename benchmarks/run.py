@@ -19,6 +19,7 @@ from . import (
     bench_fmi,
     bench_fuzzy,
     bench_interop,
+    bench_isolation,
     bench_many,
     bench_master,
     bench_me,
@@ -34,11 +35,12 @@ SECTIONS = (
     ("fmi", "FMI types (integer/boolean connections, Types2 pair)", bench_fmi),
     ("me", "Model Exchange and error-controlled communication steps", bench_me),
     ("many", "Many FMUs (N WMR plants vs libcosim) and eight robots", bench_many),
+    ("isolation", "Isolation (the plant FMU in a process of its own)", bench_isolation),
     ("qp", "QP cost (NMPC QPs of case 1)", bench_qp),
     ("fuzzy", "Fuzzy model", bench_fuzzy),
     ("interop", "Interoperability (case 1 in other masters, NMPC as an FMU)", bench_interop),
 )
-RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "interop")
+RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "isolation", "interop")
 
 
 def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:

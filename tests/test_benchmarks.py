@@ -25,7 +25,8 @@ EXPECTED = {
              "robots8_rtf_workers2"),
 }
 TARGETS = {"case1_realtime_factor", "controller_step_ms_p99", "master_ratio_vs_fmpy_bare",
-           "me_ratio_vs_fmpy"}
+           "me_ratio_vs_fmpy", "isolation_overhead_us_per_step",
+           "isolation_case1_realtime_factor"}
 if importlib.util.find_spec("libcosimpy") is not None:  # the many-FMU peer
     TARGETS |= {"many_N32_ratio_vs_libcosim", "many_N1_setup_ratio_vs_libcosim",
                 "many_N8_setup_ratio_vs_libcosim", "many_N32_setup_ratio_vs_libcosim"}
@@ -48,8 +49,10 @@ def test_quick_benchmark_writes_json_and_markdown(tmp_path):
         for name, f in figures.items():
             v = f["value"]
             assert math.isfinite(v), (name, v)
-            # Differences between solutions may be exactly zero; everything else is > 0.
-            assert v >= 0 if "diff" in name else v > 0, (name, v)
+            # Differences between solutions may be exactly zero, and an overhead measured
+            # as a difference of two timings may come out below zero; the rest is > 0.
+            if "overhead" not in name:
+                assert v >= 0 if "diff" in name else v > 0, (name, v)
     assert {t["name"] for t in data["targets"]} == TARGETS
     assert all(t["status"] in ("PASS", "MISS") for t in data["targets"])
     scaling = data["qp"]["scaling"]

@@ -9,24 +9,44 @@ ends the run with its results. With ``timeout_s``, a call that takes longer kill
 child the same way. A stop request (Ctrl-C, SIGTERM) while the child is busy kills it
 within half a second (:data:`STOP`).
 
-Cost: one round trip through a pipe per step (the outputs come back with the step's
-reply; unchanged inputs are not sent; changed ones travel without waiting for an
-answer). Replies are JSON and packed doubles only: the child may run misbehaving native
-code, so nothing it sends is executed here. Isolation contains crashes, hangs and exits;
-it is not a sandbox: the child runs with your rights.
+Cost: the steps go through shared memory (:mod:`.protocol`, ``host_loop.c``): the
+parent writes the request (t, h and the changed inputs) into a region both processes
+map, the child's C loop, spinning for a while after each step and then asleep on a
+futex, sets the inputs, steps, gets the outputs and answers in the region; the parent
+waits in C too (spinning, then asleep on a futex in slices, watching the child's end of
+the reply pipe, so that a dead child, a timeout or a stop request is seen as with the
+pipe). A few microseconds per step instead of a pipe round trip. Whatever is not a plain
+successful step (an error, a Discard, a request to stop, a failed get) is answered on the
+pipe, as every other call is. Without a C compiler, off Linux, when setting up the region
+fails, or with the environment variable ``WMR_COSIM_NO_FAST_IPC=1``, every step is one
+round trip through the pipe instead (the outputs coming back with the step's reply;
+unchanged inputs are not sent; changed ones travel without waiting for an answer);
+:attr:`ProcessBackend.ipc` says which is used.
+
+Replies are JSON and packed doubles only, and of the shared region the parent reads only
+numbers: the child may run misbehaving native code, so nothing it sends is executed
+here, and an acknowledgement or reply code it should not have written ends it as a
+crash would. Isolation contains crashes, hangs and exits; it is not a sandbox: the child
+runs with your rights.
 """
 
 from __future__ import annotations
 
 import base64
+import ctypes
 import json
+import os
 import struct
+import sys
+import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..child import STOP, ChildProcess
+from ..child import POLL, STOP, ChildProcess
 from . import logs
+from . import protocol as p
 from .backend import ERROR, FmiError, IoGroup, StepOutcome
 from .description import FmuInfo
 from .protocol import CALL, ERR, OUTCOME, READ, STEP, STEPPED, WRITE
@@ -35,6 +55,16 @@ __all__ = ["HostDied", "ProcessBackend", "STOP"]
 
 #: Longest wait for calls other than a step when a step timeout is set (s).
 _CALL_TIMEOUT_MIN = 60.0
+#: Set (to anything but ``0``) to keep the steps on the pipe.
+NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
+#: The adaptive spinning of the two ends (``host_loop.c``'s ``wmr_spin``): how long the
+#: parent spins for a step's answer and the child for the next request before sleeping
+#: (s; a small FMU's step, and the master's own work between two steps of a fast loop),
+#: how late a spinner may see an answer before it counts as having been descheduled (s),
+#: pause instructions before each turn yields the CPU, and the longest run of waits
+#: without spinning after misses in a row.
+_SPIN = {"parent_s": 50e-6, "child_s": 100e-6, "late_s": 15e-6, "pauses": 64,
+         "backoff_max": 256}
 
 
 class HostDied(FmiError):
@@ -78,6 +108,18 @@ class ProcessBackend:
         self._step_io: int | None = None
         self._step_packed = True
         self._pending: StepOutcome | None = None
+        self._step_n_out = 0
+        self._step_groups: list[str] = []
+        self._step_convert: list[tuple[Any, int, int]] = []
+        #: ``"shared-memory"`` once the steps go through the shared region, else
+        #: ``"pipe"``; :attr:`ipc_note` says why the pipe when it was meant otherwise.
+        self.ipc = "pipe"
+        self.ipc_note: str | None = None
+        #: Requests answered through the shared region (steps and reads).
+        self.fast_requests = 0
+        self._fast: _Region | None = None
+        self._waits: dict[str, int] | None = None
+        self._staged: tuple[int, int] | None = None  # (binding, values) in the slot
         self._child = ChildProcess("orchestrator.fmi.host_child", "the FMU's process",
                                    HostDied)
         self._send, self._recv = self._child.send, self._child.recv
@@ -137,27 +179,52 @@ class ProcessBackend:
         return self._call("get", fmi_type, list(vrs), n_values)
 
     def io(self, inputs: Sequence[IoGroup], outputs: Sequence[IoGroup]):
-        """Bound exchange over the pipe: writes are sent without waiting for an answer
+        """Bound exchange. Over the pipe, writes are sent without waiting for an answer
         (a failure is reported by the next call); the first output-only binding also
-        comes back with every step's reply, so reading after a step costs nothing."""
+        comes back with every step's reply, so reading after a step costs nothing. With
+        the shared region, a write of one group of reals waits in the request slot for
+        the next step (or read of that binding), and that read comes through the region
+        too."""
         for_step = not inputs and self._step_io is None
         spec = self._call("bind", [[g.fmi_type, list(g.vrs), g.n_values] for g in inputs],
                           [[g.fmi_type, list(g.vrs), g.n_values] for g in outputs], for_step)
         key, packed = spec["id"], spec["packed"]
+        fast_in = bool(spec.get("fast_in"))
         prefix = struct.pack("<I", key)
         n_out = sum(g.n_values for g in outputs)
+        n_in = sum(g.n_values for g in inputs)
         if for_step:
-            self._step_io, self._step_packed = key, packed
+            self._step_io, self._step_packed, self._step_n_out = key, packed, n_out
+            self._step_groups = [g.fmi_type for g in outputs]
+            # Where the region's doubles become the values the pipe would carry.
+            self._step_convert = []
+            at = 0
+            for g in outputs:
+                conv = p.out_convert(g.fmi_type)
+                if conv is not None:
+                    self._step_convert.append((conv, at, at + g.n_values))
+                at += g.n_values
 
         def write(values) -> None:
             self._cached = None
+            fast = self._fast
+            if fast_in and fast is not None:
+                staged = self._staged
+                if staged is not None and staged[0] != key:
+                    self._flush()
+                fast.inputs[:n_in] = values
+                self._staged = (key, n_in)
+                return
             body = struct.pack(f"<{len(values)}d", *values) if packed else \
                 json.dumps(list(values)).encode()
             self._send(WRITE, prefix + body)
 
         def read() -> list:
-            if for_step and self._cached is not None:
-                return self._cached
+            if for_step:
+                if self._cached is not None:
+                    return self._cached
+                if self._fast is not None:
+                    return self._fast_read()
             self._send(READ, prefix)
             code, payload = self._recv("reading outputs", self._timeout(False))
             if code == ERR:
@@ -175,9 +242,18 @@ class ProcessBackend:
         return StepOutcome(out["status"], out["time"])
 
     def step_function(self):
-        """``step(t, h) -> bool`` as the in-process backends give it: one round trip,
-        the outputs coming back with the reply."""
+        """``step(t, h) -> bool`` as the in-process backends give it: through the shared
+        region when it can be set up (see the module docstring), else one round trip
+        through the pipe, the outputs coming back with the reply."""
+        old = self._fast  # stepping again: the child leaves the earlier region
+        if self._open_region():
+            if old is not None:
+                old.close()
+            return self._fast_step
         self._call("start_stepping")
+        if old is not None:
+            old.close()
+            self._fast, self._send, self.ipc = None, self._child.send, "pipe"
         pack = struct.Struct("<dd").pack
         send, recv = self._send, self._recv
         what = "fmi2DoStep" if self.fmi_version == 2 else "fmi3DoStep"
@@ -185,19 +261,193 @@ class ProcessBackend:
         def step(t: float, h: float) -> bool:
             send(STEP, pack(t, h))
             code, payload = recv(what, self.timeout_s)
-            if code == STEPPED:
-                if self._step_io is not None:
-                    self._cached = list(struct.unpack(f"<{len(payload) // 8}d", payload)) \
-                        if self._step_packed else json.loads(payload)
-                return True
-            self._cached = None
-            if code == OUTCOME:
-                out = json.loads(payload)
-                self._pending = StepOutcome(out["status"], out["time"])
-                return False
-            self._error(payload)
+            return self._step_reply(code, payload)
 
         return step
+
+    def _step_reply(self, code: bytes, payload: bytes) -> bool:
+        """A step's reply from the pipe: True when the step reached ``t + h``."""
+        if code == STEPPED:
+            if self._step_io is not None:
+                self._cached = list(struct.unpack(f"<{len(payload) // 8}d", payload)) \
+                    if self._step_packed else json.loads(payload)
+            return True
+        self._cached = None
+        if code == OUTCOME:
+            out = json.loads(payload)
+            self._pending = StepOutcome(out["status"], out["time"])
+            return False
+        self._error(payload)
+
+    # -- the shared-memory channel (protocol.py, host_loop.c) ------------------------------
+    def _open_region(self) -> bool:
+        """Map a region, ask the child to start stepping through it; False (with
+        :attr:`ipc_note`) when the pipe must carry the steps instead."""
+        if os.environ.get(NO_FAST_ENV, "") not in ("", "0"):
+            self.ipc_note = f"{NO_FAST_ENV} is set"
+            return False
+        if not sys.platform.startswith("linux"):
+            self.ipc_note = "the shared-memory channel needs Linux"
+            return False
+        types = p.OUT_TYPES.get(self.fmi_version, {})
+        if self._step_io is not None and any(t not in types for t in self._step_groups):
+            self.ipc_note = "an output has a type a double cannot hold exactly"
+            return False
+        try:
+            lib, lib_path = p.loop_library()
+        except Exception as exc:  # no compiler, odd platform: the pipe does the same work
+            self.ipc_note = f"host_loop.c could not be built: {type(exc).__name__}: {exc}"
+            return False
+        n_out = self._step_n_out if self._step_io is not None else 0
+        size, in_off, out_off = p.region_layout(lib, n_out)
+        folder = "/dev/shm" if os.access("/dev/shm", os.W_OK | os.X_OK) else None
+        try:
+            fd, path = tempfile.mkstemp(prefix="wmr-cosim-ipc-", dir=folder)
+        except OSError as exc:
+            self.ipc_note = f"no file for the shared region: {exc}"
+            return False
+        region = None
+        try:
+            try:
+                os.ftruncate(fd, size)
+                addr = lib.wmr_ipc_map(fd, size)
+            finally:
+                os.close(fd)
+            if not addr:
+                self.ipc_note = "mapping the shared region failed"
+                return False
+            region = _Region(lib, addr, size, in_off, out_off, n_out)
+            # The parent's end of the reply pipe: the C wait sees it hang up when the
+            # child is gone (ChildProcess reads replies from it; it is only polled here).
+            region.reply_fd = self._child._r
+            answer = self._call("start_stepping", {
+                "region": path, "size": size, "in_offset": in_off, "out_offset": out_off,
+                "in_cap": p.IN_CAP, "library": str(lib_path), "spin": _SPIN})
+        except OSError as exc:
+            if region is not None:
+                region.close()
+            self.ipc_note = f"setting up the shared region failed: {exc}"
+            return False
+        except BaseException:
+            if region is not None:
+                region.close()
+            raise
+        finally:
+            os.unlink(path)  # both processes have it mapped (or gave up)
+        if not (isinstance(answer, dict) and answer.get("fast")):
+            region.close()
+            self.ipc_note = str(answer.get("why") if isinstance(answer, dict) else answer)
+            return False
+        self._fast = region
+        self._send = self._send_counted
+        self.ipc = "shared-memory"
+        self._what = "fmi2DoStep" if self.fmi_version == 2 else "fmi3DoStep"
+        return True
+
+    def _send_counted(self, code: bytes, payload: bytes = b"") -> None:
+        """A pipe message while the region is in use: inputs waiting in the slot go
+        first (as a write), and the region counts the message so that the child's loop
+        leaves C to read it."""
+        fast = self._fast
+        if fast is None:
+            self._child.send(code, payload)
+            return
+        if self._staged is not None:
+            self._flush()
+        fast.pipes = (fast.pipes + 1) & p.MASK
+        fast.lib.wmr_ipc_notify(fast.addr, fast.pipes)
+        self._child.send(code, payload)
+
+    def _flush(self) -> None:
+        """Send the inputs waiting in the slot through the pipe."""
+        key, n = self._staged
+        self._staged = None
+        self._send_counted(WRITE, struct.pack(f"<I{n}d", key, *self._fast.inputs[:n]))
+
+    def _fast_step(self, t: float, h: float) -> bool:
+        """One step through the shared region (see :meth:`step_function`)."""
+        fast = self._fast
+        staged = self._staged
+        if staged is None:
+            key = n = 0
+        else:
+            key, n = staged
+            self._staged = None
+        fast.seq = seq = (fast.seq + 1) & p.MASK
+        start = time.monotonic()
+        rc = fast.call(fast.addr, fast.spin_addr, seq, p.OP_STEP, t, h, key, n,
+                       fast.first_wait(self.timeout_s), fast.reply_fd)
+        if rc == p.WAIT_DONE:
+            self.fast_requests += 1
+            if self._step_io is not None:
+                self._cached = fast.outputs[:fast.n_out] if not self._step_convert else \
+                    self._converted(fast)
+            return True
+        return self._fast_finish(rc, seq, start, p.OP_STEP, self._what, self.timeout_s)
+
+    def _converted(self, fast: _Region) -> list:
+        """The reply's outputs as the pipe would carry them (integers, booleans)."""
+        vals = fast.outputs[:fast.n_out]
+        for conv, a, b in self._step_convert:
+            vals[a:b] = map(conv, vals[a:b])
+        return vals
+
+    def _fast_read(self) -> list:
+        """The step binding's outputs through the shared region (after a write made the
+        step's copy stale): the inputs waiting in the slot are set, then read."""
+        fast = self._fast
+        staged = self._staged
+        key, n = staged if staged is not None else (0, 0)
+        self._staged = None
+        fast.seq = seq = (fast.seq + 1) & p.MASK
+        timeout = self._timeout(False)
+        start = time.monotonic()
+        rc = fast.call(fast.addr, fast.spin_addr, seq, p.OP_READ, 0.0, 0.0, key, n,
+                       fast.first_wait(timeout), fast.reply_fd)
+        return self._fast_finish(rc, seq, start, p.OP_READ, "reading outputs", timeout)
+
+    def _fast_finish(self, rc: int, seq: int, start: float, op: int, what: str,
+                     timeout: float | None):
+        """Wait on for request ``seq`` as :meth:`ChildProcess.recv` waits on the pipe
+        (death, ``timeout`` (s), stop requests), then take its answer: the outputs in the
+        region, or the reply on the pipe."""
+        fast = self._fast
+        child = self._child
+        while True:
+            if rc == p.WAIT_DONE:
+                self.fast_requests += 1
+                vals = self._converted(fast)
+                if self._step_io is not None:
+                    self._cached = vals
+                return True if op == p.OP_STEP else vals
+            if rc == p.WAIT_PIPE:
+                self.fast_requests += 1
+                code, payload = self._recv(what, timeout)
+                if op == p.OP_STEP:
+                    return self._step_reply(code, payload)
+                if code == ERR:
+                    self._error(payload)
+                vals = list(struct.unpack(f"<{fast.n_out}d", payload)) \
+                    if self._step_packed else json.loads(payload)
+                self._cached = vals
+                return vals
+            if rc == p.WAIT_DEAD:
+                child.died(what)
+            if rc == p.WAIT_BAD:
+                child.kill()
+                raise HostDied(f"{child.label} wrote an invalid answer to {what} into the "
+                               f"shared region; {child.label} was killed")
+            left = None if timeout is None else timeout - (time.monotonic() - start)
+            if left is not None and left <= 0:
+                child.kill()
+                raise HostDied(f"{what} did not return within timeout_s = {timeout:g} s; "
+                               f"{child.label} was killed")
+            if STOP.is_set():
+                child.kill()
+                raise KeyboardInterrupt(f"stopped while {what} was running; {child.label} "
+                                        "was killed")
+            rc = fast.wait(fast.addr, fast.spin_addr, seq, 0,
+                           POLL if left is None else min(POLL, left), fast.reply_fd)
 
     def last_outcome(self) -> StepOutcome:
         return self._pending
@@ -224,12 +474,65 @@ class ProcessBackend:
                 self._call("free")
             except (FmiError, HostDied, KeyboardInterrupt):
                 pass
+        self._staged = None
         self._child.close()
+        if self._fast is not None:
+            self._waits = self._fast.counts()
+            self._fast.close()
+            self._fast = None
+
+    @property
+    def ipc_waits(self) -> dict[str, int] | None:
+        """How the waits for the shared region ended (None without it): answers seen
+        while spinning (``spun``; ``late``: of them, seen late by a spin the scheduler had
+        interrupted) and answers that needed a sleep (``slept``), for this side, and the
+        same for the child's waits for requests (``child_spun``, ...: as the child
+        reports them, for information only)."""
+        if self._fast is not None:
+            return self._fast.counts()
+        return self._waits
 
     @property
     def pid(self) -> int:
         """The child's process id."""
         return self._child.pid
+
+
+class _Region:
+    """The parent's end of the shared-memory step channel: the mapping, the slots as
+    ctypes arrays, the parent's own sequence number and message count (the region's
+    copies are the child's to spoil)."""
+
+    def __init__(self, lib, addr: int, size: int, in_off: int, out_off: int,
+                 n_out: int) -> None:
+        self.lib, self.addr, self.size = lib, addr, size
+        self.call, self.wait = lib.wmr_ipc_call, lib.wmr_ipc_wait
+        self.inputs = (ctypes.c_double * p.IN_CAP).from_address(addr + in_off)
+        self.outputs = (ctypes.c_double * max(1, n_out)).from_address(addr + out_off)
+        self.n_out = n_out
+        self.spin = p.spin(_SPIN["parent_s"], _SPIN)
+        self.spin_addr = ctypes.addressof(self.spin)
+        self.seq = 0
+        self.pipes = 0
+        self.reply_fd = -1
+
+    @staticmethod
+    def first_wait(timeout: float | None) -> float:
+        """How long the first C wait of a request may take (s) before Python looks at
+        stop requests and the timeout."""
+        return POLL if timeout is None else min(POLL, timeout)
+
+    def counts(self) -> dict[str, int]:
+        """This side's wait counts and the child's (see :attr:`ProcessBackend.ipc_waits`)."""
+        out = self.spin.counts()
+        child = (ctypes.c_uint64 * 3).from_address(self.addr + p.COUNTS_OFFSET)
+        out.update(zip(("child_spun", "child_late", "child_slept"), map(int, child)))
+        return out
+
+    def close(self) -> None:
+        if self.addr:
+            self.lib.wmr_ipc_unmap(self.addr, self.size)
+            self.addr = 0
 
 
 def _enc(value: Any) -> Any:

@@ -26,7 +26,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-__all__ = ["BatchPlan", "Job", "stepper"]
+__all__ = ["BatchPlan", "Job", "compile_library", "stepper"]
 
 _SOURCE = Path(__file__).with_name("stepper.c")
 _LIB = None
@@ -68,25 +68,54 @@ def stepper():
         return _LIB
 
 
-def _build():
-    source = _SOURCE.read_bytes()
-    digest = hashlib.sha256(source).hexdigest()[:16]
+def compile_library(source: Path) -> Path:
+    """The shared library built from the C file ``source``, compiled on first use.
+
+    The library is cached in a folder of this user's (``wmr-cosim-native-UID`` in the
+    temporary directory) under the source's name and hash, so that a changed source is
+    rebuilt and an unchanged one is compiled once per machine. The compiler is ``$CC``,
+    else ``cc`` or ``gcc``.
+
+    Parameters
+    ----------
+    source : Path
+        The C file (one translation unit, C99, linked with ``-lm``).
+
+    Returns
+    -------
+    Path
+        The compiled library.
+
+    Raises
+    ------
+    RuntimeError
+        When there is no C compiler.
+    subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError
+        When compiling fails.
+    """
+    source = Path(source)
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
     cache = Path(tempfile.gettempdir()) / f"wmr-cosim-native-{os.getuid()}"
     cache.mkdir(mode=0o700, exist_ok=True)
-    lib_path = cache / f"stepper-{digest}.so"
+    lib_path = cache / f"{source.stem}-{digest}.so"
     if not lib_path.exists():
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         if not cc:
             raise RuntimeError("no C compiler")
-        fd, tmp = tempfile.mkstemp(prefix=".stepper-", suffix=".so", dir=cache)
+        fd, tmp = tempfile.mkstemp(prefix=f".{source.stem}-", suffix=".so", dir=cache)
         os.close(fd)
         try:
-            subprocess.run([*cc.split(), "-std=c99", "-O2", "-fPIC", "-shared", str(_SOURCE),
+            subprocess.run([*cc.split(), "-std=c99", "-O2", "-fPIC", "-shared", str(source),
                             "-o", tmp, "-lm"], check=True, capture_output=True, timeout=120)
             os.replace(tmp, lib_path)
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+    return lib_path
+
+
+def _build():
+    lib_path = compile_library(_SOURCE)
     lib = ctypes.CDLL(str(lib_path))
     lib.wmr_step_jobs.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double,
                                   ctypes.c_double]

@@ -1,0 +1,220 @@
+"""The cost of running the plant FMU in a process of its own (``isolation = "process"``).
+
+The built-in ``WMR`` FMU (paper case 1 plant parameters, 0.02 s steps, the open-loop
+voltage schedule of :mod:`.bench_master`) is stepped ``n_steps`` times by the
+orchestrator (:class:`orchestrator.Simulation`, in-memory recording) three ways:
+
+- ``in_process``: ``isolation = "none"`` (the master's C batch stepper steps it);
+- ``fast``: ``isolation = "process"`` with the shared-memory step channel
+  (:mod:`orchestrator.fmi.host`: the child's C loop answers each step, the parent waits
+  in C, spinning while that pays and asleep on a futex otherwise);
+- ``pipe``: the same child with ``WMR_COSIM_NO_FAST_IPC=1``: one pipe round trip per
+  step through Python on both sides (the fallback, and what isolation cost before).
+
+Only the master's run loop is timed (``Master.wall_time``), per step. The overhead of
+isolation is ``fast - in_process`` per step. Then paper case 1 (60 s; 10 s with
+``quick``) with the plant isolated (``--set components.plant.isolation="process"``)
+gives the real-time factor of a closed loop whose plant runs in its own process, next to
+the same case in-process. The repetitions of all variants are interleaved so that a slow
+phase of a shared machine hits them alike; figures are medians, with the spread (min and
+max over the repetitions) beside them. The notes give the load average and how the fast
+channel's waits ended (answers seen while spinning, seen late after a descheduled spin,
+or after a sleep): on a machine with fewer free cores than the two processes need,
+spinning stops paying and the channel sleeps, which costs a futex wake-up per step.
+
+Run alone: ``python -m wmr_benchmarks.bench_isolation [--repeat N] [--quick]``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .bench_master import scenario_text as master_scenario
+from .common import figure, main_for, median, scenario_path
+
+TARGET_OVERHEAD_US = 15.0   # isolated (fast path) - in-process, per plant step
+TARGET_CASE1_RTF = 100.0    # paper case 1 with the plant isolated
+MODES = ("in_process", "fast", "pipe")
+_ENV = "WMR_COSIM_NO_FAST_IPC"
+
+
+def scenario_text(n_steps: int, isolation: str) -> str:
+    """TOML of the open-loop scenario (``Schedule`` driver -> built-in WMR FMU)."""
+    return master_scenario("wmr", n_steps, name="bench_isolation",
+                           plant={"isolation": isolation})
+
+
+class _Pipe:
+    """Within the block, isolated FMUs step through the pipe (the fallback)."""
+
+    def __init__(self, on: bool) -> None:
+        self.on = on
+        self.saved: str | None = None
+
+    def __enter__(self) -> None:
+        self.saved = os.environ.get(_ENV)
+        if self.on:
+            os.environ[_ENV] = "1"
+        else:
+            os.environ.pop(_ENV, None)
+
+    def __exit__(self, *exc) -> None:
+        if self.saved is None:
+            os.environ.pop(_ENV, None)
+        else:
+            os.environ[_ENV] = self.saved
+
+
+def _plant_backend(sim) -> Any:
+    """The plant's backend (:class:`orchestrator.fmi.host.ProcessBackend` when isolated),
+    taken after initialisation: the component lets go of it when the run ends."""
+    return getattr(sim.system.components["plant"], "_backend", None)
+
+
+def _channel(backend) -> dict[str, Any]:
+    """How the plant exchanged: ``ipc`` and the parent's wait counts."""
+    out: dict[str, Any] = {"ipc": getattr(backend, "ipc", "in-process")}
+    waits = getattr(backend, "ipc_waits", None)
+    if waits is not None:
+        out["waits"] = waits
+    if getattr(backend, "ipc_note", None):
+        out["note"] = backend.ipc_note
+    return out
+
+
+def time_open_loop(scenario: Path, mode: str) -> tuple[float, dict[str, Any]]:
+    """Seconds of the run loop of ``scenario`` in ``mode`` (see :data:`MODES`), and how
+    the plant exchanged."""
+    from orchestrator import Simulation
+
+    with _Pipe(mode == "pipe"):
+        sim = Simulation.from_file(scenario, plots=False)
+        sim.initialize()
+        backend = _plant_backend(sim)
+        res = sim.run(progress=False)
+    if not res.ok:
+        raise RuntimeError(f"{mode} run failed: {res.error}")
+    return sim.master.wall_time, _channel(backend)
+
+
+def time_case1(stop_time: float, isolated: bool) -> tuple[float, float, dict[str, Any]]:
+    """Paper case 1 run loop: ``(wall s, simulated s, channel)``, the plant isolated or
+    not."""
+    from orchestrator import Simulation, load_scenario
+
+    overrides = [f"simulation.stop_time={stop_time!r}",
+                 f'components.plant.isolation="{"process" if isolated else "none"}"']
+    with _Pipe(False):
+        sim = Simulation(load_scenario(scenario_path("paper_case1"), overrides), plots=False)
+        sim.initialize()
+        backend = _plant_backend(sim)
+        res = sim.run(progress=False)
+    if not res.ok:
+        raise RuntimeError(f"paper case 1 failed: {res.error}")
+    sc = sim.scenario
+    return sim.master.wall_time, sc.stop_time - sc.start_time, _channel(backend)
+
+
+def _spread(values: list[float]) -> dict[str, float]:
+    return {"min": min(values), "max": max(values)}
+
+
+def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dict[str, Any]:
+    """Measure every variant ``repeat`` times, interleaved.
+
+    Parameters
+    ----------
+    repeat : int
+        Repetitions (figures are medians).
+    quick : bool
+        600 open-loop steps instead of 3000, and case 1 over 10 s instead of 60 s.
+    n_steps : int, optional
+        Number of 0.02 s open-loop steps (overrides ``quick``).
+
+    Returns
+    -------
+    dict
+        ``figures``, ``per_step_us`` (mode -> list over the repetitions), ``case1_rtf``
+        (``isolated`` / ``in_process`` -> lists), ``notes``.
+    """
+    n = n_steps or (600 if quick else 3000)
+    stop = 10.0 if quick else 60.0
+    notes: list[str] = []
+    load_before = os.getloadavg()
+    work = Path(tempfile.mkdtemp(prefix="wmr-bench-isolation-"))
+    per_step: dict[str, list[float]] = {m: [] for m in MODES}
+    rtf: dict[str, list[float]] = {"isolated": [], "in_process": []}
+    channels: dict[str, list[dict[str, Any]]] = {m: [] for m in (*MODES, "case1")}
+    try:
+        scenarios = {m: work / f"{m}.toml" for m in MODES}
+        for m, path in scenarios.items():
+            path.write_text(scenario_text(n, "none" if m == "in_process" else "process"))
+        for m in MODES:  # warm-up: first loads, first compilation of host_loop.c
+            time_open_loop(scenarios[m], m)
+        for _ in range(max(1, repeat)):
+            for m in MODES:
+                wall, channel = time_open_loop(scenarios[m], m)
+                per_step[m].append(1e6 * wall / n)
+                channels[m].append(channel)
+            for isolated in (True, False):
+                wall, sim_s, channel = time_case1(stop, isolated)
+                rtf["isolated" if isolated else "in_process"].append(sim_s / wall)
+                if isolated:
+                    channels["case1"].append(channel)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    load_after = os.getloadavg()
+    for m in ("fast", "pipe"):
+        used = {c["ipc"] for c in channels[m]}
+        want = "shared-memory" if m == "fast" else "pipe"
+        if used != {want}:
+            notes.append(f"{m}: the plant exchanged through {sorted(used)}, not {want!r} "
+                         f"({channels[m][-1].get('note')})")
+    for label, key in (("open loop", "fast"), ("case 1", "case1")):
+        waits = [c["waits"] for c in channels[key] if "waits" in c]
+        if waits:
+            n_ = {k: sum(w[k] for w in waits) for k in waits[0]}
+            notes.append(
+                f"fast channel, {label}, over all runs: the parent saw {n_['spun']} answers "
+                f"while spinning ({n_['late']} of them late) and {n_['slept']} after a "
+                f"sleep; the child saw {n_['child_spun']} requests while spinning "
+                f"({n_['child_late']} late) and {n_['child_slept']} after a sleep")
+    notes.append("load average (1, 5, 15 min) before: "
+                 + ", ".join(f"{x:.2f}" for x in load_before) + "; after: "
+                 + ", ".join(f"{x:.2f}" for x in load_after)
+                 + f"; cores usable: {len(os.sched_getaffinity(0))}")
+    med = {m: median(v) for m, v in per_step.items()}
+    overhead = [f - i for f, i in zip(per_step["fast"], per_step["in_process"])]
+    overhead_pipe = [q - i for q, i in zip(per_step["pipe"], per_step["in_process"])]
+    figures = {
+        "isolation_steps": figure(n, "steps"),
+        "isolation_in_process_us_per_step": figure(med["in_process"], "us",
+                                                   **_spread(per_step["in_process"])),
+        "isolation_fast_us_per_step": figure(med["fast"], "us", **_spread(per_step["fast"])),
+        "isolation_pipe_us_per_step": figure(med["pipe"], "us", **_spread(per_step["pipe"])),
+        "isolation_overhead_us_per_step": figure(median(overhead), "us",
+                                                 ("<=", TARGET_OVERHEAD_US),
+                                                 **_spread(overhead)),
+        "isolation_pipe_overhead_us_per_step": figure(median(overhead_pipe), "us",
+                                                      **_spread(overhead_pipe)),
+        "isolation_case1_simulated_s": figure(stop, "s"),
+        "isolation_case1_realtime_factor": figure(median(rtf["isolated"]), "x",
+                                                  (">=", TARGET_CASE1_RTF),
+                                                  **_spread(rtf["isolated"])),
+        "isolation_case1_in_process_realtime_factor": figure(median(rtf["in_process"]), "x",
+                                                             **_spread(rtf["in_process"])),
+    }
+    return {"figures": figures, "per_step_us": per_step, "case1_rtf": rtf, "notes": notes}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line of ``python -m wmr_benchmarks.bench_isolation``."""
+    main_for("bench_isolation", run, argv)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,522 @@
+/*
+ * The isolation host's fast step path: a shared-memory channel between the parent
+ * (orchestrator/fmi/host.py) and the child that runs the FMU (orchestrator/fmi/host_child.py).
+ *
+ * One region, mapped by both processes, holds a request slot written by the parent (a
+ * sequence number, the operation, t and h, which bound inputs follow and their values)
+ * and a reply slot written by the child (the acknowledged sequence number, how the
+ * request ended, the bound outputs as doubles). The child's loop (wmr_ipc_serve) spins on
+ * the request sequence for a bounded time after each request and then sleeps on a futex
+ * (a "doorbell" word the parent bumps), so an idle child costs no CPU; the parent's wait
+ * (wmr_ipc_call / wmr_ipc_wait) spins, then sleeps on the acknowledgement word in slices
+ * so that it notices a dead child (its end of the reply pipe hangs up) and returns to
+ * Python in time for a stop request. Each side rings the other's doorbell only when that
+ * side said it sleeps: "I sleep" is stored and then the condition re-checked, with
+ * sequentially consistent atomics, so that one of the two always sees the other
+ * (a Dekker-style handshake; the futex re-checks the word itself, so no wake is lost).
+ * Spinning adapts (wmr_spin): it yields the CPU after a few pauses, and a side whose spins
+ * stop paying (they run out, or see the answer late because the scheduler took the
+ * spinner off its CPU, as on a machine with more work than cores) sleeps at once for a
+ * while.
+ *
+ * Anything but a plain success (a status above Warning, a Discard, FMI 3's terminate or
+ * early return, a failed set or get) is left to Python in the child, which answers on the
+ * pipe as before and then acknowledges with "the reply is on the pipe". Pipe messages
+ * (calls that are not a step) are counted in the region: the child's loop returns to
+ * Python when the parent has sent more than the child has read.
+ *
+ * The child may run hostile native code: the parent trusts nothing in the region but
+ * numbers. It keeps its own sequence number, accepts only the previous or the current one
+ * as an acknowledgement and only the two known reply codes, and reads exactly as many
+ * outputs as it bound.
+ *
+ * Linux only (futex). Compiled on first use by orchestrator/fmi/native.py; without a C
+ * compiler the isolation host uses the pipe for every call instead.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <limits.h>
+#include <linux/futex.h>
+#include <poll.h>
+#include <sched.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <sys/mman.h>
+#include <sys/syscall.h>
+#include <time.h>
+#include <unistd.h>
+
+/* Operations of a request. */
+#define OP_STEP 1
+#define OP_READ 2
+/* Reply codes in the region. */
+#define CODE_DONE 1 /* plain success, outputs in the slot */
+#define CODE_PIPE 2 /* the reply (an outcome or an error) is on the pipe */
+/* What the parent's wait returns. */
+#define WAIT_PENDING 0
+#define WAIT_DONE 1
+#define WAIT_PIPE 2
+#define WAIT_DEAD -1
+#define WAIT_BAD -2
+/* What the child's loop returns. */
+#define SERVE_PIPE 1 /* pipe messages to read (or the parent went away) */
+#define SERVE_ODD 2  /* a request not simply done: Python answers it, then wmr_ipc_ack */
+#define SERVE_REQ 3  /* passive mode: a request for Python to answer */
+#define SERVE_INTR 4 /* a signal arrived: let Python run its handlers */
+/* Stages of an odd request (wmr_child.stage). */
+#define STAGE_BAD 1  /* malformed request */
+#define STAGE_SET 2  /* setting the inputs failed */
+#define STAGE_STEP 3 /* doStep did not simply succeed */
+#define STAGE_GET 4  /* getting the outputs failed */
+
+#define WARNING 1
+/* Longest futex sleep of the parent (ns): how late a dead child is noticed. */
+#define PARENT_SLICE_NS 10000000L
+/* Longest futex sleep of the child (ns): how late it notices its parent is gone. */
+#define CHILD_SLICE_NS 100000000L
+
+#define LOAD(p) __atomic_load_n((p), __ATOMIC_SEQ_CST)
+#define STORE(p, v) __atomic_store_n((p), (v), __ATOMIC_SEQ_CST)
+
+typedef int (*do_step2_fn)(void *, double, double, int);
+typedef int (*get2_fn)(void *, const unsigned int *, size_t, void *);
+typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*get3_fn)(void *, const unsigned int *, size_t, void *, size_t);
+typedef int (*set2_fn)(void *, const unsigned int *, size_t, const double *);
+typedef int (*set3_fn)(void *, const unsigned int *, size_t, const double *, size_t);
+
+/* The region's head; the inputs follow it, then the outputs (offsets fixed by Python). */
+typedef struct {
+    /* written by the parent */
+    uint32_t req;           /* sequence number of the last request */
+    uint32_t pipe;          /* pipe messages sent since the channel opened */
+    uint32_t bell;          /* bumped with each of the two above; the child sleeps on it */
+    uint32_t parent_asleep; /* the parent sleeps on ack */
+    uint32_t op;
+    int32_t in_key;         /* input binding whose values are in the slot (0: none) */
+    uint32_t n_in;
+    uint32_t pad0;
+    double t, h;
+    double posted;          /* CLOCK_MONOTONIC (s) when the request was posted */
+    char pad1[64 - 56];
+    /* written by the child */
+    uint32_t ack;           /* sequence number of the last request answered */
+    uint32_t code;          /* how it was answered */
+    uint32_t child_asleep;  /* the child sleeps on bell */
+    uint32_t pad2;
+    double answered;        /* CLOCK_MONOTONIC (s) when it was answered */
+    uint64_t counts[3];     /* the child's wait counts (spun, late, slept; for reports) */
+    char pad3[64 - 48];
+} wmr_ipc_head;
+
+/* Adaptive spinning, one per side, in the process's own memory. Spinning pays when the
+ * other side answers within the spin and both run on CPUs of their own; on a loaded
+ * machine it costs instead: the spinner holds a CPU the other side may be waiting for,
+ * and a spinner the scheduler took off the CPU sees the answer late (the lag between
+ * the other side's time stamp and the moment it saw it says so), whereas a sleeper is
+ * woken at once. So after a miss (a spin that ran out, or an answer seen late) the side
+ * sleeps at once for `backoff` waits, a number that doubles with each miss in a row and
+ * is reset by a prompt answer. */
+typedef struct {
+    double spin_s;     /* longest spin (s) */
+    double late_s;     /* an answer seen later than this after its time stamp (s) is late:
+                        * a spinner on its CPU sees it within a microsecond */
+    uint32_t pauses;   /* spin iterations with a pause instruction before yielding the CPU */
+    uint32_t skip;     /* waits left without spinning */
+    uint32_t backoff;  /* waits to skip after the next miss */
+    uint32_t backoff_max;
+    uint64_t spun;     /* answers seen while spinning */
+    uint64_t late;     /* of them, seen late (the spinner had been descheduled) */
+    uint64_t slept;    /* answers that needed a sleep */
+} wmr_spin;
+
+/* Value types of the outputs a reply carries (each one exact in a double). */
+#define T_F64 1
+#define T_F32 2
+#define T_I8 3
+#define T_U8 4
+#define T_I16 5
+#define T_U16 6
+#define T_I32 7
+#define T_U32 8
+#define T_BOOL_INT 9 /* fmi2Boolean */
+#define T_BOOL 10    /* fmi3Boolean */
+
+/* One group of outputs of one type: its getter, value references, number of values, and
+ * a buffer of its C type (the values are converted to doubles into the reply slot). */
+typedef struct {
+    void *get;
+    const unsigned int *vr;
+    size_t nvr;
+    size_t n;
+    int type;
+    void *buf;
+} wmr_output;
+
+/* One input binding of the child: the value references and the number of values. */
+typedef struct {
+    const unsigned int *vr;
+    size_t nvr;
+    size_t n;
+    int ok; /* one group of 64-bit reals */
+} wmr_input;
+
+/* The child's side: the FMU's functions and bindings, and the request being served. */
+typedef struct {
+    void *comp;
+    void *do_step;
+    void *set;            /* sets an input binding's 64-bit reals */
+    const wmr_output *outs;
+    size_t n_outs;        /* groups of outputs (in the order of the values) */
+    const wmr_input *ins; /* indexed by binding key - 1 */
+    size_t n_ins;
+    size_t in_cap;        /* values the input slot holds */
+    int fmi;              /* 2 or 3 */
+    int req_fd;           /* the request pipe: hung up when the parent is gone */
+    int passive;          /* 1: hand every request to Python */
+    uint32_t consumed;    /* pipe messages Python has read */
+    wmr_spin spin;        /* how long to spin for the next request before sleeping */
+    /* the request being served (out) */
+    uint32_t seq;
+    uint32_t op;
+    int32_t in_key;
+    uint32_t n_in;
+    double t, h;
+    int stage;
+    int status;
+    int group;            /* the output group whose get failed */
+    /* FMI 3 doStep results, kept from call to call as the Python path keeps its ctypes */
+    bool event, terminate, early;
+    double last;
+} wmr_child;
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* One spin iteration (the k-th): a pause instruction at first, then the CPU is yielded
+ * at each turn, so that a spinner never keeps the other side (or anyone) from a CPU: on
+ * a loaded machine the two processes may well share one. */
+static inline void relax(const wmr_spin *s, unsigned k) {
+    if (k > s->pauses) {
+        sched_yield();
+        return;
+    }
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    __asm__ __volatile__("yield");
+#endif
+}
+
+/* How long to spin now (s). */
+static double spin_budget(wmr_spin *s) {
+    if (s->skip > 0) {
+        s->skip--;
+        return 0.0;
+    }
+    return s->spin_s;
+}
+
+/* Spinning did not pay: skip it for a while, longer after each miss in a row. */
+static void spin_missed(wmr_spin *s) {
+    s->skip = s->backoff;
+    s->backoff = s->backoff < s->backoff_max ? 2u * s->backoff : s->backoff_max;
+}
+
+/* A spinner saw the other side's word at `seen`, stamped `stamp` (s). */
+static void spin_result(wmr_spin *s, double stamp, double seen) {
+    s->spun++;
+    if (seen - stamp > s->late_s) {
+        s->late++;
+        spin_missed(s);
+    } else {
+        s->backoff = 1u;
+    }
+}
+
+static int futex_wait(uint32_t *addr, uint32_t expected, long ns) {
+    struct timespec ts = {ns / 1000000000L, ns % 1000000000L};
+    if (syscall(SYS_futex, addr, FUTEX_WAIT, expected, &ts, NULL, 0) == 0) return 0;
+    return errno;
+}
+
+static void futex_wake(uint32_t *addr) {
+    syscall(SYS_futex, addr, FUTEX_WAKE, INT_MAX, NULL, NULL, 0);
+}
+
+/* -- mapping ---------------------------------------------------------------------------- */
+
+/* Map `size` bytes of `fd` shared, read-write; NULL on failure. */
+void *wmr_ipc_map(int fd, size_t size) {
+    void *p = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    return p == MAP_FAILED ? NULL : p;
+}
+
+int wmr_ipc_unmap(void *p, size_t size) { return munmap(p, size); }
+
+size_t wmr_ipc_head_size(void) { return sizeof(wmr_ipc_head); }
+
+size_t wmr_ipc_child_size(void) { return sizeof(wmr_child); }
+
+size_t wmr_ipc_input_size(void) { return sizeof(wmr_input); }
+
+size_t wmr_ipc_output_size(void) { return sizeof(wmr_output); }
+
+size_t wmr_ipc_spin_size(void) { return sizeof(wmr_spin); }
+
+size_t wmr_ipc_ack_offset(void) { return offsetof(wmr_ipc_head, ack); }
+
+/* -- the parent's side ------------------------------------------------------------------ */
+
+static void ring_child(wmr_ipc_head *r) {
+    __atomic_add_fetch(&r->bell, 1, __ATOMIC_SEQ_CST);
+    if (LOAD(&r->child_asleep)) futex_wake(&r->bell);
+}
+
+/* The parent has sent `count` pipe messages since the channel opened (called before the
+ * message is written, so that a child that sees the count finds the bytes coming). */
+void wmr_ipc_notify(wmr_ipc_head *r, uint32_t count) {
+    STORE(&r->pipe, count);
+    ring_child(r);
+}
+
+/* Has request `seq` been answered? WAIT_PENDING, WAIT_DONE, WAIT_PIPE or WAIT_BAD (an
+ * acknowledgement or a code the protocol does not allow). */
+static int answered(wmr_ipc_head *r, uint32_t seq) {
+    uint32_t a = LOAD(&r->ack);
+    if (a == seq) {
+        uint32_t code = LOAD(&r->code);
+        return code == CODE_DONE ? WAIT_DONE : code == CODE_PIPE ? WAIT_PIPE : WAIT_BAD;
+    }
+    return a == seq - 1u ? WAIT_PENDING : WAIT_BAD;
+}
+
+/* Wait for the answer to request `seq`: spin (up to sp->spin_s when `spin`), then sleep
+ * in slices up to `wait_s` in all (s). WAIT_PENDING when the time is up (or a signal
+ * arrived), WAIT_DEAD when the child's end of the reply pipe `reply_fd` hung up. */
+int wmr_ipc_wait(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, int spin, double wait_s,
+                 int reply_fd) {
+    double start = now_s();
+    double until = start + wait_s;
+    int rc;
+    if (spin) {
+        double budget = spin_budget(sp);
+        double spin_until = start + budget;
+        unsigned k = 0;
+        for (;;) {
+            rc = answered(r, seq);
+            if (rc != WAIT_PENDING) {
+                if (k > 0) spin_result(sp, r->answered, now_s());
+                return rc;
+            }
+            if (budget <= 0) break;
+            ++k;
+            if ((k > sp->pauses || (k & 15u) == 0) && now_s() >= spin_until) {
+                spin_missed(sp);
+                break;
+            }
+            relax(sp, k);
+        }
+    }
+    sp->slept++;
+    for (;;) {
+        double left = until - now_s();
+        if (left <= 0) return WAIT_PENDING;
+        long ns = (long)(left * 1e9);
+        if (ns > PARENT_SLICE_NS) ns = PARENT_SLICE_NS;
+        if (ns < 1000) ns = 1000;
+        STORE(&r->parent_asleep, 1u);
+        rc = answered(r, seq);
+        int e = 0;
+        if (rc == WAIT_PENDING) e = futex_wait(&r->ack, seq - 1u, ns);
+        STORE(&r->parent_asleep, 0u);
+        rc = answered(r, seq);
+        if (rc != WAIT_PENDING) return rc;
+        struct pollfd pfd = {reply_fd, POLLIN, 0};
+        if (poll(&pfd, 1, 0) > 0 && (pfd.revents & (POLLHUP | POLLERR | POLLNVAL))) {
+            rc = answered(r, seq);
+            return rc != WAIT_PENDING ? rc : WAIT_DEAD;
+        }
+        if (e == EINTR) return WAIT_PENDING;
+    }
+}
+
+/* Post request `seq` (operation, t, h, the input binding whose `n_in` values the parent
+ * wrote into the slot) and wait for it as wmr_ipc_wait, spinning first. */
+int wmr_ipc_call(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, uint32_t op, double t, double h,
+                 int32_t in_key, uint32_t n_in, double wait_s, int reply_fd) {
+    r->op = op;
+    r->t = t;
+    r->h = h;
+    r->in_key = in_key;
+    r->n_in = n_in;
+    r->posted = now_s();
+    STORE(&r->req, seq); /* after the fields above: the child reads them once it sees it */
+    ring_child(r);
+    return wmr_ipc_wait(r, sp, seq, 1, wait_s, reply_fd);
+}
+
+/* -- the child's side ------------------------------------------------------------------- */
+
+/* Answer request `seq` with `code` (after the outputs or the pipe reply are written). */
+void wmr_ipc_ack(wmr_ipc_head *r, uint32_t seq, uint32_t code) {
+    r->answered = now_s();
+    STORE(&r->code, code);
+    STORE(&r->ack, seq);
+    if (LOAD(&r->parent_asleep)) futex_wake(&r->ack);
+}
+
+/* Group `o`'s values, read into its buffer, as doubles into `out`. */
+static void to_doubles(const wmr_output *o, double *out) {
+    size_t n = o->n;
+    switch (o->type) {
+    case T_F32: for (size_t i = 0; i < n; i++) out[i] = ((const float *)o->buf)[i]; break;
+    case T_I8: for (size_t i = 0; i < n; i++) out[i] = ((const int8_t *)o->buf)[i]; break;
+    case T_U8: for (size_t i = 0; i < n; i++) out[i] = ((const uint8_t *)o->buf)[i]; break;
+    case T_I16: for (size_t i = 0; i < n; i++) out[i] = ((const int16_t *)o->buf)[i]; break;
+    case T_U16: for (size_t i = 0; i < n; i++) out[i] = ((const uint16_t *)o->buf)[i]; break;
+    case T_I32: for (size_t i = 0; i < n; i++) out[i] = ((const int32_t *)o->buf)[i]; break;
+    case T_U32: for (size_t i = 0; i < n; i++) out[i] = ((const uint32_t *)o->buf)[i]; break;
+    case T_BOOL_INT:
+        for (size_t i = 0; i < n; i++) out[i] = ((const int32_t *)o->buf)[i] != 0;
+        break;
+    case T_BOOL: for (size_t i = 0; i < n; i++) out[i] = ((const bool *)o->buf)[i]; break;
+    default: break;
+    }
+}
+
+/* Do one request; 0 when it was answered here, else SERVE_ODD or SERVE_REQ. */
+static int handle(wmr_ipc_head *r, const double *in, double *out, wmr_child *c, uint32_t req) {
+    c->seq = req;
+    c->op = r->op;
+    c->in_key = r->in_key;
+    c->n_in = r->n_in;
+    c->t = r->t;
+    c->h = r->h;
+    c->stage = 0;
+    c->status = 0;
+    if (c->passive) return SERVE_REQ;
+    int status;
+    if (c->in_key != 0) {
+        size_t k = (size_t)c->in_key;
+        if (c->in_key < 0 || k > c->n_ins || !c->ins[k - 1].ok || c->n_in != c->ins[k - 1].n ||
+            c->n_in > c->in_cap) {
+            c->stage = STAGE_BAD;
+            return SERVE_ODD;
+        }
+        const wmr_input *b = &c->ins[k - 1];
+        if (c->fmi == 2)
+            status = ((set2_fn)c->set)(c->comp, b->vr, b->nvr, in);
+        else
+            status = ((set3_fn)c->set)(c->comp, b->vr, b->nvr, in, b->n);
+        if (status > WARNING) {
+            c->stage = STAGE_SET;
+            c->status = status;
+            return SERVE_ODD;
+        }
+    }
+    if (c->op == OP_STEP) {
+        if (c->fmi == 2) {
+            status = ((do_step2_fn)c->do_step)(c->comp, c->t, c->h, 1);
+            if (status > WARNING) {
+                c->stage = STAGE_STEP;
+                c->status = status;
+                return SERVE_ODD;
+            }
+        } else {
+            status = ((do_step3_fn)c->do_step)(c->comp, c->t, c->h, true, &c->event,
+                                               &c->terminate, &c->early, &c->last);
+            if (status > WARNING || c->terminate || c->early) {
+                c->stage = STAGE_STEP;
+                c->status = status;
+                return SERVE_ODD;
+            }
+        }
+    } else if (c->op != OP_READ) {
+        c->stage = STAGE_BAD;
+        return SERVE_ODD;
+    }
+    for (size_t g = 0; g < c->n_outs; g++) {
+        const wmr_output *o = &c->outs[g];
+        void *dst = o->type == T_F64 ? (void *)out : o->buf;
+        if (c->fmi == 2)
+            status = ((get2_fn)o->get)(c->comp, o->vr, o->nvr, dst);
+        else
+            status = ((get3_fn)o->get)(c->comp, o->vr, o->nvr, dst, o->n);
+        if (status > WARNING) {
+            c->stage = STAGE_GET;
+            c->status = status;
+            c->group = (int)g;
+            return SERVE_ODD;
+        }
+        if (o->type != T_F64) to_doubles(o, out);
+        out += o->n;
+    }
+    r->counts[0] = c->spin.spun;
+    r->counts[1] = c->spin.late;
+    r->counts[2] = c->spin.slept;
+    wmr_ipc_ack(r, req, CODE_DONE);
+    return 0;
+}
+
+/* Answer requests until Python is needed: SERVE_PIPE (the parent sent pipe messages,
+ * or its end of the request pipe hung up), SERVE_ODD / SERVE_REQ (request c->seq, not
+ * yet acknowledged), SERVE_INTR (a signal). */
+int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) {
+    uint32_t done = LOAD(&r->ack);
+    for (;;) {
+        double budget = spin_budget(&c->spin);
+        double until = now_s() + budget;
+        unsigned k = 0;
+        for (;;) {
+            uint32_t req = LOAD(&r->req);
+            /* Pipe messages first: the parent sent them before any later request. */
+            if (LOAD(&r->pipe) != c->consumed) return SERVE_PIPE;
+            if (req != done) {
+                if (k > 0) spin_result(&c->spin, r->posted, now_s());
+                int rc = handle(r, in, out, c, req);
+                if (rc) return rc;
+                done = req;
+                budget = spin_budget(&c->spin);
+                until = now_s() + budget;
+                k = 0;
+                continue;
+            }
+            if (budget <= 0) break;
+            ++k;
+            if ((k > c->spin.pauses || (k & 15u) == 0) && now_s() >= until) {
+                spin_missed(&c->spin);
+                break;
+            }
+            relax(&c->spin, k);
+        }
+        STORE(&r->child_asleep, 1u);
+        uint32_t bell = LOAD(&r->bell);
+        if (LOAD(&r->pipe) != c->consumed || LOAD(&r->req) != done) {
+            STORE(&r->child_asleep, 0u);
+            continue;
+        }
+        int e = futex_wait(&r->bell, bell, CHILD_SLICE_NS);
+        STORE(&r->child_asleep, 0u);
+        if (e == EINTR) return SERVE_INTR;
+        if (e == ETIMEDOUT) {
+            struct pollfd pfd = {c->req_fd, POLLIN, 0};
+            if (poll(&pfd, 1, 0) > 0 && pfd.revents) return SERVE_PIPE;
+            continue;
+        }
+        /* Woken: the request is there (or soon, for a spurious wake); answer it without
+         * counting the sleep as a spin. */
+        uint32_t req = LOAD(&r->req);
+        if (LOAD(&r->pipe) != c->consumed) return SERVE_PIPE;
+        if (req != done) {
+            c->spin.slept++;
+            int rc = handle(r, in, out, c, req);
+            if (rc) return rc;
+            done = req;
+        }
+    }
+}

@@ -1,0 +1,266 @@
+"""The isolation host's shared-memory step path (orchestrator/fmi/host.py, host_loop.c).
+
+An isolated FMU's steps go through a region shared with its process instead of a pipe
+round trip. These tests check that it is really used, that it changes nothing (results
+bit-identical to the FMU in this process, FMI 2 and 3, with inputs that change, outputs
+read again after a change, and scenario events), that every failure is still reported as
+through the pipe (a segfault, a hang past ``timeout_s``, an error status, a request to
+stop, a process killed from outside, an answer in the region that breaks the protocol),
+and that the pipe path still works when the fast path is turned off.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from orchestrator import Simulation, load_scenario
+from orchestrator.fmi import protocol
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the shared-memory channel is Linux only")
+
+# Voltages that change (with sign changes) every 0.1 s: the inputs travel with the steps;
+# with L_a = 0 the motor currents are direct feedthrough of the voltages, so the master
+# reads the outputs again after each change (a read through the region).
+OPEN_LOOP = '''name = "{name}"
+connections = [["d.u_r", "p.u_r"], ["d.u_l", "p.u_l"]]
+[simulation]
+stop_time = {stop}
+base_step = 0.02
+[components.d]
+type = "components.sources:Schedule"
+step = 0.02
+[components.d.parameters]
+times = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+u_r = [6.0, -3.0, 12.0, 0.0, 4.5, -8.0]
+u_l = [5.0, 7.0, -12.0, 2.0, 4.5, 3.0]
+[components.p]
+fmu = "{fmu}"
+step = 0.02
+isolation = "{isolation}"
+{extra}
+'''
+
+EVENTS = '''[[events]]
+time = 0.24
+set = { "p.tau_d_v" = 30.0 }
+[[events]]
+time = 0.4
+set = { "p.m_c" = 45.0, "p.tau_d_w" = -2.0 }
+'''
+
+
+def open_loop(tmp_path, fmu: str, isolation: str, stop: float = 0.6, extra: str = "",
+              events: str = "", name: str = "s"):
+    p = tmp_path / f"{name}_{isolation}.toml"
+    p.write_text(OPEN_LOOP.format(name=name, fmu=fmu, isolation=isolation, stop=stop,
+                                  extra=extra) + events)
+    return p
+
+
+def faults(tmp_path, fmu, mode: int, extra: str = "", stop: float = 1.0):
+    p = tmp_path / f"faults{mode}.toml"
+    p.write_text(f'''name = "faults"
+[simulation]
+stop_time = {stop}
+base_step = 0.1
+[components.f]
+fmu = "{fmu}"
+step = 0.1
+isolation = "process"
+parameters = {{ mode = {mode}, fault_time = 0.5 }}
+{extra}
+''')
+    return p
+
+
+def started(path, component: str):
+    """An initialised simulation of ``path`` and the component's backend."""
+    sim = Simulation.from_file(path, plots=False)
+    sim.initialize()
+    return sim, sim.system.components[component]._backend
+
+
+def test_the_fast_path_is_used(tmp_path):
+    sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
+    res = sim.run(progress=False)
+    assert res.ok, res.error
+    assert b.ipc == "shared-memory" and b.ipc_note is None
+    # 30 steps, and a read after each of the 6 changes of the voltages (feedthrough).
+    assert b.fast_requests >= 30
+    waits = b.ipc_waits
+    assert sum(waits[k] for k in ("spun", "slept")) <= b.fast_requests
+    assert waits["late"] <= waits["spun"]
+
+
+@pytest.mark.parametrize("fmu", ["wmr", "wmr3"])
+@pytest.mark.parametrize("events", ["", EVENTS], ids=["plain", "events"])
+def test_isolated_results_are_bit_identical(tmp_path, fmu, events):
+    runs = {}
+    for isolation in ("none", "process"):
+        sim, b = started(open_loop(tmp_path, fmu, isolation, events=events), "p")
+        runs[isolation] = sim.run(progress=False)
+        assert runs[isolation].ok, runs[isolation].error
+        if isolation == "process":
+            assert b.ipc == "shared-memory"
+    a, b = runs["none"], runs["process"]
+    np.testing.assert_array_equal(a.time, b.time)
+    assert set(a.signals) == set(b.signals)
+    for name in a.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert np.ptp(a["p.i_r"]) > 1.0  # the currents followed the voltage steps
+
+
+def test_the_pipe_fallback_when_turned_off(tmp_path, monkeypatch):
+    plain = Simulation.from_file(open_loop(tmp_path, "wmr", "none"), plots=False)
+    ref = plain.run(progress=False)
+    monkeypatch.setenv("WMR_COSIM_NO_FAST_IPC", "1")
+    sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
+    res = sim.run(progress=False)
+    assert res.ok, res.error
+    assert b.ipc == "pipe" and "WMR_COSIM_NO_FAST_IPC" in b.ipc_note
+    assert b.fast_requests == 0 and b.ipc_waits is None
+    for name in ref.signals:
+        np.testing.assert_array_equal(ref[name], res[name], err_msg=name)
+
+
+@pytest.mark.parametrize("fmu_name, function", [("Faults2", "fmi2DoStep"),
+                                                ("Faults3", "fmi3DoStep")])
+def test_faults_segfault_through_the_fast_path(tmp_path, test_fmu, fmu_name, function):
+    sim, b = started(faults(tmp_path, test_fmu(fmu_name), 1), "f")
+    res = sim.run(progress=False)
+    assert b.ipc == "shared-memory"
+    assert not res.ok and "signal SIGSEGV" in res.error and function in res.error
+    assert res.metrics["end_time"] == pytest.approx(0.5)
+    np.testing.assert_allclose(res["f.y"], np.arange(6) * 0.1, atol=1e-12)
+
+
+def test_faults_hang_is_killed_after_timeout_s(tmp_path, test_fmu):
+    sim, b = started(faults(tmp_path, test_fmu("Faults2"), 4, extra="timeout_s = 0.5"), "f")
+    start = time.monotonic()
+    res = sim.run(progress=False)
+    assert time.monotonic() - start < 20
+    assert b.ipc == "shared-memory"
+    assert not res.ok and "timeout_s = 0.5 s" in res.error and "was killed" in res.error
+    assert res.metrics["end_time"] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("fmu_name, function", [("Faults2", "fmi2DoStep"),
+                                                ("Faults3", "fmi3DoStep")])
+def test_faults_error_status_through_the_fast_path(tmp_path, test_fmu, fmu_name, function):
+    sim, b = started(faults(tmp_path, test_fmu(fmu_name), 5), "f")
+    res = sim.run(progress=False)
+    assert b.ipc == "shared-memory"
+    assert not res.ok and "fails on purpose" in res.error and function in res.error
+    assert res.metrics["end_time"] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("fmu_name", ["Stop2", "Stop3"])
+def test_a_request_to_stop_through_the_fast_path(tmp_path, test_fmu, fmu_name):
+    """fmi2Discard with fmi2Terminated, FMI 3's terminateSimulation: answered on the pipe
+    after the region's request, the same outcome as in this process (an Integer/Int32
+    output travels in the region too)."""
+    results = {}
+    for isolation in ("none", "process"):
+        p = tmp_path / f"stop_{isolation}.toml"
+        p.write_text(f'''name = "stop"
+[simulation]
+stop_time = 1.0
+base_step = 0.1
+[components.s]
+fmu = "{test_fmu(fmu_name)}"
+step = 0.1
+isolation = "{isolation}"
+''')
+        sim, b = started(p, "s")
+        results[isolation] = res = sim.run(progress=False)
+        assert res.ok, res.error
+        if isolation == "process":
+            assert b.ipc == "shared-memory" and b.fast_requests > 0
+    a, b = results["none"], results["process"]
+    assert a.metrics["stop_request"] == b.metrics["stop_request"]
+    assert b.metrics["stop_request"]["component"] == "s"
+    for name in a.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    np.testing.assert_array_equal(b["s.counter"], a["s.counter"])
+
+
+def test_a_child_killed_between_steps_is_reported(tmp_path):
+    sim, b = started(open_loop(tmp_path, "wmr", "process", stop=2.0), "p")
+    sim.run_until(0.4)
+    assert b.ipc == "shared-memory"
+    os.kill(b.pid, signal.SIGKILL)
+    res = sim.run(progress=False)
+    assert not res.ok and "signal SIGKILL" in res.error and "'p'" in res.error
+    # The rows before the kill; the voltages change at 0.4, so the failure is the read
+    # of the outputs after that change, before the row of 0.4.
+    assert 0.38 - 1e-9 <= res.metrics["end_time"] <= 0.4 + 1e-9
+
+
+def test_a_child_killed_during_a_step_is_reported(tmp_path, test_fmu):
+    """The parent is waiting in C (a step that hangs); the kill ends the wait."""
+    sim, b = started(faults(tmp_path, test_fmu("Faults2"), 4), "f")
+    assert b.ipc == "shared-memory"
+    box = {}
+    runner = threading.Thread(target=lambda: box.setdefault("res", sim.run(progress=False)))
+    runner.start()
+    try:
+        deadline = time.monotonic() + 20
+        while sim.time < 0.5 - 1e-9 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.2)  # inside the step that never returns
+        os.kill(b.pid, signal.SIGKILL)
+        runner.join(timeout=20)
+    finally:
+        if runner.is_alive():
+            os.kill(b.pid, signal.SIGKILL)
+            runner.join(timeout=20)
+    res = box["res"]
+    assert not res.ok and "signal SIGKILL" in res.error and "fmi2DoStep" in res.error
+
+
+@pytest.mark.parametrize("ack, code", [(0x5A5A5A5A, protocol.CODE_DONE), (None, 7)],
+                         ids=["garbage-ack", "garbage-code"])
+def test_an_answer_breaking_the_protocol_ends_the_child(tmp_path, ack, code):
+    """What a hostile child could write into the region: a sequence number that is
+    neither the last nor the current one, or an unknown reply code. The child is stopped
+    so that it cannot overwrite what the test writes in its place."""
+    sim, b = started(open_loop(tmp_path, "wmr", "process", stop=2.0), "p")
+    sim.run_until(0.2)
+    fast = b._fast
+    os.kill(b.pid, signal.SIGSTOP)
+    words = (ctypes.c_uint32 * 2).from_address(fast.addr + protocol.ACK_OFFSET)
+    words[0] = ack if ack is not None else (fast.seq + 1) & protocol.MASK
+    words[1] = code
+    start = time.monotonic()
+    res = sim.run(progress=False)
+    assert time.monotonic() - start < 10
+    assert not res.ok and "invalid answer" in res.error and "was killed" in res.error
+    assert 0.18 - 1e-9 <= res.metrics["end_time"] <= 0.2 + 1e-9
+    assert b._child.proc.poll() is not None  # killed, though stopped
+
+
+def test_inputs_waiting_in_the_slot_go_first_over_the_pipe(tmp_path):
+    """A pipe call (a get of other variables) after a write that waits in the slot: the
+    write reaches the FMU first, as it would through the pipe."""
+    sc = load_scenario(open_loop(tmp_path, "wmr", "process"))
+    sim = Simulation(sc, plots=False)
+    sim.initialize()
+    comp = sim.system.components["p"]
+    b = comp._backend
+    sim.run_until(0.1)
+    comp.set_inputs({"tau_d_v": 12.5})  # a binding of its own: staged in the slot
+    var = comp._element["tau_d_v"][0]
+    assert b._staged is not None
+    assert b.get(var.fmi_type, [var.vr]) == [12.5]
+    assert b._staged is None
+    res = sim.run(progress=False)
+    assert res.ok, res.error
