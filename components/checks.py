@@ -12,7 +12,8 @@ is expected. The helpers here are those checks, written once:
 - :func:`robot_model` - a :class:`~components.robot_model.RobotParameters` from a table;
 - :func:`boolean` - ``true`` or ``false`` (not a number that looks like one);
 - :func:`table` - a TOML table (mapping) or nothing;
-- :func:`check_step` - a sampled component's step equals its sample time.
+- :func:`check_step` - a sampled component's step equals its sample time;
+- :func:`delay_samples` - a known loop delay (s) that is a whole number of samples.
 
 Only validators live here, and they depend on nothing above
 :mod:`components.robot_model`, so that every component can use them without an import
@@ -35,6 +36,7 @@ from components.robot_model import RobotParameters
 __all__ = [
     "boolean",
     "check_step",
+    "delay_samples",
     "finite",
     "integer",
     "is_real",
@@ -331,3 +333,35 @@ def check_step(owner: str, step, T: float, what: str = "sample time") -> None:
     if abs(float(step) - T) > 1e-9 * max(1.0, T):
         raise ValueError(f"{owner}: component step {step} s differs from its {what} "
                          f"T = {T} s; set both to the same value")
+
+
+def delay_samples(name: str, value, T: float) -> tuple[float, int]:
+    """A known loop delay (s) that is a whole number of samples ``T`` (s).
+
+    Parameters
+    ----------
+    name : str
+        Start of the error message.
+    value : object
+        The delay (s), a finite number >= 0.
+    T : float
+        The sample time (s), > 0.
+
+    Returns
+    -------
+    delay : float
+        The delay (s).
+    n : int
+        The delay in samples, ``round(delay / T)``.
+
+    Raises
+    ------
+    ValueError
+        ``"<name> must be >= 0 ..."`` or ``"<name> ... is not a whole number of samples"``.
+    """
+    delay = finite(name, value, nonneg=True)
+    n = delay / T
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ValueError(f"{name} {delay} s is not a whole number of samples T = {T} s; the "
+                         f"controller predicts over whole samples of its delay")
+    return delay, int(round(n))

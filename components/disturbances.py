@@ -35,6 +35,18 @@ class StepDisturbance:
                           checks.finite("StepDisturbance: tau_d_w", tau_d_w))
         self._out = (0.0, 0.0)
 
+    def set_parameters(self, values: Mapping) -> None:
+        """Change ``t_on``, ``tau_d_v`` or ``tau_d_w`` during a run (scenario events),
+        with the constructor's checks; a refused change changes nothing."""
+        unknown = sorted(set(values) - {"t_on", "tau_d_v", "tau_d_w"})
+        if unknown:
+            raise ValueError(f"StepDisturbance: cannot set {unknown}; expected some of "
+                             f"['t_on', 'tau_d_v', 'tau_d_w']")
+        p = {"t_on": self.t_on, "tau_d_v": self.amplitude[0], "tau_d_w": self.amplitude[1],
+             **dict(values)}
+        new = StepDisturbance(**p)
+        self.t_on, self.amplitude = new.t_on, new.amplitude
+
     def value(self, t: float) -> tuple[float, float]:
         """``(tau_d_v, tau_d_w)`` at time ``t`` (s)."""
         # A tolerance keeps a step that lands on t_on up to rounding switched on.

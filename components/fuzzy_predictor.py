@@ -30,15 +30,40 @@ centres of the output sets that Tables 1 and 2 name.
 
 Online adaptation
 -----------------
-After each sample both systems take one step of the normalised gradient law of
-:meth:`GaussianFuzzySystem.adapt` (it contracts for any ``alpha < 2``). The widths are
-kept within ``[sigma_min_ratio, sigma_max_ratio]`` times their initial values (a width
-never collapses), centres within ``+/- xbar_limit`` and consequents within
-``+/- ybar_limit`` (normalised), a single step of a centre or width is limited to
-``max_premise_step``, and a sample whose data or result is not finite is skipped
-(recorded in ``events``). At a steady operating point repeated samples drive the
-one-step error to zero geometrically, which is what lets the closed loop absorb
-parameter errors, friction and constant disturbances.
+Two laws, chosen by the option ``adaptation``:
+
+``"gradient"`` (default, the paper's eqs. (23)-(25))
+    After each sample both systems take one step of the normalised gradient law of
+    :meth:`GaussianFuzzySystem.adapt` (it contracts for any ``alpha < 2``). The widths
+    are kept within ``[sigma_min_ratio, sigma_max_ratio]`` times their initial values (a
+    width never collapses), centres within ``+/- xbar_limit`` and consequents within
+    ``+/- ybar_limit`` (normalised), a single step of a centre or width is limited to
+    ``max_premise_step``, and a sample whose data or result is not finite is skipped
+    (recorded in ``events``). At a steady operating point repeated samples drive the
+    one-step error to zero geometrically, which is what lets the closed loop absorb
+    parameter errors, friction and constant disturbances.
+
+``"kalman"`` (noise-robust, :class:`ConsequentKalman`)
+    With ``alpha = 0.92`` the gradient law is nearly a one-shot fit: every sample moves
+    the model onto the newest measurement, noise included, and the NMPC then acts on
+    that noise. The Kalman law estimates the consequents only (the premises stay where
+    the initialisation put them, so the model stays linear in what it learns) by the
+    Kalman filter of a random-walk parameter model, i.e. recursive least squares with a
+    bounded, noise-weighted gain (Ljung, *System Identification: Theory for the User*,
+    2nd ed., 1999, ch. 11, recursive least squares and its Kalman-filter
+    interpretation; Ljung & Soderstrom, *Theory and Practice of Recursive
+    Identification*, MIT Press, 1983; Astrom & Wittenmark, *Adaptive Control*, 2nd ed.,
+    1995, ch. 2). The sensor's noise ``noise = [sigma_v, sigma_omega]``
+    (m/s, rad/s) sets the weight of a sample, ``drift`` (normalised std per sample)
+    how fast the consequents may wander, and the prior ``prior`` (normalised std of the
+    consequents) makes the first samples nearly one-shot, as the gradient law is. A
+    repeated operating point is then learnt with a gain of about ``drift / sqrt(r)``,
+    ``r = 2 (sigma / scale)^2`` the normalised variance of a sample's error: about
+    0.026 for 1 cm/s of noise at the default ``drift = 5e-5`` (a time constant of
+    about 4 s), so white noise is averaged over some 40 samples, and nearly 1 (a
+    one-shot fit, like the paper's) for a noise-free sensor (``noise = [0, 0]``). The
+    covariance grows only linearly (by the random walk) in directions the data do not
+    excite and never winds up exponentially, as it does with a forgetting factor.
 """
 
 from __future__ import annotations
@@ -52,7 +77,13 @@ from components.fuzzy_kernels import PairKernel, predict_horizon
 from components.fuzzy_system import GaussianFuzzySystem
 from components.robot_model import RobotParameters, integrate
 
-__all__ = ["FuzzyPredictor", "reachable_scales"]
+__all__ = ["ADAPTATION_LAWS", "ConsequentKalman", "FuzzyPredictor", "reachable_scales"]
+
+#: The online adaptation laws of :class:`FuzzyPredictor` (option ``adaptation``).
+ADAPTATION_LAWS = ("gradient", "kalman")
+# Smallest variance of a sample's error in the Kalman law (normalised units^2): a
+# noise-free sensor is then still a well-defined, nearly one-shot fit.
+_R_FLOOR = 1e-20
 
 
 # ---------------------------------------------------------------------- model set-up
@@ -178,6 +209,64 @@ def _fixed_point_input(system: GaussianFuzzySystem, head: tuple[float, float], t
     return u
 
 
+class ConsequentKalman:
+    """Kalman filter of one fuzzy system's consequents (the ``"kalman"`` law).
+
+    The system's output is linear in its consequents, ``f(x) = phi(x) @ ybar``, so with
+    the random-walk model ``ybar(k+1) = ybar(k) + w``, ``cov(w) = q I``, and the
+    measurement ``y = phi(x) @ ybar + v``, ``var(v) = r``, the best linear estimate is the
+    Kalman filter (Ljung 1999, ch. 11)::
+
+        P     <- P + q I
+        K      = P phi / (r + phi' P phi)
+        ybar  <- ybar + K (y - phi' ybar)
+        P     <- P - K phi' P
+
+    Parameters
+    ----------
+    M : int
+        Number of rules.
+    r : float
+        Variance of a sample's error (normalised units^2), > 0.
+    q : float
+        Variance of the random walk per sample (normalised units^2), >= 0.
+    p0 : float
+        Prior variance of every consequent (normalised units^2), > 0.
+    """
+
+    def __init__(self, M: int, r: float, q: float, p0: float) -> None:
+        self.M, self.r, self.q, self.p0 = int(M), float(r), float(q), float(p0)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the prior covariance ``p0 I``."""
+        self.P = np.eye(self.M) * self.p0
+
+    def update(self, system: GaussianFuzzySystem, x, y: float) -> float:
+        """One measurement ``y`` at input ``x``: update ``system``'s consequents.
+
+        Returns
+        -------
+        float
+            The prediction error ``f(x) - y`` before the update (``nan``, and nothing
+            changed, when it is not finite).
+        """
+        phi = system.firing(x)
+        err = float(y) - float(phi @ system.ybar)
+        if not math.isfinite(err):
+            return math.nan
+        P = self.P
+        P[np.diag_indices_from(P)] += self.q
+        Pphi = P @ phi
+        gain = Pphi / (self.r + float(phi @ Pphi))
+        system.shift_consequents(gain * err)
+        P -= np.outer(gain, Pphi)
+        # Round-off would slowly break the symmetry that the update assumes.
+        P += P.T
+        P *= 0.5
+        return -err
+
+
 class FuzzyPredictor:
     """Adaptive fuzzy model of the velocities and multi-step state predictor (Figs. 1-2).
 
@@ -210,7 +299,13 @@ class FuzzyPredictor:
         as the consequents, as in the paper; 0 adapts the consequents only),
         ``max_premise_step`` (0.02), ``sigma_min_ratio`` (0.5),
         ``sigma_max_ratio`` (2.0), ``xbar_limit`` (1.5), ``ybar_limit`` (3.0),
-        ``h_max`` (0.002 s, sampling integrator step).
+        ``h_max`` (0.002 s, sampling integrator step); the adaptation law
+        ``adaptation`` (``"gradient"``, the paper's, or ``"kalman"``; see the module
+        docstring) and the Kalman law's ``noise`` (``[sigma_v (m/s), sigma_omega
+        (rad/s)]``, >= 0, default ``[0.01, 0.01]``), ``drift`` (normalised std of the
+        consequents' random walk per sample, >= 0; default 5e-5) and ``prior``
+        (normalised std of the consequents, > 0; default 0.1). ``alpha`` and the
+        premise options belong to the gradient law.
 
     Attributes
     ----------
@@ -229,7 +324,8 @@ class FuzzyPredictor:
         "u_max": 12.0, "v_scale": None, "w_scale": None, "n_samples": 2000,
         "tune_widths": True, "premise_rate": 1.0, "max_premise_step": 0.02,
         "sigma_min_ratio": 0.5, "sigma_max_ratio": 2.0, "xbar_limit": 1.5,
-        "ybar_limit": 3.0, "h_max": 0.002,
+        "ybar_limit": 3.0, "h_max": 0.002, "adaptation": "gradient", "noise": None,
+        "drift": 5e-5, "prior": 0.1,
     }
 
     #: Every keyword option the constructor accepts besides ``model``, ``T``, ``adapt``.
@@ -249,6 +345,15 @@ class FuzzyPredictor:
         if init not in ("data", "rules"):
             raise ValueError(f"init must be 'data' or 'rules', got {init!r}")
         opt = {**self._OPTIONS, **options}
+        if opt["adaptation"] not in ADAPTATION_LAWS:
+            raise ValueError(f"adaptation must be one of {list(ADAPTATION_LAWS)}, got "
+                             f"{opt['adaptation']!r}")
+        noise = checks.vector("noise", (0.01, 0.01) if opt["noise"] is None else opt["noise"],
+                              2, nonneg=True)
+        drift = checks.finite("drift", opt["drift"], nonneg=True)
+        prior = checks.finite("prior", opt["prior"], positive=True)
+        opt.update(noise=noise, drift=drift, prior=prior)
+        self.adaptation = opt["adaptation"]
         self.model = model
         self.T = float(T)
         self.adapt = bool(adapt)
@@ -268,6 +373,16 @@ class FuzzyPredictor:
             s.ybar_bounds = (-opt["ybar_limit"], opt["ybar_limit"])
             np.clip(s.ybar, *s.ybar_bounds, out=s.ybar)
         self._initial = tuple(s.copy() for s in self.systems)
+        # The Kalman law: the error of a sample is the target's noise plus the
+        # regressor's (its own velocity enters with a gain of about one), in normalised
+        # units, with a floor that keeps the gain defined for a noise-free sensor.
+        self._kalman = None
+        if self.adaptation == "kalman":
+            self._kalman = []
+            for s, sd in zip(self.systems, (noise[0] / self.v_scale, noise[1] / self.w_scale),
+                             strict=True):
+                r = max(2.0 * sd * sd, _R_FLOOR)
+                self._kalman.append(ConsequentKalman(s.M, r, drift * drift, prior * prior))
         self._prev = None
         self.last_error = np.full(2, np.nan)
         self._kernel = PairKernel()
@@ -326,6 +441,21 @@ class FuzzyPredictor:
         self.last_error = np.full(2, np.nan)
         self.events.clear()
         self._kernel.clear()
+        for kf in self._kalman or ():
+            kf.reset()
+
+    def set_alpha(self, alpha: float) -> None:
+        """Change the learning rate of the gradient law (during a run).
+
+        Raises
+        ------
+        ValueError
+            When ``alpha`` is not in ``[0, 2)``.
+        """
+        if not (checks.is_real(alpha) and 0 <= alpha < 2):
+            raise ValueError(f"alpha: the learning rate must be a number in [0, 2) (the "
+                             f"update contracts for any alpha < 2), got {alpha!r}")
+        self.alpha = float(alpha)
 
     # -------------------------------------------------------------- one step
     def one_step(self, v: float, w: float, u_r: float, u_l: float) -> tuple[float, float]:
@@ -446,7 +576,12 @@ class FuzzyPredictor:
             x1 = (vn, wn, (u_r + u_l) / self.u_scale)
             x2 = (wn, vn, (u_r - u_l) / self.u_scale)
             s1, s2 = self.systems
-            if self.adapt:
+            if self.adapt and self._kalman is not None:
+                e1 = self._kalman[0].update(s1, x1, v / self.v_scale)
+                e2 = self._kalman[1].update(s2, x2, w / self.w_scale)
+                if not (math.isfinite(e1) and math.isfinite(e2)):
+                    self.events.append("fuzzy: non-finite prediction, adaptation skipped")
+            elif self.adapt:
                 opt = self.options
                 kw = {"premise_rate": opt["premise_rate"],
                       "max_premise_step": opt["max_premise_step"]}

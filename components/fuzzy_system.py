@@ -324,6 +324,24 @@ class GaussianFuzzySystem:
             self.generation += 1
         return r
 
+    def firing(self, x) -> np.ndarray:
+        """Normalised firing strengths ``phi_l(x) = z_l / b`` at one input, shape (M,).
+
+        ``f(x) = phi(x) @ ybar``; a new array (the consequents' regressor of the
+        Kalman update of :class:`components.fuzzy_predictor.ConsequentKalman`).
+        """
+        self._forward(x)
+        return self._z * (1.0 / self._b)
+
+    def shift_consequents(self, delta) -> None:
+        """Add ``delta`` (shape (M,)) to the consequents, within ``ybar_bounds``."""
+        ybar = self._Y[:, 0]
+        ybar += delta
+        if self.ybar_bounds is not None:
+            lo, hi = self.ybar_bounds
+            np.minimum(np.maximum(ybar, lo, out=ybar), hi, out=ybar)
+        self.generation += 1
+
     # ------------------------------------------------------------------ batches
     def basis(self, X) -> np.ndarray:
         """Normalised firing strengths ``phi_l(x) = z_l / b`` of a batch.

@@ -21,6 +21,21 @@ than ``tolerance``.
 When the QP solver fails or reports a non-optimal status, the controller applies the
 best feasible plan it has (the shifted plan or the last accepted iterate, clipped to the
 bounds), records a ``solver_fallback`` event and carries on.
+
+Beyond the paper (every default keeps the paper's controller, bit for bit):
+
+- ``Qv`` adds the predicted velocity errors to the cost and ``terminal_weight`` weighs
+  the last predicted sample more (a terminal cost);
+- ``multistart`` also starts Gauss-Newton from the best of a few candidate plans
+  (spins, full forward or reverse, the reference input) and keeps the plan of lowest
+  cost: with a horizon of a few seconds this leaves the local minimum of driving the
+  reference backwards (``scenarios/robust_case1.toml``);
+- ``delay`` (a whole number of samples) is a known loop delay: the state is predicted
+  over the voltages already sent, the new ones are optimised for the time they take
+  effect, and the predictor learns from the voltages that were in effect
+  (``scenarios/delay_case1.toml``);
+- :meth:`NMPCController.set_parameters` changes weights, bounds and the learning rate
+  during a run (scenario events).
 """
 
 from __future__ import annotations
@@ -55,7 +70,7 @@ class NMPCConfig:
     Build it with :meth:`from_parameters` (the scenario's keyword parameters, with the
     meanings and units of :class:`NMPCController`); the fields hold the checked values.
     The predictor's parameters (``predictor``, ``alpha``, ``fuzzy``, ``oracle``,
-    ``oracle_model``) are kept as given: :func:`components.predictors.make_predictor`,
+    ``oracle_model``, ``observer``) are kept as given: :func:`components.predictors.make_predictor`,
     the one place that knows the predictor kinds, checks them when the controller
     builds its predictor.
 
@@ -91,7 +106,17 @@ class NMPCConfig:
         As given: :class:`components.qp.QPSolver` checks them (with
         ``solver_options``) when the controller is built, and its messages start with
         ``"solver: "``.
-    predictor, alpha, fuzzy, oracle, oracle_model
+    Qv : ndarray, shape (2,)
+        Weights of the velocity errors (s^2/m^2, s^2/rad^2), ``>= 0``.
+    terminal_weight : float
+        Factor on the last predicted sample's weights, ``>= 0``.
+    multistart : int
+        Further Gauss-Newton starts per sample, in ``[0, 7]``.
+    delay : float
+        Known loop delay (s), a whole number of samples ``n_delay``.
+    n_delay : int
+        ``delay / T``.
+    predictor, alpha, fuzzy, oracle, oracle_model, observer
         As given (see above).
     """
 
@@ -117,6 +142,12 @@ class NMPCConfig:
     line_search: bool
     feedforward: bool
     reference_input: str
+    Qv: np.ndarray
+    terminal_weight: float
+    multistart: int
+    delay: float
+    n_delay: int
+    observer: Any
 
     #: The scenario parameters and their defaults (those of :class:`NMPCController`).
     DEFAULTS: ClassVar[Mapping[str, Any]] = MappingProxyType({
@@ -125,7 +156,8 @@ class NMPCConfig:
         "u_min": -12.0, "u_max": 12.0, "T": 0.1, "solver": "clarabel",
         "solver_options": None, "max_iterations": 3, "tolerance": 1e-3,
         "line_search": True, "feedforward": True, "alpha": 0.92, "fuzzy": None,
-        "fast_path": True, "reference_input": "predictor",
+        "fast_path": True, "reference_input": "predictor", "Qv": (0.0, 0.0),
+        "terminal_weight": 1.0, "multistart": 0, "delay": 0.0, "observer": None,
     })
 
     @classmethod
@@ -172,13 +204,38 @@ class NMPCConfig:
             raise ValueError("reference_input must be \"predictor\" or \"model\", "
                              f"got {reference_input!r}")
         solver_options = checks.table("solver_options", p["solver_options"])
+        Qv = checks.vector("Qv", p["Qv"], 2, nonneg=True)
+        terminal_weight = checks.finite("terminal_weight", p["terminal_weight"], nonneg=True)
+        multistart = checks.integer("multistart", p["multistart"], 0, len(_START_KINDS))
+        delay, n_delay = checks.delay_samples("delay", p["delay"], T)
         return cls(trajectory=trajectory, model=model, predictor=p["predictor"],
                    oracle_model=p["oracle_model"], oracle=p["oracle"], fuzzy=p["fuzzy"],
                    alpha=p["alpha"], Np=Np, Nc=Nc, Q=Q, R=R, u_min=u_min, u_max=u_max, T=T,
                    solver=p["solver"], solver_options=solver_options,
                    fast_path=p["fast_path"], max_iterations=max_iterations,
                    tolerance=tolerance, line_search=line_search, feedforward=feedforward,
-                   reference_input=reference_input)
+                   reference_input=reference_input, Qv=Qv, terminal_weight=terminal_weight,
+                   multistart=multistart, delay=delay, n_delay=n_delay,
+                   observer=p["observer"])
+
+
+def _inertial(r: Mapping[str, float], model: RobotParameters) -> tuple[float, float]:
+    """The part of the feed-forward voltages (V) that accelerates ``model`` along the
+    reference values ``r``: the feed-forward minus the steady-state voltages."""
+    u_r, u_l = feedforward_float(r, model)
+    s_r, s_l = steady_state_voltages_float(model, r["v"], r["omega"])
+    return u_r - s_r, u_l - s_l
+
+
+#: Candidate first linearisation points of the multi-start (see ``multistart``), in the
+#: order they are tried when their costs tie.
+_START_KINDS = ("reference", "spin_left", "spin_right", "spin_left_long", "spin_right_long",
+                "forward", "reverse")
+
+#: Parameters that :meth:`NMPCController.set_parameters` may change during a run.
+RUNTIME_PARAMETERS = ("trajectory", "Q", "R", "Qv", "terminal_weight", "u_min", "u_max",
+                      "alpha", "max_iterations", "tolerance", "line_search", "feedforward",
+                      "reference_input", "multistart")
 
 
 class NMPCController(StateFeedbackController):
@@ -197,24 +254,51 @@ class NMPCController(StateFeedbackController):
         for missing fields); it gives the feed-forward voltages and initialises the
         fuzzy predictor.
     predictor : str
-        ``"fuzzy"`` (adaptive), ``"fuzzy-fixed"`` or ``"oracle"`` (exact model with
-        ``oracle_model``); a predictor object is also accepted.
+        ``"fuzzy"`` (adaptive), ``"fuzzy-fixed"``, ``"oracle"`` (exact model with
+        ``oracle_model``) or ``"offset-free"`` (the approximate model with a disturbance
+        observer); a predictor object is also accepted.
         See :func:`components.predictors.make_predictor`.
     oracle_model : dict, optional
         The true parameters for the oracle (default: ``model``); oracle only.
     oracle : dict, optional
         Oracle options ``h_max``, ``jac_h_max`` (s), ``tau_d`` (``[N, N m]``); oracle
         only.
+    observer : dict, optional
+        Disturbance-observer options (``gain``, ``tau_max``, ``h_max``, ``jac_h_max``;
+        :class:`~components.predictors.DisturbanceObserverPredictor`); offset-free only.
     Np, Nc : int
         Prediction and control horizons, ``Np >= Nc >= 1`` (paper: 5 and 1).
     Q : list of 3 float
         Weights of the ``x``, ``y`` (1/m^2) and heading (1/rad^2) errors (paper: 50, 30, 1).
     R : list of 2 float
         Weights of the voltage deviations (1/V^2) (paper: 0.005, 0.005).
+    Qv : list of 2 float
+        Weights of the predicted velocity errors ``v - v_r`` (s^2/m^2) and
+        ``omega - omega_r`` (s^2/rad^2) (default 0, the paper's cost (13)). Driving the
+        reference backwards has a small pose error but a velocity error of ``2 v_r``:
+        this term is what makes the long-horizon configuration turn round.
+    terminal_weight : float
+        Factor on the weights of the last predicted sample (a terminal cost, >= 0;
+        default 1: every sample weighs the same, as in (13)).
     u_min, u_max : float or list of 2 float
         Voltage bounds (V) (paper: -12, 12).
     T : float
         Sample time (s) (paper: 0.1); must equal the component's step.
+    delay : float
+        Known delay (s) between the controller's output and the plant's input (or the
+        measurement's age), a whole number ``d`` of samples (default 0). The controller
+        remembers the ``d`` voltages already sent that the plant has not applied yet,
+        predicts the state over them from the measurement, and optimises the voltages
+        that take effect ``d`` samples later against the reference of that time; the
+        predictor learns from the voltages that were in effect.
+    multistart : int
+        Number of further first linearisation points tried each sample besides the
+        shifted previous plan (0, the paper: none). The candidates (in this order):
+        the reference input, spinning left or right at full voltage for the first
+        moves then the reference input (short and long spins), full forward, full
+        reverse. The ``multistart`` of lowest predicted cost each start a Gauss-Newton
+        run, and the plan of lowest final cost wins. With ``Nc > 1`` and a horizon of a
+        few seconds this escapes the local minimum of driving the reference backwards.
     solver : str
         QP solver: any ``qpsolvers`` name (default ``"clarabel"``) or
         ``"clarabel-persistent"`` (in-place updated Clarabel only, unchecked).
@@ -242,9 +326,10 @@ class NMPCController(StateFeedbackController):
         Penalise ``u - u_ref`` (True, paper) or ``u`` itself (False).
     alpha : float
         Learning rate of the fuzzy predictors (paper: 0.92), in ``[0, 2)`` (checked by
-        ``FuzzyPredictor``; ignored by the oracle).
+        ``FuzzyPredictor``; ignored by the model-based kinds).
     fuzzy : dict, optional
-        Further ``FuzzyPredictor`` options (``init``, ``seed``, ...); fuzzy kinds only.
+        Further ``FuzzyPredictor`` options (``init``, ``seed``, ``adaptation``, ...);
+        fuzzy kinds only.
 
     Raises
     ------
@@ -269,14 +354,17 @@ class NMPCController(StateFeedbackController):
                  max_iterations: int = 3, tolerance: float = 1e-3, line_search: bool = True,
                  feedforward: bool = True, alpha: float = 0.92,
                  fuzzy: dict | None = None, fast_path: bool = True,
-                 reference_input: str = "predictor") -> None:
+                 reference_input: str = "predictor", Qv=(0.0, 0.0),
+                 terminal_weight: float = 1.0, multistart: int = 0,
+                 delay: float = 0.0, observer: dict | None = None) -> None:
         self._configure(NMPCConfig.from_parameters(
             trajectory=trajectory, model=model, predictor=predictor,
             oracle_model=oracle_model, oracle=oracle, Np=Np, Nc=Nc, Q=Q, R=R, u_min=u_min,
             u_max=u_max, T=T, solver=solver, solver_options=solver_options,
             max_iterations=max_iterations, tolerance=tolerance, line_search=line_search,
             feedforward=feedforward, alpha=alpha, fuzzy=fuzzy, fast_path=fast_path,
-            reference_input=reference_input))
+            reference_input=reference_input, Qv=Qv, terminal_weight=terminal_weight,
+            multistart=multistart, delay=delay, observer=observer))
 
     @classmethod
     def from_config(cls, config: NMPCConfig) -> NMPCController:
@@ -295,13 +383,7 @@ class NMPCController(StateFeedbackController):
         return controller
 
     def _configure(self, cfg: NMPCConfig) -> None:
-        self.config = cfg
-        self.trajectory, self.model = cfg.trajectory, cfg.model
-        self.Np, self.Nc, self.Q, self.R = cfg.Np, cfg.Nc, cfg.Q, cfg.R
-        self.u_min, self.u_max, self.T = cfg.u_min, cfg.u_max, cfg.T
-        self.max_iterations, self.tolerance = cfg.max_iterations, cfg.tolerance
-        self.line_search, self.feedforward = cfg.line_search, cfg.feedforward
-        self.reference_input = cfg.reference_input
+        self._apply(cfg)
         try:
             self.qp = QPSolver(2 * self.Nc, cfg.solver, options=cfg.solver_options,
                                fast_path=cfg.fast_path)
@@ -310,7 +392,7 @@ class NMPCController(StateFeedbackController):
         self.solver = self.qp.name
         self.predictor = make_predictor(cfg.predictor, cfg.model, cfg.T, alpha=cfg.alpha,
                                         fuzzy=cfg.fuzzy, oracle=cfg.oracle,
-                                        oracle_model=cfg.oracle_model)
+                                        oracle_model=cfg.oracle_model, observer=cfg.observer)
         self._rollout = getattr(self.predictor, "rollout", None)
         self._horizon_tables()
         self.events: list[dict] = []
@@ -319,7 +401,29 @@ class NMPCController(StateFeedbackController):
         self._state = np.zeros(5)
         self._plan = np.zeros(2 * self.Nc)
         self._u = np.zeros(2)
+        self._reset_pipeline()
         self._started = False
+        self._cache: dict | None = None
+
+    def _apply(self, cfg: NMPCConfig) -> None:
+        """Copy the settings of ``cfg`` to the attributes the optimisation reads."""
+        self.config = cfg
+        self.trajectory, self.model = cfg.trajectory, cfg.model
+        self.Np, self.Nc, self.Q, self.R = cfg.Np, cfg.Nc, cfg.Q, cfg.R
+        self.Qv, self.terminal_weight = cfg.Qv, cfg.terminal_weight
+        self.u_min, self.u_max, self.T = cfg.u_min, cfg.u_max, cfg.T
+        self.max_iterations, self.tolerance = cfg.max_iterations, cfg.tolerance
+        self.line_search, self.feedforward = cfg.line_search, cfg.feedforward
+        self.reference_input = cfg.reference_input
+        self.multistart = cfg.multistart
+        self.delay, self.n_delay = cfg.delay, cfg.n_delay
+
+    def _reset_pipeline(self) -> None:
+        # Voltages sent but not yet applied (oldest first; zeros: what a delay line holds
+        # before the first command arrives), and the voltages in effect over the last
+        # sample (what the predictor learns from).
+        self._pending = [np.zeros(2) for _ in range(self.n_delay)]
+        self._applied = np.zeros(2)
 
     def _horizon_tables(self) -> None:
         """Constant arrays of the horizons, built once."""
@@ -331,7 +435,13 @@ class NMPCController(StateFeedbackController):
             M[2 * i, 2 * j] = M[2 * i + 1, 2 * j + 1] = 1.0
         self._M = M
         self._block = np.minimum(np.arange(Np_), Nc_ - 1)
-        self._qw = np.tile(self.Q, Np_)
+        # Errors per predicted sample: the pose (cost (13)), and the velocities when they
+        # are weighted.
+        self._nerr = 5 if np.any(self.Qv > 0) else 3
+        weights = self.Q if self._nerr == 3 else np.concatenate([self.Q, self.Qv])
+        self._qw = np.tile(weights, Np_)
+        if self.terminal_weight != 1.0:
+            self._qw[-self._nerr:] *= self.terminal_weight
         self._rw = np.tile(self.R, Nc_)
         self._Rdiag = np.diag(self._rw)
         self._lb = np.tile(self.u_min, Nc_)
@@ -340,12 +450,49 @@ class NMPCController(StateFeedbackController):
         self._t_pred = [self.T * k for k in range(1, Np_ + 1)]
         self._t_ctrl = [self.T * k for k in range(Nc_)]
 
+    # -- run-time changes ------------------------------------------------------------
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Change settings during a run (scenario events), with the constructor's checks.
+
+        Parameters
+        ----------
+        values : mapping
+            Some of :data:`RUNTIME_PARAMETERS`: the weights, bounds, Gauss-Newton
+            settings, ``multistart``, ``alpha`` (the fuzzy predictor's learning rate) and
+            ``trajectory`` (change the reference component's in the same event). The
+            horizons, the sample time, the delay, the model and the predictor's kind are
+            fixed for a run (they size the problem or are what the predictor has learnt).
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter; nothing changes then.
+        """
+        unknown = sorted(set(values) - set(RUNTIME_PARAMETERS))
+        if unknown:
+            raise ValueError(f"NMPCController: cannot set {unknown} during a run; expected "
+                             f"some of {list(RUNTIME_PARAMETERS)} (horizons, T, delay, model "
+                             f"and predictor are fixed for a run)")
+        cfg = self.config
+        current = {name: getattr(cfg, name) for name in NMPCConfig.DEFAULTS}
+        current["trajectory"] = cfg.trajectory.spec()
+        new = NMPCConfig.from_parameters(**{**current, **dict(values)})
+        if "alpha" in values:
+            set_rate = getattr(self.predictor, "set_alpha", None)
+            if not callable(set_rate):
+                raise ValueError(f"alpha: predictor {type(self.predictor).__name__} has no "
+                                 f"learning rate to change")
+            set_rate(new.alpha)
+        self._apply(new)
+        self._horizon_tables()
+
     # -- component interface -------------------------------------------------------
     def initialize(self, t0: float, step: float) -> None:
         """Reset for a run from ``t0`` (s); ``step`` (s) must equal ``T``.
 
-        Clears the events, timings and plan, and resets the predictor when it has a
-        ``reset()`` (the fuzzy predictor forgets its adaptation and previous sample).
+        Clears the events, timings, plan and the voltages in flight, and resets the
+        predictor when it has a ``reset()`` (the fuzzy predictor forgets its adaptation
+        and previous sample).
         """
         self._check_step(step)
         reset = getattr(self.predictor, "reset", None)
@@ -354,17 +501,22 @@ class NMPCController(StateFeedbackController):
         self.events.clear()
         self.step_times.clear()
         self.iterations.clear()
-        self._plan = np.clip(self._uref(float(t0)), self._lb, self._ub)
+        self._plan = np.clip(self._uref(float(t0) + self.delay), self._lb, self._ub)
         self._u = self._plan[:2].copy()
+        self._reset_pipeline()
         self._started = False
 
     def do_step(self, t: float, h: float) -> None:
-        """Compute the voltages for ``[t, t + h)`` from the state measured at ``t``."""
+        """Compute the voltages for ``[t, t + h)`` from the state measured at ``t``.
+
+        With a ``delay`` of ``d`` samples they take effect over
+        ``[t + d T, t + (d + 1) T)``.
+        """
         start = time.perf_counter()
         state = self._state.copy()
-        # The voltages applied over [t - T, t): those of the previous sample (none before
-        # the first one).
-        self.predictor.observe(state, self._u.copy() if self._started else np.zeros(2))
+        # The voltages in effect over [t - T, t): those of the previous sample, or of d
+        # samples before it with a delay (zeros before the first one).
+        self.predictor.observe(state, self._applied.copy())
         pending = getattr(self.predictor, "events", None)
         if pending:
             # The predictor does not know the time; report its notes as ours, then drop them.
@@ -374,14 +526,46 @@ class NMPCController(StateFeedbackController):
         if self._started:
             self._plan = self._shifted(self._plan)
         self._started = True
-        z, iters = self.solve(state, float(t), self._plan)
+        t_eff, s_eff = float(t), state
+        if self.n_delay:
+            # Where the voltages already sent take the robot: the new ones start there.
+            s_eff = self._rollout_seq(state, np.array(self._pending))[-1].copy()
+            t_eff = float(t) + self.n_delay * self.T
+            if not np.all(np.isfinite(s_eff)):
+                self._event(t, "prediction_fallback", "prediction over the delay is not "
+                            "finite; planned from the measured state")
+                s_eff = state
+        # Within one sample the references and the reference input do not change (the
+        # predictor has observed): every Gauss-Newton run of the sample shares them.
+        self._cache = {}
+        try:
+            if self.multistart:
+                z, iters = self._solve_multistart(s_eff, t_eff, self._plan)
+            else:
+                z, iters = self.solve(s_eff, t_eff, self._plan)
+        finally:
+            self._cache = None
         self._plan = z
         self._u = z[:2].copy()
+        if self.n_delay:
+            self._applied = self._pending.pop(0)
+            self._pending.append(self._u.copy())
+        else:
+            self._applied = self._u.copy()
         self.iterations.append(iters)
         self.step_times.append(time.perf_counter() - start)
 
     # -- optimisation --------------------------------------------------------------
     def _uref(self, t: float) -> np.ndarray:
+        cache = self._cache
+        if cache is not None:
+            key = ("uref", t)
+            if key not in cache:
+                cache[key] = self._uref_now(t)
+            return cache[key]
+        return self._uref_now(t)
+
+    def _uref_now(self, t: float) -> np.ndarray:
         if not self.feedforward:
             return np.zeros(2 * self.Nc)
         # Float arithmetic per instant: for a handful of instants numpy's per-call cost
@@ -389,6 +573,13 @@ class NMPCController(StateFeedbackController):
         at, model = self.trajectory.at_float, self.model
         steady = (getattr(self.predictor, "steady_voltages", None)
                   if self.reference_input == "predictor" else None)
+        # A predictor with a physical model of its own (the oracle's true one, the
+        # offset-free's nominal one with its disturbance) also knows the inertial part of
+        # the feed-forward (m dv/dt, I domega/dt); the fuzzy model knows its static map
+        # only, and the approximate model supplies the rest.
+        own = getattr(self.predictor, "model", None) if steady is not None else None
+        if not isinstance(own, RobotParameters) or own == model:
+            own = None
         out = []
         for dt in self._t_ctrl:
             r = at(t + dt)
@@ -403,23 +594,44 @@ class NMPCController(StateFeedbackController):
                     m_r, m_l = steady_state_voltages_float(model, r["v"], r["omega"])
                     u_r += held[0] - m_r
                     u_l += held[1] - m_l
+                    if own is not None:
+                        # The inertial parts (exactly zero where dv = domega = 0).
+                        p_r, p_l = _inertial(r, own)
+                        q_r, q_l = _inertial(r, model)
+                        u_r += p_r - q_r
+                        u_l += p_l - q_l
             out.extend((u_r, u_l))
         return np.array(out)
 
     def _ref_pose(self, t: float) -> np.ndarray:
-        """Reference poses at ``t + T .. t + Np T``, shape (Np, 3)."""
+        """References at ``t + T .. t + Np T``: shape (Np, 3) (the pose), or (Np, 5)
+        (the pose and the velocities) when the velocities are weighted."""
+        cache = self._cache
+        if cache is not None:
+            key = ("ref", t)
+            if key not in cache:
+                cache[key] = self._ref_pose_now(t)
+            return cache[key]
+        return self._ref_pose_now(t)
+
+    def _ref_pose_now(self, t: float) -> np.ndarray:
         at = self.trajectory.at_float
         rows = []
-        for dt in self._t_pred:
-            r = at(t + dt)
-            rows.append((r["x"], r["y"], r["theta"]))
+        if self._nerr == 3:
+            for dt in self._t_pred:
+                r = at(t + dt)
+                rows.append((r["x"], r["y"], r["theta"]))
+        else:
+            for dt in self._t_pred:
+                r = at(t + dt)
+                rows.append((r["x"], r["y"], r["theta"], r["v"], r["omega"]))
         return np.array(rows)
 
     def _shifted(self, z: np.ndarray) -> np.ndarray:
         return np.concatenate([z[2:], z[-2:]])
 
     def _errors(self, traj: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:
-        e = traj[:, :3] - ref_pose
+        e = traj[:, :self._nerr] - ref_pose
         e[:, 2] = wrap_angle(e[:, 2])
         return e.ravel()
 
@@ -430,10 +642,13 @@ class NMPCController(StateFeedbackController):
     def _useq(self, z: np.ndarray) -> np.ndarray:
         return z.reshape(self.Nc, 2)[self._block]
 
-    def _predict_traj(self, state, z):
+    def _rollout_seq(self, state, u_seq) -> np.ndarray:
         if self._rollout is not None:
-            return self._rollout(state, self._useq(z))
-        return self.predictor.predict(state, self._useq(z))[0]
+            return self._rollout(state, u_seq)
+        return self.predictor.predict(state, u_seq)[0]
+
+    def _predict_traj(self, state, z):
+        return self._rollout_seq(state, self._useq(z))
 
     def linearise(self, state, t: float, z) -> dict:
         """The QP of one Gauss-Newton iteration about the plan ``z``.
@@ -452,8 +667,10 @@ class NMPCController(StateFeedbackController):
         dict
             ``P`` (2Nc, 2Nc) and ``q`` (2Nc,) of ``min 1/2 z'Pz + q'z``, bounds ``lb``,
             ``ub``; and the pieces of the linearised cost
-            ``sum qw (e0 + G (z - z0))^2 + sum rw (z - uref)^2``: ``G`` (3Np, 2Nc),
-            ``e0`` (3Np,), ``z0``, ``uref``, ``qw``, ``rw``; ``traj`` (Np, 5) and ``cost``.
+            ``sum qw (e0 + G (z - z0))^2 + sum rw (z - uref)^2``: ``G`` (n Np, 2Nc),
+            ``e0`` (n Np,), ``z0``, ``uref``, ``qw``, ``rw``; ``traj`` (Np, 5) and
+            ``cost`` (``n`` = 3 errors per sample, the pose; 5 with the velocities when
+            ``Qv`` weighs them).
         """
         state = np.asarray(state, dtype=float)
         z = np.asarray(z, dtype=float)
@@ -467,12 +684,74 @@ class NMPCController(StateFeedbackController):
                 "rw": self._rw.copy(), "traj": traj, "cost": self._cost(e0, z, uref)}
 
     def _qp_data(self, jac, e0, z, uref):
-        Np_ = self.Np
-        G = np.asarray(jac)[:, :3, :, :].reshape(3 * Np_, 2 * Np_) @ self._M
+        Np_, n = self.Np, self._nerr
+        G = np.asarray(jac)[:, :n, :, :].reshape(n * Np_, 2 * Np_) @ self._M
         QG = self._qw[:, None] * G
         P = 2.0 * (G.T @ QG + self._Rdiag)
         q = 2.0 * (QG.T @ (e0 - G @ z) - self._rw * uref)
         return P, q, G
+
+    def start_candidates(self, t: float) -> list[tuple[str, np.ndarray]]:
+        """The candidate first linearisation points of the multi-start, by name.
+
+        Parameters
+        ----------
+        t : float
+            Time (s) the plan starts at.
+
+        Returns
+        -------
+        list of (str, ndarray of shape (2 Nc,))
+            In the order of the kinds: ``reference`` (the reference input),
+            ``spin_left``/``spin_right`` (full voltage of opposite signs on the first
+            ``ceil(Nc / 3)`` moves, then the reference input), ``spin_left_long``/
+            ``spin_right_long`` (the same over ``ceil(2 Nc / 3)`` moves), ``forward``
+            and ``reverse`` (full voltage on both wheels throughout); within the bounds.
+        """
+        uref = np.clip(self._uref(t), self._lb, self._ub)
+        Nc_ = self.Nc
+        hi, lo = self.u_max, self.u_min
+        out = [("reference", uref)]
+        for name, moves in (("", -(-Nc_ // 3)), ("_long", -(-2 * Nc_ // 3))):
+            # Turning left (omega > 0) takes the right wheel forward, the left back.
+            for side, pair in (("left", (hi[0], lo[1])), ("right", (lo[0], hi[1]))):
+                z = uref.copy()
+                z.reshape(Nc_, 2)[:moves] = np.clip(pair, lo, hi)
+                out.append((f"spin_{side}{name}", z))
+        out.append(("forward", np.tile(hi, Nc_)))
+        out.append(("reverse", np.tile(lo, Nc_)))
+        return out
+
+    def _solve_multistart(self, state, t: float, z0) -> tuple[np.ndarray, int]:
+        """Gauss-Newton from the shifted plan and from the best candidates; the plan of
+        lowest predicted cost wins.
+
+        A candidate is tried only when its cost before any iteration is below twice the
+        cost the shifted plan reached: near the reference no candidate comes close and
+        the sample costs one Gauss-Newton run, as without the multi-start.
+        """
+        ref_pose = self._ref_pose(t)
+        uref = self._uref(t)
+
+        def cost_of(z):
+            z = np.clip(z, self._lb, self._ub)
+            e = self._errors(self._predict_traj(state, z), ref_pose)
+            c = self._cost(e, z, uref)
+            return c if math.isfinite(c) else math.inf
+
+        best, iters = self.solve(state, t, z0)
+        best_cost = cost_of(best)
+        scored = sorted(((cost_of(z), i, z) for i, (_, z) in
+                         enumerate(self.start_candidates(t))), key=lambda c: (c[0], c[1]))
+        for c0, _, z in scored[:self.multistart]:
+            if not c0 < 2.0 * best_cost:
+                break
+            cand, k = self.solve(state, t, z)
+            iters += k
+            c = cost_of(cand)
+            if c < best_cost:
+                best, best_cost = cand, c
+        return best, iters
 
     def solve(self, state, t: float, z0) -> tuple[np.ndarray, int]:
         """Run the Gauss-Newton iterations of one sample from the plan ``z0``.

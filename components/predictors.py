@@ -1,4 +1,5 @@
-"""Multi-step predictors for the NMPC: the exact-model oracle and a factory.
+"""Multi-step predictors for the NMPC: the exact-model oracle, the offset-free model and
+a factory.
 
 Every predictor offers the interface the NMPC uses (duck typed)::
 
@@ -16,9 +17,18 @@ which the NMPC's line search uses when present.
 plant FMU integrates; see ``docs/equations.md``) with the plant's true parameters, so it
 is the ideal predictor a learned model is measured against.
 
+:class:`DisturbanceObserverPredictor` is the same integrator with the controller's
+*nominal* model plus an integrating input disturbance estimated online from the
+one-step velocity errors: the classic offset-free MPC construction (Muske & Badgwell,
+"Disturbance modeling for offset-free linear model predictive control", J. Process
+Control 12, 2002; Pannocchia & Rawlings, AIChE J. 49, 2003; for the nonlinear case
+Morari & Maeder, "Nonlinear offset-free model predictive control", Automatica 48,
+2012). It is the fair non-fuzzy baseline of the adaptive model: both learn from the same
+one-step errors, one a 2-parameter disturbance, the other 90 consequents.
+
 :func:`make_predictor` is the one place that maps a predictor kind (``"fuzzy"``,
-``"fuzzy-fixed"``, ``"oracle"``) and its scenario parameters to an object; an option it
-would not use is an error, never silently dropped.
+``"fuzzy-fixed"``, ``"oracle"``, ``"offset-free"``) and its scenario parameters to an
+object; an option it would not use is an error, never silently dropped.
 """
 
 from __future__ import annotations
@@ -32,9 +42,10 @@ from components import checks
 from components.fuzzy_predictor import FuzzyPredictor
 from components.robot_model import RobotParameters, steady_state_voltages_float
 
-__all__ = ["OraclePredictor", "PREDICTOR_KINDS", "make_predictor"]
+__all__ = ["DisturbanceObserverPredictor", "OraclePredictor", "PREDICTOR_KINDS",
+           "make_predictor"]
 
-PREDICTOR_KINDS = ("fuzzy", "fuzzy-fixed", "oracle")
+PREDICTOR_KINDS = ("fuzzy", "fuzzy-fixed", "oracle", "offset-free")
 
 
 def _seconds(name: str, value) -> float:
@@ -297,22 +308,205 @@ class OraclePredictor:
         return dx, dy, th, v, w, tans
 
 
+class DisturbanceObserverPredictor:
+    """The nominal model with an estimated constant disturbance (offset-free MPC).
+
+    The model is eq. (10) with the controller's parameters and an unknown constant
+    disturbance ``tau = [tau_v (N), tau_w (N m)]`` (the ``tau_d`` inputs of eq. (10)),
+    which stands for everything the nominal model gets wrong at the current operating
+    point: parameter errors, friction, external loads. After each sample the one-step
+    prediction from the previous measurement, ``(v, omega)(k | k-1)``, is compared with
+    the measurement and the estimate is corrected by a fraction ``gain`` of the step
+    that would remove the error (Newton's step through the 2 x 2 sensitivity
+    ``S = d (v, omega)(k | k-1) / d tau``, computed with the prediction)::
+
+        tau(k) = tau(k-1) - gain * S^-1 [(v, omega)(k | k-1) - (v, omega)(k)]
+
+    a deadbeat observer of the integrating disturbance for ``gain = 1`` and a filter of
+    time constant about ``1 / gain`` samples below. Given the sensor's ``noise`` instead,
+    the correction is the Kalman filter's for the random-walk disturbance (the
+    covariance ``P`` starts at the prior ``prior`` and the walk is ``drift`` per sample,
+    both stated in the one-step prediction's units so that it is tuned as the fuzzy
+    model's Kalman law is; the default ``drift`` is this observer's best for the noisy
+    case)::
+
+        P <- P + S^-1 diag(drift^2) S^-T,   K = P S' (S P S' + 2 diag(noise^2))^-1
+        tau <- tau - K [(v, omega)(k | k-1) - (v, omega)(k)],   P <- (I - K S) P
+
+    which is deadbeat while ``P`` is large and averages the noise once it is small. At a
+    steady operating point the estimate makes the one-step prediction exact, so the NMPC
+    built on it tracks without offset. Predictions and their Jacobians are those of
+    :class:`OraclePredictor` with the estimate as its known disturbance;
+    ``steady_voltages`` includes it, so the NMPC's reference input is the model's and the
+    estimate's.
+
+    Parameters
+    ----------
+    model : RobotParameters
+        The controller's nominal model.
+    T : float
+        Sample time (s).
+    gain : float
+        Observer gain in ``(0, 1]`` (1: deadbeat), without ``noise``. Default 0.5: the
+        deadbeat observer is the best on the paper's circle, but with the 0.2 s delay of
+        ``delay_case1`` its estimate chases the transient model error and the NMPC ends
+        up driving backwards; 0.5 works in every scenario of the report.
+    noise : list of 2 float, optional
+        The sensor's noise ``[sigma_v (m/s), sigma_omega (rad/s)]``, >= 0: use the Kalman
+        correction (``gain`` is then not used).
+    drift : list of 2 float
+        Random walk of the one-step prediction per sample ``[m/s, rad/s]`` (Kalman
+        correction; default ``[1e-3, 1e-3]``: of the values tried for the noisy case,
+        1e-4 to 3e-3, the best for this observer).
+    prior : list of 2 float
+        Prior std of the one-step prediction ``[m/s, rad/s]`` (Kalman correction;
+        default ``[1, 1]``: the first samples are deadbeat).
+    tau_max : list of 2 float, optional
+        Bound on ``|tau|`` ``[N, N m]``, > 0 (default: the largest force and torque the
+        nominal motors give at 12 V, ``2 K1 12 / r`` and ``b`` times that).
+    h_max, jac_h_max : float
+        Integrator steps of the predictions (s), see :class:`OraclePredictor`.
+
+    Attributes
+    ----------
+    tau : tuple of 2 float
+        The current estimate ``[tau_v (N), tau_w (N m)]``.
+    last_error : ndarray, shape (2,)
+        The last one-step error ``[v, omega]`` (prediction minus measurement), nan
+        before the second sample.
+    events : list of str
+        Notes (skipped samples).
+    """
+
+    OPTION_NAMES = ("gain", "noise", "drift", "prior", "tau_max", "h_max", "jac_h_max")
+
+    def __init__(self, model: RobotParameters, T: float = 0.1, gain: float = 0.5,
+                 noise=None, drift=(1e-3, 1e-3), prior=(1.0, 1.0), tau_max=None,
+                 h_max: float = 0.01, jac_h_max: float = 0.05) -> None:
+        if not (checks.is_real(gain) and 0 < gain <= 1):
+            raise ValueError(f"observer: gain must be a number in (0, 1], got {gain!r}")
+        self.gain = float(gain)
+        self.noise = (None if noise is None else
+                      checks.vector("observer: noise", noise, 2, nonneg=True))
+        self.drift = checks.vector("observer: drift", drift, 2, nonneg=True)
+        self.prior = checks.vector("observer: prior", prior, 2, nonneg=True)
+        if np.any(self.prior <= 0):
+            raise ValueError(f"observer: prior must be two numbers > 0, got "
+                             f"{self.prior.tolist()}")
+        self.model = model
+        self.oracle = OraclePredictor(model, T=T, h_max=h_max, jac_h_max=jac_h_max)
+        self.T = self.oracle.T
+        if tau_max is None:
+            f = 2.0 * model.K1 * 12.0 / model.r
+            tau_max = (f, model.b * f)
+        self.tau_max = tuple(checks.vector("observer: tau_max", tau_max, 2).tolist())
+        if min(self.tau_max) <= 0:
+            raise ValueError(f"observer: tau_max must be two numbers > 0, got "
+                             f"{list(self.tau_max)}")
+        self.events: list = []
+        self.reset()
+
+    @property
+    def tau(self) -> tuple[float, float]:
+        """The disturbance estimate ``(tau_v (N), tau_w (N m))``."""
+        return self.oracle.tau_d
+
+    def reset(self) -> None:
+        """Forget the estimate and the previous sample."""
+        self.oracle.tau_d = (0.0, 0.0)
+        self._prev = None
+        self.last_error = np.full(2, np.nan)
+        self.events.clear()
+        # Covariance of the estimate (N^2 ...), set from the prior at the first sample,
+        # where the sensitivity that converts it is known.
+        self._P = None
+
+    def observe(self, state, u_prev) -> None:
+        """Correct the estimate from the one-step error of the previous sample.
+
+        Parameters
+        ----------
+        state : array_like, shape (5,)
+            Measured state at sample ``k``.
+        u_prev : array_like, shape (2,)
+            Voltages (V) applied over ``[k-1, k)``.
+        """
+        state = np.asarray(state, dtype=float)[:5]
+        u = np.asarray(u_prev, dtype=float)[:2]
+        if not (np.all(np.isfinite(state)) and np.all(np.isfinite(u))):
+            self.events.append("observer: non-finite measurement or voltage, sample skipped")
+            self._prev = None
+            return
+        if self._prev is not None:
+            traj, jac = self.oracle.predict(self._prev, u[None, :])
+            err = traj[0, 3:5] - state[3:5]
+            # d(v1, w1)/d(u_r, u_l) = [gv a + gw b, gv a - gw b] with a, b the
+            # sensitivities to the two forcing terms; tau enters them as -tau/m, -tau/I.
+            o = self.oracle
+            J = jac[0, 3:5, 0, :]
+            d_cu = (J[:, 0] + J[:, 1]) / (2.0 * o._gv)
+            d_cw = (J[:, 0] - J[:, 1]) / (2.0 * o._gw)
+            S = np.column_stack([-d_cu / o._m, -d_cw / o._I])
+            try:
+                if self.noise is None:
+                    step = self.gain * np.linalg.solve(S, err)
+                else:
+                    step = self._kalman_step(S, err)
+            except np.linalg.LinAlgError:
+                step = None
+            if step is None or not np.all(np.isfinite(step)):
+                self.events.append("observer: singular sensitivity, estimate kept")
+            else:
+                tau = np.array(o.tau_d) - step
+                lim = np.array(self.tau_max)
+                o.tau_d = tuple(np.clip(tau, -lim, lim).tolist())
+            self.last_error = err
+        self._prev = state.copy()
+
+    def _kalman_step(self, S: np.ndarray, err: np.ndarray) -> np.ndarray:
+        """The Kalman correction of the estimate (to be subtracted) for the one-step
+        error ``err`` (prediction minus measurement) with sensitivity ``S``."""
+        Sinv = np.linalg.inv(S)
+        if self._P is None:
+            self._P = Sinv @ np.diag(self.prior ** 2) @ Sinv.T
+        P = self._P + Sinv @ np.diag(self.drift ** 2) @ Sinv.T
+        Rn = np.diag(np.maximum(2.0 * self.noise ** 2, 1e-30))
+        K = P @ S.T @ np.linalg.inv(S @ P @ S.T + Rn)
+        P = (np.eye(2) - K @ S) @ P
+        self._P = 0.5 * (P + P.T)
+        return K @ err
+
+    def steady_voltages(self, v: float, w: float) -> tuple[float, float]:
+        """Voltages (V) that hold ``v`` (m/s), ``omega`` (rad/s) on the nominal model
+        with the estimated disturbance."""
+        return self.oracle.steady_voltages(v, w)
+
+    def rollout(self, state, u_seq) -> np.ndarray:
+        """Predicted states at ``k+1..k+N``, shape (N, 5), without the Jacobian."""
+        return self.oracle.rollout(state, u_seq)
+
+    def predict(self, state, u_seq) -> tuple[np.ndarray, np.ndarray]:
+        """States and Jacobian as :meth:`OraclePredictor.predict`, with the estimate."""
+        return self.oracle.predict(state, u_seq)
+
+
 # The scenario parameters each kind uses besides ``alpha``; one given to a kind that
 # does not use it would be silently dropped, so it is refused instead.
 _OWN_PARAMETERS = {"fuzzy": ("fuzzy",), "fuzzy-fixed": ("fuzzy",),
-                   "oracle": ("oracle", "oracle_model")}
+                   "oracle": ("oracle", "oracle_model"), "offset-free": ("observer",)}
 _ORACLE_OPTIONS = ("h_max", "jac_h_max", "tau_d")
 
 
 def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float | None = None,
-                   fuzzy=None, oracle=None, oracle_model=None):
+                   fuzzy=None, oracle=None, oracle_model=None, observer=None):
     """Build a predictor from its scenario parameters: the one map from kind to object.
 
     Parameters
     ----------
     kind : str or predictor object
         ``"fuzzy"`` (the paper's adaptive fuzzy model), ``"fuzzy-fixed"`` (the same
-        without adaptation) or ``"oracle"`` (exact model). An object that already has
+        without adaptation), ``"oracle"`` (exact model) or ``"offset-free"`` (the
+        nominal model with a disturbance observer). An object that already has
         ``observe`` and ``predict`` is returned as it is.
     model : RobotParameters
         The controller's approximate model: it initialises the fuzzy systems and is the
@@ -332,6 +526,9 @@ def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float
         Oracle only: ``h_max``, ``jac_h_max`` (s) and ``tau_d`` (``[N, N m]``).
     oracle_model : mapping or RobotParameters, optional
         Oracle only: the true parameters (default: ``model``).
+    observer : mapping, optional
+        Offset-free only: :class:`DisturbanceObserverPredictor` options (``gain``,
+        ``tau_max``, ``h_max``, ``jac_h_max``).
 
     Returns
     -------
@@ -347,7 +544,8 @@ def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float
     """
     # An empty table carries nothing that could be dropped, so it counts as not given.
     given = {name: value for name, value in
-             (("fuzzy", fuzzy), ("oracle", oracle), ("oracle_model", oracle_model))
+             (("fuzzy", fuzzy), ("oracle", oracle), ("oracle_model", oracle_model),
+              ("observer", observer))
              if value is not None and not (isinstance(value, Mapping) and not value)}
     if hasattr(kind, "predict") and hasattr(kind, "observe"):
         if given:
@@ -374,6 +572,13 @@ def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float
         true_model = (checks.robot_model("oracle_model", oracle_model)
                       if oracle_model is not None else model)
         return OraclePredictor(true_model, T=T, **options)
+    if kind == "offset-free":
+        options = checks.table("observer", observer, "a table of options") or {}
+        unknown = sorted(set(options) - set(DisturbanceObserverPredictor.OPTION_NAMES))
+        if unknown:
+            raise ValueError(f"predictor 'offset-free': unknown option(s) {unknown}; "
+                             f"expected some of {list(DisturbanceObserverPredictor.OPTION_NAMES)}")
+        return DisturbanceObserverPredictor(model, T=T, **options)
     options = checks.table("fuzzy", fuzzy, "a table of options") or {}
     adapt = kind == "fuzzy"
     if "adapt" in options:

@@ -302,7 +302,12 @@ class QPSolver:
         Solves checked against ``qpsolvers`` at the start, and the period of the checks
         after that.
     verify_tol : float
-        Agreement required between the two paths.
+        Agreement required between the two paths: the solutions within
+        ``verify_tol * max(1, |x|)`` of each other, or, where the QP is so flat that two
+        optimal solutions differ more (long horizons, where a direction of the voltages
+        hardly changes the cost), the fast path's objective within
+        ``verify_tol * max(1, |J|)`` of the reference's and its solution within the
+        bounds: then both are optimal to the solvers' tolerance.
     """
 
     def __init__(self, n: int, solver: str = "clarabel", m: int = 0,
@@ -345,10 +350,29 @@ class QPSolver:
             self.n_checks += 1
             diff = float(np.max(np.abs(fast.x - ref.x)))
             self.max_disagreement = max(self.max_disagreement, diff)
-            if diff > self.verify_tol * max(1.0, float(np.max(np.abs(ref.x)))):
+            if diff > self.verify_tol * max(1.0, float(np.max(np.abs(ref.x)))) \
+                    and not self._equally_optimal(fast.x, ref.x, P, q, lb, ub, G, h):
                 self._persistent = None  # from now on, qpsolvers only
                 self.events.append({
                     "kind": "qp_fast_path_off",
                     "message": f"persistent Clarabel differs from qpsolvers by {diff:.3g} "
                                f"at solve {k}; using qpsolvers from now on"})
         return ref
+
+    def _equally_optimal(self, x, ref, P, q, lb, ub, G, h) -> bool:
+        """Whether ``x`` is feasible and its objective no worse than ``ref``'s (both
+        within the tolerance)."""
+        P = P.toarray() if sp.issparse(P) else np.asarray(P, dtype=float)
+        q = np.asarray(q, dtype=float)
+        tol = self.verify_tol * max(1.0, float(np.max(np.abs(ref))))
+        if lb is not None and np.any(x < np.asarray(lb, dtype=float) - tol):
+            return False
+        if ub is not None and np.any(x > np.asarray(ub, dtype=float) + tol):
+            return False
+        if G is not None and h is not None:
+            Gd = G.toarray() if sp.issparse(G) else np.asarray(G, dtype=float)
+            if np.any(Gd @ x > np.asarray(h, dtype=float) + tol):
+                return False
+        j_x = 0.5 * float(x @ P @ x) + float(q @ x)
+        j_ref = 0.5 * float(ref @ P @ ref) + float(q @ ref)
+        return j_x <= j_ref + self.verify_tol * max(1.0, abs(j_ref))

@@ -464,6 +464,36 @@ class ReferenceComponent:
         """Publish the values at ``t0`` (s)."""
         self.do_step(t0, step)
 
+    #: Parameters :meth:`set_parameters` may change during a run.
+    RUNTIME_PARAMETERS = ("trajectory", "model")
+
+    def set_parameters(self, values: Mapping) -> None:
+        """Change the reference or the feed-forward model during a run (scenario events).
+
+        Parameters
+        ----------
+        values : mapping
+            ``trajectory`` (a spec for :func:`make_trajectory`) and/or ``model``
+            (:class:`RobotParameters` fields). A new trajectory is evaluated at the
+            absolute time from the next step on; give the controllers the same one in the
+            same event (``"controller.trajectory"``), or they track the old one.
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter; nothing changes then.
+        """
+        unknown = sorted(set(values) - set(self.RUNTIME_PARAMETERS))
+        if unknown:
+            raise ValueError(f"ReferenceComponent: cannot set {unknown} during a run; "
+                             f"expected some of {list(self.RUNTIME_PARAMETERS)}")
+        trajectory, model = self.trajectory, self.model
+        if "trajectory" in values:
+            trajectory = trajectory_parameter(values["trajectory"])
+        if "model" in values:
+            model = checks.robot_model("model", values["model"])
+        self.trajectory, self.model = trajectory, model
+
     def set_inputs(self, values: Mapping[str, float]) -> None:
         """No inputs; refuses any name."""
         if values:

@@ -11,7 +11,9 @@ from components import checks
 from components.base import STATE_NAMES
 from components.baseline import LQRBaseline
 from components.disturbances import StepDisturbance
+from components.lqi import LQIBaseline
 from components.nmpc import NMPCController
+from components.offset_free import OffsetFreeNMPC
 from components.plants import PythonRobotPlant
 from components.qp import PERSISTENT, QPSolver, solve_qp
 from components.references import make_trajectory, trajectory_parameter
@@ -95,11 +97,26 @@ def test_step_check():
         checks.check_step("X", 0.02, 0.1)
 
 
+def test_delay_samples():
+    assert checks.delay_samples("delay", 0.2, 0.1) == (0.2, 2)
+    assert checks.delay_samples("delay", 0, 0.1) == (0.0, 0)
+    assert checks.delay_samples("delay", 0.30000000000000004, 0.1) == (0.30000000000000004, 3)
+    with pytest.raises(ValueError, match="delay 0.14 s is not a whole number of samples "
+                                         "T = 0.1 s"):
+        checks.delay_samples("delay", 0.14, 0.1)
+    with pytest.raises(ValueError, match="delay must be >= 0"):
+        checks.delay_samples("delay", -0.1, 0.1)
+    with pytest.raises(ValueError, match="delay must be a finite number"):
+        checks.delay_samples("delay", "0.2", 0.1)
+
+
 # -- the components use them with their messages ----------------------------------------
 @pytest.mark.parametrize("cls, what", [(NMPCController, "sample time"),
-                                       (LQRBaseline, "design sample time")])
+                                       (LQRBaseline, "design sample time"),
+                                       (LQIBaseline, "design sample time"),
+                                       (OffsetFreeNMPC, "sample time")])
 def test_sampled_controllers_share_inputs_and_step_check(cls, what):
-    ctrl = cls() if cls is LQRBaseline else cls(predictor="oracle")
+    ctrl = cls(predictor="oracle") if cls is NMPCController else cls()
     assert ctrl.inputs == STATE_NAMES and ctrl.outputs == ("u_r", "u_l")
     assert ctrl.sampled is True and ctrl.name == "controller"
     with pytest.raises(ValueError, match=f"{cls.__name__}: component step 0.05 s differs "

@@ -65,7 +65,7 @@ def test_make_predictor():
     true = RobotParameters(m_c=40.0)
     assert make_predictor("oracle", p, 0.1, oracle_model={"m_c": 40.0}).model == true
     with pytest.raises(ValueError, match=r"predictor must be one of \['fuzzy', 'fuzzy-fixed', "
-                                         r"'oracle'\], got 'neural'"):
+                                         r"'oracle', 'offset-free'\], got 'neural'"):
         make_predictor("neural", p, 0.1)
     with pytest.raises(ValueError, match=r"predictor 'oracle': unknown option\(s\) \['alpha'\]"):
         make_predictor("oracle", p, 0.1, oracle={"alpha": 0.5})

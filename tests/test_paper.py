@@ -10,7 +10,7 @@ import pytest
 
 from orchestrator import Simulation, load_scenario
 from orchestrator.scenario import parse_scenario
-from wmr_experiments.report import make_report, scenario_variant
+from wmr_experiments.report import CONTROLLERS, LABELS, make_report, scenario_variant
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 CASE1 = SCENARIOS / "paper_case1.toml"
@@ -109,29 +109,63 @@ def test_swap_plant_in_the_closed_loop(plant_line, monkeypatch, tmp_path):
 
 
 def test_report_writes_table_and_figures(tmp_path):
-    results = make_report(tmp_path, jobs=2, stop_time=12.0,
-                          controllers=("adaptive", "non_adaptive", "baseline", "oracle"))
+    results = make_report(tmp_path, jobs=2, stop_time=12.0, experiments=())
+    assert set(results) == {"paper_case1", "paper_case2"}
     for name in ("table4.md", "table4.csv", "report.json", "fig4_trajectories.png",
                  "fig5_velocities.png", "fig6_voltages.png", "fig7_disturbance.png",
-                 "fig7c_error.png"):
+                 "fig7c_error.png", "coverage.png"):
         assert (tmp_path / name).stat().st_size > 100, name
     table = (tmp_path / "table4.md").read_text()
     assert "0.0453" in table and "0.0019" in table  # the paper's values beside ours
+    for header in ("MSE heading", "max position error", "saturated", "from onset"):
+        assert header in table, header
+    for label in LABELS.values():
+        assert table.count(f"| {label} |") == 2, label  # six controllers, both cases
     for case in ("paper_case1", "paper_case2"):
         m = results[case]
+        assert set(m) == set(CONTROLLERS)
         assert m["adaptive"]["mse_position"] < m["non_adaptive"]["mse_position"]
-        assert m["baseline"]["completed"] and m["oracle"]["completed"]
+        for ctrl in CONTROLLERS:
+            assert m[ctrl]["completed"], ctrl
+            assert m[ctrl]["saturation_fraction"] is not None  # u_limit = 12 V
+            assert m[ctrl]["mse_heading"] is not None
         saved = json.loads((tmp_path / case / "adaptive" / "metrics.json").read_text())
         assert saved["mse_position"] == m["adaptive"]["mse_position"]
+    # Case 2's variants ask for the window from the disturbance's onset.
+    onset = results["paper_case2"]["adaptive"]
+    assert onset["window_start_onset"] == 5.0 and onset["mse_position_onset"] is not None
+    assert "mse_position_onset" not in results["paper_case1"]["adaptive"]
+
+
+def test_report_runs_the_experiments_beyond_the_paper(tmp_path):
+    """A shortened run of one experiment writes its table and figure (the full ones are
+    the slow tests of tests/test_robustness.py)."""
+    results = make_report(tmp_path, jobs=2, stop_time=11.0, cases=(), experiments=("delay",))
+    rows = results["extended"]["delay"]
+    assert set(rows) == set(CONTROLLERS) | {"adaptive_uncompensated", "baseline_uncompensated"}
+    assert all(m["completed"] for m in rows.values())
+    text = (tmp_path / "robustness.md").read_text()
+    assert "delay not compensated" in text and "reversing" in text
+    assert (tmp_path / "delay.png").stat().st_size > 100
+    with pytest.raises(ValueError, match="unknown experiment"):
+        make_report(tmp_path, cases=(), experiments=("moon",))
 
 
 def test_variant_only_changes_the_controller():
     data = load_scenario(CASE2).data
-    for ctrl in ("non_adaptive", "baseline", "oracle"):
+    for ctrl in CONTROLLERS:
         v = scenario_variant(data, ctrl)
         assert v["components"]["plant"] == data["components"]["plant"]
         assert v["components"]["disturbance"] == data["components"]["disturbance"]
         assert v["simulation"] == data["simulation"]
+        assert v["shared"] == data["shared"]
+        assert v["metrics"] == {**data["metrics"], "windows": {"onset": 5.0}}
+    types = {ctrl: scenario_variant(data, ctrl)["components"]["controller"]["type"]
+             for ctrl in CONTROLLERS}
+    assert types["lqi"] == "components.lqi:LQIBaseline"
+    assert types["offset_free"] == "components.offset_free:OffsetFreeNMPC"
+    free = scenario_variant(data, "offset_free")["components"]["controller"]["parameters"]
+    assert "predictor" not in free and "alpha" not in free and free["Np"] == 5
     oracle = scenario_variant(data, "oracle")["components"]["controller"]["parameters"]
     assert oracle["oracle_model"]["m_c"] == 36.0 and oracle["oracle"]["tau_d"] == [40.0, 8.0]
     with pytest.raises(ValueError, match="unknown controller"):
