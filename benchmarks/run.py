@@ -2,8 +2,10 @@
 
 Order: fuzzy model, QP solvers, master overhead, FMI types, Model Exchange, then paper
 case 1 (the longest, and the one whose controller latency depends on everything before
-it being warm), many FMUs against libcosim and the eight robots, then the
-interoperability section (case 1 in other masters, the NMPC as an FMU).
+it being warm), many FMUs against libcosim and the eight robots, the cost of isolating
+the plant in a process of its own, then the interoperability section (case 1 in other
+masters, the NMPC as an FMU), then parameter studies on Dask (1 and 2 worker processes
+against a plain loop).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from . import (
     bench_master,
     bench_me,
     bench_qp,
+    bench_study,
 )
 from .common import machine
 
@@ -39,8 +42,10 @@ SECTIONS = (
     ("qp", "QP cost (NMPC QPs of case 1)", bench_qp),
     ("fuzzy", "Fuzzy model", bench_fuzzy),
     ("interop", "Interoperability (case 1 in other masters, NMPC as an FMU)", bench_interop),
+    ("study", "Parameter studies (Dask, 1 and 2 workers)", bench_study),
 )
-RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "isolation", "interop")
+RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "isolation", "interop",
+             "study")
 
 
 def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:
@@ -60,7 +65,7 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     -------
     dict
         What ``bench.json`` holds: ``machine``, ``settings``, one entry per section
-        (``case1``, ``master``, ``qp``, ``fuzzy``, ``interop``) with its ``figures``, ``targets``
+        (those of :data:`SECTIONS`) with its ``figures``, ``targets``
         (every figure that has one, with PASS/MISS) and ``notes``.
     """
     repeat = max(1, int(repeat))
@@ -73,7 +78,13 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     for key in RUN_ORDER:
         t0 = time.perf_counter()
         print(f"bench: {key} ...", file=sys.stderr, flush=True)
-        result[key] = modules[key].run(repeat=repeat, quick=quick)
+        try:
+            result[key] = modules[key].run(repeat=repeat, quick=quick)
+        except Exception as exc:  # one broken section costs its figures, not the others'
+            print(f"bench: {key} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            result[key] = {"figures": {}, "failed": f"{type(exc).__name__}: {exc}",
+                           "notes": [f"{key}: the section failed ({type(exc).__name__}: "
+                                     f"{exc}); its figures are missing"]}
         result[key]["elapsed_s"] = time.perf_counter() - t0
     result["elapsed_s"] = time.perf_counter() - start
     result["targets"] = [
@@ -122,7 +133,7 @@ def markdown(result: dict[str, Any]) -> str:
             tgt = f"{f['target']['op']} {_fmt(f['target']['value'])}" if "target" in f else ""
             lines.append(f"| {title} | {name} | {_fmt(f['value'])} | {f['unit']} | {tgt} | "
                          f"{f.get('status', '')} |")
-    scaling = result["qp"].get("scaling") or []
+    scaling = result.get("qp", {}).get("scaling") or []
     if scaling:
         names = list(scaling[0]["us"])
         lines += ["", "QP solve time (us, median) against the horizons:", "",

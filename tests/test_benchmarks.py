@@ -26,7 +26,8 @@ EXPECTED = {
 }
 TARGETS = {"case1_realtime_factor", "controller_step_ms_p99", "master_ratio_vs_fmpy_bare",
            "me_ratio_vs_fmpy", "isolation_overhead_us_per_step",
-           "isolation_case1_realtime_factor"}
+           "isolation_case1_realtime_factor", "study_scaling_efficiency",
+           "study_time_ratio_vs_loop"}
 if importlib.util.find_spec("libcosimpy") is not None:  # the many-FMU peer
     TARGETS |= {"many_N32_ratio_vs_libcosim", "many_N1_setup_ratio_vs_libcosim",
                 "many_N8_setup_ratio_vs_libcosim", "many_N32_setup_ratio_vs_libcosim"}
@@ -62,3 +63,31 @@ def test_quick_benchmark_writes_json_and_markdown(tmp_path):
     assert m["cpu"] in md
     for name in TARGETS:
         assert name in md
+
+
+def test_a_failing_section_costs_only_its_own_figures(tmp_path, monkeypatch):
+    """A section that raises is reported (its error in the notes and under ``failed``);
+    the sections before and after it keep their figures and the files are written."""
+    import types
+
+    from wmr_benchmarks import run as bench_run
+    from wmr_benchmarks.common import figure
+
+    def good(repeat, quick):
+        return {"figures": {"good_s": figure(1.5, "s", ("<=", 2.0))}, "notes": []}
+
+    def bad(repeat, quick):
+        raise RuntimeError("the peer library is broken")
+
+    sections = (("a", "A", types.SimpleNamespace(run=good)),
+                ("b", "B", types.SimpleNamespace(run=bad)),
+                ("c", "C", types.SimpleNamespace(run=good)))
+    monkeypatch.setattr(bench_run, "SECTIONS", sections)
+    monkeypatch.setattr(bench_run, "RUN_ORDER", ("a", "b", "c"))
+    result = run_benchmarks(tmp_path, repeat=1, quick=True)
+    assert result["a"]["figures"] and result["c"]["figures"]
+    assert result["b"]["figures"] == {}
+    assert "the peer library is broken" in result["b"]["failed"]
+    assert any("b: the section failed" in n for n in result["notes"])
+    assert [t["status"] for t in result["targets"]] == ["PASS", "PASS"]
+    assert json.loads((tmp_path / "bench.json").read_text())["b"]["failed"]

@@ -7,10 +7,12 @@ runs, so that ``wmr-cosim --help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import signal
+import threading
 from pathlib import Path
 
 __all__ = ["register_crosscheck", "register_export_fmu", "register_export_ssp",
-           "register_report"]
+           "register_report", "register_sweep"]
 
 
 def register_report(sub) -> None:
@@ -127,3 +129,57 @@ def _crosscheck(args: argparse.Namespace) -> int:
                         timeout=args.timeout, allow_modules=args.allow_modules)
     print((Path(report["out_dir"]) / "crosscheck.md").read_text(), end="")
     return 0 if report["ok"] else 1
+
+
+def register_sweep(sub) -> None:
+    """``wmr-cosim sweep STUDY [--out DIR] [--workers N] [--scheduler ADDRESS] [--resume]``."""
+    p = sub.add_parser("sweep", help="a parameter study: many runs of one scenario on a Dask "
+                       "cluster (see wmr_experiments/study.py)")
+    p.add_argument("study", type=Path, help="a study file (e.g. studies/robustness_case1.toml) "
+                   "or a shipped study's name")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/<study name>)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="worker processes of a local cluster (default: number of CPUs)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="use the workers of an existing Dask cluster, e.g. "
+                            "tcp://10.0.0.5:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="skip the runs already in the output folder's runs.csv")
+    p.set_defaults(handler=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from orchestrator.errors import ScenarioError
+
+    from .study import load_study, run_study
+
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError("--workers", str(args.workers), "expected a whole number >= 1")
+    study = load_study(args.study)
+    # SIGTERM (a batch scheduler's time limit, `kill`) stops the study like Ctrl-C: the
+    # runs that finished are written, and --resume goes on from there.
+    previous = _on_sigterm()
+    try:
+        summary = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    where = f"on {summary['workers']} workers" if summary["workers"] else "(nothing to run)"
+    print(f"{summary['finished']} of {summary['runs']} runs ({summary['executed']} run now, "
+          f"{summary['failed']} failed) in {summary['elapsed_s']:.1f} s {where}")
+    print(f"results in {summary['out_dir']} (summary.md, runs.csv)")
+    return 0
+
+
+def _on_sigterm():
+    """Turn SIGTERM into KeyboardInterrupt (main thread only); the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, interrupt)

@@ -1,0 +1,354 @@
+"""Parameter studies (``wmr-cosim sweep``) on Dask clusters of worker processes.
+
+The runs are short (paper case 1 for 1 s with the LQR baseline, whose set-up is quick;
+the kit's Faults2 FMU for the crashes), so each test takes seconds, most of it starting
+the cluster's worker processes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+pytest.importorskip("distributed")
+
+from orchestrator import Simulation  # noqa: E402
+from orchestrator.cli import main  # noqa: E402
+from wmr_experiments.engine import CLUSTER_CONFIG, RunTask, cluster, run_many  # noqa: E402
+from wmr_experiments.study import load_study, run_study, toml_value  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX processes")
+
+LQR = ['components.controller.type="components.baseline:LQRBaseline"',
+       'components.controller.parameters={ T = 0.1, u_min = -12.0, u_max = 12.0 }']
+
+SMALL = f'''
+name = "small"
+scenario = "paper_case1"
+samples = 3
+seed = 7
+stop_time = 1.0
+set = {json.dumps(LQR + ["simulation.settle_time=0.2"])}
+metrics_from = {{ onset = 0.5 }}
+plots = false
+
+[variants.lqr]
+[variants.lqr_soft]
+"components.controller.parameters.R" = [0.5, 0.5]
+
+[vary]
+"components.plant.parameters.m_c" = {{ uniform = [25.2, 46.8] }}
+"components.plant.parameters.K1" = {{ normal = [7.2, 0.4] }}
+"components.plant.parameters.F_v_lin" = {{ choice = [4.0, 5.0, 6.0] }}
+'''
+
+
+def write(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A local cluster of 2 worker processes for the API-level tests."""
+    with cluster(workers=2) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def client1():
+    """A local cluster of 1 worker process."""
+    with cluster(workers=1) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """The small study through the command on 2 workers: (study file, output folder)."""
+    tmp = tmp_path_factory.mktemp("small")
+    study = write(tmp, SMALL.replace("plots = false", "plots = true"))
+    out = tmp / "out2"
+    assert main(["sweep", str(study), "--out", str(out), "--workers", "2"]) == 0
+    return study, out
+
+
+# -- end to end ----------------------------------------------------------------------
+def test_small_study_end_to_end_on_two_workers(small_run):
+    study, out = small_run
+    rows = read_rows(out / "runs.csv")
+    assert [int(r["run"]) for r in rows] == list(range(6))
+    header = list(rows[0])
+    assert header[:7] == ["run", "sample", "variant", "components.plant.parameters.m_c",
+                          "components.plant.parameters.K1",
+                          "components.plant.parameters.F_v_lin", "status"]
+    assert header[7] == "error"
+    for col in ("mse_position", "mse_velocity", "mse_position_onset", "max_abs_u"):
+        assert col in header
+    assert "wall_time_s" not in header  # machine-dependent: timings.csv
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
+    assert [r["variant"] for r in rows] == ["lqr", "lqr_soft"] * 3
+    # common random numbers: sample s has the same plant in both variants
+    for a, b in zip(rows[::2], rows[1::2]):
+        assert a["components.plant.parameters.m_c"] == b["components.plant.parameters.m_c"]
+        assert a["mse_position"] != b["mse_position"]
+    assert all(25.2 <= float(r["components.plant.parameters.m_c"]) <= 46.8 for r in rows)
+    assert {r["components.plant.parameters.F_v_lin"] for r in rows} <= {"4.0", "5.0", "6.0"}
+
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "runs.parquet").to_pylist()
+    assert len(table) == 6 and table[3]["run"] == 3
+    assert table[3]["mse_position"] == float(rows[3]["mse_position"])
+    assert table[3]["variant"] == "lqr_soft"
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == 6 and summary["failed"] == 0 and summary["complete"]
+    assert summary["workers"] == 2
+    assert [p["label"] for p in summary["grid_points"]] == ["lqr", "lqr_soft"]
+    stats = summary["grid_points"][0]["metrics"]["mse_position"]
+    assert stats["n"] == 3 and stats["median"] <= stats["p90"] <= stats["max"]
+    md = (out / "summary.md").read_text()
+    assert "## mse_position" in md and "| lqr_soft | 3 | 0 |" in md
+    for png in ("distributions.png", "scatter_mse_position.png",
+                "scatter_mse_position_onset.png"):
+        assert (out / png).stat().st_size > 1000, png
+    timings = read_rows(out / "timings.csv")
+    assert len({t["worker"] for t in timings}) >= 1 and float(timings[0]["seconds"]) > 0
+    assert not (out / "runs").exists()  # keep_signals = false
+
+
+def test_study_json_set_list_repeats_a_run_exactly(small_run):
+    study, out = small_run
+    spec = json.loads((out / "study.json").read_text())
+    run = spec["runs"][3]
+    row = read_rows(out / "runs.csv")[3]
+    res = Simulation.from_file(spec["scenario"], overrides=run["overrides"]).run(progress=False)
+    assert repr(res.metrics["mse_position"]) == row["mse_position"]
+
+
+def test_runs_are_the_same_on_one_and_two_workers(small_run, tmp_path, client1):
+    study, out2 = small_run
+    out1 = tmp_path / "out1"
+    assert run_study(study, out1, client=client1, progress=False)["workers"] == 1
+    assert (out1 / "runs.csv").read_bytes() == (out2 / "runs.csv").read_bytes()
+
+
+def test_draws_come_from_the_seed_alone(tmp_path):
+    a = load_study(write(tmp_path, SMALL))
+    b = load_study(write(tmp_path, SMALL, "b.toml"))
+    assert [r.overrides for r in a.runs] == [r.overrides for r in b.runs]
+    more = load_study(write(tmp_path, SMALL.replace("samples = 3", "samples = 5"), "c.toml"))
+    assert [r.overrides for r in more.runs[:6]] == [r.overrides for r in a.runs]
+    other = load_study(write(tmp_path, SMALL.replace("seed = 7", "seed = 8"), "d.toml"))
+    assert other.runs[0].values != a.runs[0].values
+
+
+# -- failures are rows ---------------------------------------------------------------
+def test_bad_draws_are_failed_rows(tmp_path, client):
+    text = SMALL.replace('"components.plant.parameters.K1" = { normal = [7.2, 0.4] }',
+                         '"components.plant.parameters.m_c" = { choice = [36.0, -5.0] }\n'
+                         '"simulation.base_step" = { choice = [0.02, -0.02] }')
+    text = text.replace('"components.plant.parameters.m_c" = { uniform = [25.2, 46.8] }\n', "")
+    text = text.replace("samples = 3", "samples = 5").replace("seed = 7", "seed = 3")
+    text = text.replace('[variants.lqr_soft]\n"components.controller.parameters.R" = [0.5, 0.5]\n',
+                        "")
+    study = load_study(write(tmp_path, text))
+    summary = run_study(study, tmp_path / "out", client=client, progress=False)
+    rows = read_rows(tmp_path / "out" / "runs.csv")
+    assert len(rows) == 5 and summary["finished"] == 5
+    for r in rows:
+        bad_mass = r["components.plant.parameters.m_c"] == "-5.0"
+        bad_step = r["simulation.base_step"] == "-0.02"
+        assert (r["status"] == "failed") == (bad_mass or bad_step), r
+        if bad_step:
+            assert "the drawn scenario is invalid" in r["error"]
+            assert "simulation.base_step" in r["error"]
+        elif bad_mass:
+            assert "m_c" in r["error"], r["error"]
+    assert any(r["status"] == "ok" for r in rows)
+    assert summary["failed"] == sum(r["status"] == "failed" for r in rows) > 0
+    assert "## Failures" in (tmp_path / "out" / "summary.md").read_text()
+
+
+def test_a_crashing_fmu_costs_only_its_run_with_either_isolation(tmp_path, test_fmu, client):
+    fmu = test_fmu("Faults2")
+    scenario = write(tmp_path, f'''name = "faults"
+[simulation]
+stop_time = 1.0
+base_step = 0.1
+[components.f]
+fmu = "{fmu}"
+step = 0.1
+parameters = {{ mode = 1, fault_time = 0.5 }}
+''', "faults.toml")
+    study = write(tmp_path, f'''scenario = "{scenario.name}"
+plots = false
+samples = 4
+seed = 2
+[grid]
+"components.f.isolation" = ["none", "process"]
+[vary]
+"components.f.parameters.fault_time" = {{ choice = [0.5, 5.0] }}
+''')
+    summary = run_study(study, tmp_path / "out", client=client, progress=False)
+    client.wait_for_workers(2, timeout=60)  # the cluster survived: its nanny restarted
+    rows = read_rows(tmp_path / "out" / "runs.csv")
+    assert len(rows) == 8 and summary["complete"]
+    crashed = [r for r in rows if r["components.f.parameters.fault_time"] == "0.5"]
+    assert crashed and len(crashed) < 8
+    for r in rows:
+        if r["components.f.parameters.fault_time"] == "5.0":
+            assert r["status"] == "ok", r
+            assert float(r["end_time"]) == 1.0
+        elif r["components.f.isolation"] == "none":
+            assert r["status"] == "failed" and "KilledWorker" in r["error"], r
+            assert "worker process running it died" in r["error"]
+        else:
+            assert r["status"] == "failed" and "SIGSEGV" in r["error"], r
+            assert float(r["end_time"]) == 0.5  # the metrics up to the crash
+
+
+# -- resume --------------------------------------------------------------------------
+def test_resume_runs_only_the_missing_runs(tmp_path, client):
+    study = write(tmp_path, SMALL.replace("samples = 3", "samples = 2"))
+    out = tmp_path / "out"
+    first = run_study(study, out, client=client, progress=False)
+    assert first["executed"] == 4
+    full = (out / "runs.csv").read_bytes()
+    lines = full.decode().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join(lines[:3]))  # header and runs 0, 1
+    again = run_study(study, out, client=client, progress=False, resume=True)
+    assert again["executed"] == 2 and again["finished"] == 4
+    assert (out / "runs.csv").read_bytes() == full
+    # all there: nothing to run
+    assert run_study(study, out, client=client, progress=False, resume=True)["executed"] == 0
+    # more samples: only the new ones run, the old draws stay
+    bigger = write(tmp_path, SMALL, "bigger.toml")
+    grown = run_study(bigger, out, client=client, progress=False, resume=True)
+    assert grown["executed"] == 2 and grown["finished"] == 6
+    assert (out / "runs.csv").read_bytes().startswith(full[:-1])
+
+
+def test_resume_refuses_the_rows_of_another_study(tmp_path, capsys):
+    study = write(tmp_path, SMALL.replace("samples = 3", "samples = 1"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "runs.csv").write_text(
+        "run,sample,variant,components.plant.parameters.m_c,components.plant.parameters.K1,"
+        "components.plant.parameters.F_v_lin,status,error\n0,0,lqr,30.0,7.0,5.0,ok,\n")
+    assert main(["sweep", str(study), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "runs.csv" in err and "components.plant.parameters.m_c" in err
+    assert "another study" in err
+
+
+# -- bad study files -----------------------------------------------------------------
+BASE = 'scenario = "paper_case1"\nsamples = 2\n'
+BAD = {
+    "unknown key": (BASE + "sample = 3\n", "sample: unknown key"),
+    "no scenario": ("samples = 2\n", "scenario: missing"),
+    "no such scenario": ('scenario = "nope.toml"\n', "scenario: 'nope.toml'"),
+    "samples": ('scenario = "paper_case1"\nsamples = 0\n', "samples: expected a whole number"),
+    "seed": (BASE + 'seed = "one"\n', "seed: expected a whole number"),
+    "set": (BASE + 'set = ["simulation.stop_time"]\n', "set[0]: expected \"key=value\""),
+    "stop_time": (BASE + "stop_time = -1.0\n", "stop_time: expected a time > 0"),
+    "distribution": (BASE + '[vary]\n"components.plant.parameters.m_c" = { unifrom = [1, 2] }\n',
+                     'vary."components.plant.parameters.m_c": expected one distribution'),
+    "uniform bounds": (BASE + '[vary]\n"components.plant.parameters.m_c" = '
+                       '{ uniform = [2.0, 1.0] }\n',
+                       'vary."components.plant.parameters.m_c".uniform: expected low < high'),
+    "normal spread": (BASE + '[vary]\n"components.plant.parameters.m_c" = '
+                      '{ normal = [36.0, -1.0] }\n',
+                      'vary."components.plant.parameters.m_c".normal: expected a spread'),
+    "normal args": (BASE + '[vary]\n"components.plant.parameters.m_c" = { normal = [36.0] }\n',
+                    'vary."components.plant.parameters.m_c".normal: expected two numbers'),
+    "grid list": (BASE + '[grid]\n"simulation.algorithm" = "jacobi"\n',
+                  'grid."simulation.algorithm": expected a non-empty list'),
+    "grid invalid": (BASE + '[grid]\n"simulation.algorithm" = ["gauss-seidel", "sideways"]\n',
+                     'grid."simulation.algorithm": grid point [algorithm=sideways]'),
+    "not a scenario path": (BASE + '[grid]\n"plant.m_c" = [1.0]\n',
+                            "grid.\"plant.m_c\": 'plant' is not a key of a scenario"),
+    "FMU parameter": (BASE + '[vary]\n"components.plant.parameters.m_cc" = '
+                      '{ uniform = [1.0, 2.0] }\n',
+                      'vary."components.plant.parameters.m_cc": the FMU of component '
+                      "'plant'"),
+    "both": (BASE + '[grid]\n"components.plant.parameters.m_c" = [30.0]\n[vary]\n'
+             '"components.plant.parameters.m_c" = { uniform = [1.0, 2.0] }\n',
+             'vary."components.plant.parameters.m_c": is in [grid] too'),
+    "bare variant key": (BASE + '[variants.a]\ncomponents.controller.type = "x:Y"\n',
+                         'variants.a."components": would replace the whole [components]'),
+    "variant invalid": (BASE + '[variants.a]\n"simulation.base_step" = -1.0\n',
+                        'variants.a."simulation.base_step": grid point [a]'),
+    "metrics_from": (BASE + 'metrics_from = { "on set" = 1.0 }\n',
+                     'metrics_from."on set": a window name is a bare key'),
+    "key_metrics": (BASE + 'key_metrics = ["mse_posture"]\n',
+                    "key_metrics[0]: 'mse_posture' is not a metric"),
+    "not TOML": ("scenario = \n", "is not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_study_files_are_refused_naming_the_key(tmp_path, capsys, case):
+    text, expected = BAD[case]
+    study = write(tmp_path, text)
+    assert main(["sweep", str(study), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {study}: ") and err.count("\n") == 1, err
+    assert expected in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_shipped_robustness_study_is_valid():
+    study = load_study("robustness_case1")
+    assert len(study.runs) == 600 and [p.label for p in study.points] == \
+        ["adaptive", "non_adaptive", "lqr"]
+    assert all(r.invalid is None for r in study.runs)
+    plant = tomllib.loads(Path(study.scenario).read_text())["components"]["plant"]["parameters"]
+    for key in study.vary_keys:
+        name = key.split(".")[-1]
+        vals = [r.values[key] for r in study.runs]
+        assert 0.7 * plant[name] <= min(vals) and max(vals) <= 1.3 * plant[name], name
+
+
+# -- the engine ------------------------------------------------------------------------
+def test_each_worker_extracts_an_fmu_once_and_reuses_it(tmp_path, test_fmu, client1):
+    fmu = test_fmu("Faults2")
+    data = {"name": "f", "simulation": {"stop_time": 0.3, "base_step": 0.1},
+            "components": {"f": {"fmu": str(fmu), "step": 0.1, "isolation": "none",
+                                 "parameters": {"mode": 0}}}}
+    tasks = [RunTask(key=i, data=data, source=str(tmp_path / "x.toml")) for i in range(5)]
+    results = run_many(tasks, client=client1, progress=False)
+    assert [r.key for r in results] == list(range(5)) and all(r.ok for r in results)
+    assert len({r.worker for r in results}) == 1
+
+    def extractions(name=fmu.name):
+        from orchestrator.fmi import archive
+
+        return sum(Path(k[0]).name == name for k in archive._cache)
+
+    assert list(client1.run(extractions).values()) == [1]
+
+
+def test_cluster_settings_contain_a_crash():
+    assert CLUSTER_CONFIG["distributed.scheduler.allowed-failures"] == 0
+
+
+@pytest.mark.parametrize("value", [0, -3, 1.5, 1e-300, float("inf"), "a \"quoted\"\nline\x7f",
+                                   True, [1, "x", [2.5]], {"T": 0.1, "a b": [1, 2]}, {}])
+def test_toml_value_reads_back(value):
+    assert tomllib.loads(f"v = {toml_value(value)}")["v"] == value

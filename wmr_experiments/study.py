@@ -1,0 +1,1229 @@
+"""Parameter studies: ``wmr-cosim sweep STUDY.toml``, many runs of one scenario.
+
+A study file (TOML, read as data) names a base scenario and what changes between runs::
+
+    name = "robustness_case1"          # optional; default: the file name without .toml
+    description = "..."                # optional
+    scenario = "../scenarios/paper_case1.toml"  # required: relative to the study file,
+                                       # or a shipped scenario's name ("paper_case1")
+    samples = 200                      # random draws per grid point (default 1)
+    seed = 1                           # of numpy's Generator(PCG64(seed)) (default 0)
+    stop_time = 20.0                   # optional: shorten every run (s)
+    set = ["simulation.settle_time=5"] # optional: --set overrides for every run
+    keep_signals = false               # true: every run writes runs/<run>/signals.csv
+                                       #   and metrics.json below the output folder
+    metrics_from = { onset = 5.0 }     # optional: extra metric windows from these times
+                                       #   (s): mse_position_onset, ... (the engine's
+                                       #   [metrics] windows, merged with the scenario's)
+    key_metrics = ["mse_position", "mse_velocity"]   # optional: the metrics that
+                                       #   summary.md tabulates and the plots show
+                                       #   (default: mse_position, mse_velocity,
+                                       #   max_position_error, control_effort, and
+                                       #   mse_position_<window> of each metrics_from)
+    plots = true                       # optional: false writes no PNG
+
+    [variants.adaptive]                # optional: named sets of overrides, one grid axis
+    [variants.non_adaptive]            #   (column "variant"); an empty table is the
+    "components.controller.parameters.predictor" = "fuzzy-fixed"   # base scenario
+    [variants.lqr]                     # a table value replaces the table it names whole
+    "components.controller.type" = "components.baseline:LQRBaseline"
+    "components.controller.parameters" = { T = 0.1, u_min = -12.0, u_max = 12.0 }
+
+    [grid]                             # optional: Cartesian product over lists
+    "simulation.algorithm" = ["gauss-seidel", "jacobi"]
+
+    [vary]                             # optional: random draws, one per sample
+    "components.plant.parameters.m_c" = { uniform = [25.2, 46.8] }   # low, high
+    "components.plant.parameters.K1" = { normal = [7.2, 0.4] }       # mean, sd
+    "components.plant.parameters.I_c" = { lognormal = [2.75, 0.1] }  # mu, sigma of log
+    "components.plant.parameters.F_v_lin" = { choice = [4.0, 5.0, 6.0] }
+
+Every key of ``[variants.*]``, ``[grid]`` and ``[vary]`` is a dotted ``--set`` path of
+the engine (:func:`orchestrator.scenario.apply_overrides`), its value a TOML value; write
+dotted keys in quotes (bare dotted keys in ``[grid]`` and ``[vary]`` are nested tables,
+read the same way). A run is the base scenario with, in this order, ``set``,
+``stop_time``, ``metrics_from``, its variant, its grid values and its draws applied; its
+``--set`` list is in ``study.json``, so ``wmr-cosim run SCENARIO --set ...`` repeats it.
+
+Draws. All samples are drawn before anything runs, from one
+``numpy.random.Generator(PCG64(seed))``, sample by sample and, within a sample, key by
+key in file order; ``lognormal = [mu, sigma]`` is exp of a normal (numpy's convention:
+the median is exp(mu)); ``choice`` picks one of its values with equal chances. Sample
+``s`` has the same values at every grid point (common random numbers: the variants are
+compared on the same plants). Raising ``samples`` keeps the earlier draws, so ``--resume``
+then runs only the new samples. Run numbers: ``run = sample * n_grid_points + point``.
+
+Checks. Everything in the study file is checked before anything runs, and refused with
+the file and the key named (exit status 2): unknown keys, distributions, lists, paths
+that do not fit the scenario; every grid point with each varied key at the centre of its
+distribution must pass the scenario check, and FMU parameters that are varied or gridded
+must exist in the FMU. Each drawn run is checked like a scenario too (parsed, nothing
+built); a draw that makes its run invalid is not an error of the study: that run is a
+failed row with its reason, like a run an FMU refuses (a negative mass) or one that fails
+part-way.
+
+Output (``--out``, default ``results/<study name>``):
+
+- ``runs.csv`` and ``runs.parquet``: one row per run: ``run``, ``sample``, ``variant``
+  (with variants), each gridded and varied key under its dotted name, ``status`` (``ok``
+  or ``failed``), ``error``, then every number of the run's ``metrics.json`` (a failed
+  run keeps the metrics up to its failure) except the wall-clock ones, which depend on
+  the machine and go to ``timings.csv`` (``run``, ``worker``, ``seconds``,
+  ``wall_time_s``, ``real_time_factor``, ``controller_step_ms_*``): so ``runs.csv`` is
+  the same, byte for byte, whatever the number of workers;
+- ``summary.json`` and ``summary.md``: per grid point, runs, failures, and the median,
+  90th percentile and maximum of each metric over its ``ok`` runs; the failure reasons;
+- ``distributions.png`` (box plots of the key metrics per grid point) and
+  ``scatter_<metric>.png`` (each key metric against each varied parameter, coloured by
+  grid point);
+- ``study.json``: the resolved study: grid points and every run's ``--set`` list;
+- ``runs/<run>/`` with ``keep_signals = true``.
+
+``runs.csv`` is rewritten as runs finish (every few seconds), so an interrupted study
+keeps its finished runs; ``--resume`` skips the runs already in ``runs.csv`` (by run
+number, after checking that their parameter values are this study's).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from orchestrator.errors import ScenarioError
+from orchestrator.metrics import TRACKING_KEYS, jsonable
+from orchestrator.scenario import TOP_KEYS, apply_overrides, find_scenario, parse_scenario
+
+from .engine import RunResult, RunTask, run_many
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+__all__ = ["DISTRIBUTIONS", "Study", "StudyRun", "find_study", "load_study", "run_study",
+           "shipped_studies", "toml_key", "toml_value"]
+
+STUDY_KEYS = {"name", "description", "scenario", "samples", "seed", "stop_time", "set",
+              "keep_signals", "metrics_from", "key_metrics", "plots", "grid", "vary",
+              "variants"}
+DISTRIBUTIONS = ("uniform", "normal", "lognormal", "choice")
+#: Metrics that depend on the machine, not on the run: timings.csv, not runs.csv.
+TIMING_METRICS = ("wall_time_s", "real_time_factor", "controller_step_ms_median",
+                  "controller_step_ms_p99")
+DEFAULT_KEY_METRICS = ("mse_position", "mse_velocity", "max_position_error", "control_effort")
+#: Largest number of runs a study may define (a typo guard, like the engine's MAX_TICKS).
+MAX_RUNS = 1_000_000
+#: Seconds between rewrites of runs.csv while a study runs.
+CSV_INTERVAL = 5.0
+_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+_FIXED = ("run", "sample")
+
+
+# -- TOML values -------------------------------------------------------------------
+def toml_key(key: str) -> str:
+    """A key as TOML writes it: bare when it can be, else a quoted string."""
+    return key if _BARE.match(key) else toml_value(key)
+
+
+def toml_value(value: Any) -> str:
+    """``value`` as TOML text that ``tomllib`` reads back as the same value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        items = [f"{toml_key(str(k))} = {toml_value(v)}" for k, v in value.items()]
+        return "{ " + ", ".join(items) + " }" if items else "{}"
+    if hasattr(value, "isoformat"):  # TOML dates and times
+        return value.isoformat()
+    raise TypeError(f"no TOML form for {type(value).__name__} {value!r}")
+
+
+def _cell(value: Any) -> str:
+    """A parameter value as a CSV cell (strings as they are, the rest as TOML)."""
+    if value is None:
+        return ""
+    return value if isinstance(value, str) else toml_value(value)
+
+
+def _short(value: Any, n: int = 24) -> str:
+    if isinstance(value, float):
+        text = f"{value:.6g}"
+    elif isinstance(value, str):
+        text = value
+    else:
+        text = toml_value(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+# -- the study -------------------------------------------------------------------------
+@dataclass
+class Distribution:
+    """One ``[vary]`` entry."""
+
+    kind: str
+    args: list[Any]
+
+    def centre(self) -> Any:
+        """A representative value, for the checks before the draws."""
+        a = self.args
+        if self.kind == "uniform":
+            return 0.5 * (a[0] + a[1])
+        if self.kind == "normal":
+            return float(a[0])
+        if self.kind == "lognormal":
+            return float(math.exp(a[0]))
+        return a[0]
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        """One value from ``rng``."""
+        a = self.args
+        if self.kind == "uniform":
+            return float(rng.uniform(a[0], a[1]))
+        if self.kind == "normal":
+            return float(rng.normal(a[0], a[1]))
+        if self.kind == "lognormal":
+            return float(rng.lognormal(a[0], a[1]))
+        return a[int(rng.integers(0, len(a)))]
+
+
+@dataclass
+class GridPoint:
+    """One combination of the variant and the grid values."""
+
+    index: int
+    label: str
+    values: dict[str, Any]          # column -> value (variant name under "variant")
+    overrides: list[str]            # --set strings of the variant and the grid
+    data: dict[str, Any] | None = None   # the scenario data of this point (no draws)
+    #: Times the scenario leaves to its FMU's DefaultExperiment, as resolved here (the
+    #: check of each drawn run then reads no FMU; see _resolved).
+    resolved: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class StudyRun:
+    """One run of the study."""
+
+    run: int
+    sample: int
+    point: int
+    values: dict[str, Any]          # column -> value (grid and draws)
+    overrides: list[str]            # every --set string, in the order applied
+    data: dict[str, Any] | None = None
+    invalid: str | None = None      # why the drawn scenario does not pass the check
+
+
+@dataclass
+class Study:
+    """A checked study (see the module docstring): its runs are drawn and checked."""
+
+    name: str
+    source: str
+    scenario: str
+    samples: int
+    seed: int
+    keep_signals: bool
+    plots: bool
+    key_metrics: list[str]
+    common: list[str]               # --set strings of set, stop_time and metrics_from
+    columns: list[str]              # the variant, grid and vary columns
+    vary_keys: list[str]
+    points: list[GridPoint]
+    runs: list[StudyRun] = field(default_factory=list)
+    description: str = ""
+
+    @property
+    def grid_columns(self) -> list[str]:
+        """Columns that tell the grid points apart."""
+        return [c for c in self.columns if c not in self.vary_keys]
+
+
+def shipped_studies() -> dict[str, Path]:
+    """Studies this package ships: name (file stem) -> file."""
+    from importlib import resources
+
+    try:
+        folder = resources.files("wmr_experiments.studies")
+    except (ImportError, TypeError):
+        return {}
+    return {item.name[:-5]: Path(str(item)) for item in folder.iterdir()
+            if item.name.endswith(".toml")}
+
+
+def find_study(target: str | Path) -> Path:
+    """The study file ``target`` names: a path, or else a shipped study's name."""
+    path = Path(target)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    name = path.name[:-5] if path.name.endswith(".toml") else path.name
+    return shipped_studies().get(name, path)
+
+
+def _read(path: Path) -> dict[str, Any]:
+    source = str(path)
+    if not path.is_file():
+        known = sorted(shipped_studies())
+        raise ScenarioError(source, "", "no such study file (nor a shipped study of that "
+                            f"name; shipped: {', '.join(known) or 'none'})")
+    try:
+        text = path.read_text(encoding="utf-8").removeprefix("\ufeff")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(source, "", f"cannot be read as UTF-8 text ({exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, "", f"is not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(source, "", "nests too deeply to be read") from None
+
+
+def _qkey(prefix: str, key: str) -> str:
+    """``prefix."a.b"``: a study key as the file writes it, for messages."""
+    return f"{prefix}.{json.dumps(key)}" if prefix else json.dumps(key)
+
+
+def _check_path(source: str, where: str, key: str) -> list[str]:
+    parts = key.split(".")
+    if not key or any(not p.strip() for p in parts):
+        raise ScenarioError(source, where, "expected a dotted path into the scenario such "
+                            "as \"components.plant.parameters.m_c\"")
+    if parts[0] not in TOP_KEYS:
+        raise ScenarioError(source, where, f"{parts[0]!r} is not a key of a scenario; "
+                            f"expected a dotted path starting with one of {sorted(TOP_KEYS)}")
+    return parts
+
+
+def _int(source: str, key: str, value: Any, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low or \
+            (high is not None and value > high):
+        rng = f"from {low} to {high}" if high is not None else f">= {low}"
+        raise ScenarioError(source, key, f"expected a whole number {rng}, got {value!r}")
+    return value
+
+
+def _finite(source: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(float(value)):
+        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _flatten(source: str, prefix: str, table: dict[str, Any], is_leaf, path: str = ""
+             ) -> dict[str, Any]:
+    """``{dotted key: leaf}`` of a table whose bare dotted keys made nested tables."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{path}.{k}" if path else str(k)
+        if is_leaf(v):
+            out[key] = v
+        elif isinstance(v, dict) and v:
+            out.update(_flatten(source, prefix, v, is_leaf, key))
+        else:
+            return {key: v}  # not a leaf: the caller's check names it
+    return out
+
+
+def _distribution(source: str, where: str, spec: Any) -> Distribution:
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
+        raise ScenarioError(source, where, "expected one distribution as an inline table: "
+                            "{ uniform = [low, high] }, { normal = [mean, sd] }, "
+                            "{ lognormal = [mu, sigma] } or { choice = [values...] }, got "
+                            f"{spec!r}")
+    kind, args = next(iter(spec.items()))
+    key = f"{where}.{kind}"
+    if not isinstance(args, list) or not args:
+        raise ScenarioError(source, key, f"expected a list, got {args!r}")
+    if kind == "choice":
+        return Distribution(kind, list(args))
+    if len(args) != 2:
+        raise ScenarioError(source, key, f"expected two numbers, got {len(args)} values")
+    a, b = (_finite(source, key, x) for x in args)
+    if kind == "uniform" and not a < b:
+        raise ScenarioError(source, key, f"expected low < high, got [{a}, {b}]")
+    if kind in ("normal", "lognormal") and b < 0:
+        raise ScenarioError(source, key, f"expected a spread >= 0, got {b}")
+    return Distribution(kind, [a, b])
+
+
+def _blame(exc: ScenarioError, parts: list[tuple[str, str]]) -> str:
+    """The study key whose override the scenario error ``exc`` is about."""
+    k = exc.key or ""
+    for study_key, path in parts:
+        if k == path or k.startswith(path + ".") or path.startswith(k + ".") and k:
+            return study_key
+    return "scenario"
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and check a study file, draw its samples and check every run.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the study file (or the base scenario) and the key, for anything that
+        stops the study from running as written.
+    """
+    path = find_study(path)
+    source = str(path)
+    raw = _read(path)
+    for k in raw:
+        if k not in STUDY_KEYS:
+            raise ScenarioError(source, _qkey("", k) if not _BARE.match(k) else k,
+                                f"unknown key; expected one of {sorted(STUDY_KEYS)}")
+    name = raw.get("name", path.stem)
+    if not isinstance(name, str) or not name.strip():
+        raise ScenarioError(source, "name", f"expected a non-empty string, got {name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(source, "description", "expected a string")
+    if "scenario" not in raw:
+        raise ScenarioError(source, "scenario", "missing; expected the base scenario's file "
+                            "(relative to the study file) or a shipped scenario's name")
+    target = raw["scenario"]
+    if not isinstance(target, str) or not target.strip():
+        raise ScenarioError(source, "scenario", f"expected a file name, got {target!r}")
+    sc_path = path.parent / target
+    if not sc_path.exists():
+        sc_path = find_scenario(target)
+    if not sc_path.is_file():
+        raise ScenarioError(source, "scenario", f"{target!r}: no such scenario file next to "
+                            "the study, nor a shipped scenario of that name")
+    sc_source = str(sc_path.resolve())
+    from orchestrator.scenario import load_scenario
+
+    base = load_scenario(sc_source).data  # a bad base scenario: its own file and key
+
+    vary_raw = raw.get("vary", {})
+    samples = _int(source, "samples", raw.get("samples", 1), 1)
+    seed = _int(source, "seed", raw.get("seed", 0), 0, 2**63 - 1)
+    keep = raw.get("keep_signals", False)
+    if not isinstance(keep, bool):
+        raise ScenarioError(source, "keep_signals", f"expected true or false, got {keep!r}")
+    plots = raw.get("plots", True)
+    if not isinstance(plots, bool):
+        raise ScenarioError(source, "plots", f"expected true or false, got {plots!r}")
+
+    # set, stop_time, metrics_from: one --set list for every run
+    common: list[str] = []
+    blame: list[tuple[str, str]] = []
+    sets = raw.get("set", [])
+    if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
+        raise ScenarioError(source, "set", "expected a list of \"key=value\" strings")
+    for i, item in enumerate(sets):
+        if "=" not in item:
+            raise ScenarioError(source, f"set[{i}]", f"expected \"key=value\", got {item!r}")
+        key = item.split("=", 1)[0].strip()
+        _check_path(source, f"set[{i}]", key)
+        common.append(item)
+        blame.append((f"set[{i}]", key))
+    if "stop_time" in raw:
+        st = _finite(source, "stop_time", raw["stop_time"])
+        if st <= 0:
+            raise ScenarioError(source, "stop_time", f"expected a time > 0, got {st}")
+        common.append(f"simulation.stop_time={toml_value(float(st))}")
+        blame.append(("stop_time", "simulation.stop_time"))
+    windows = raw.get("metrics_from", {})
+    if not isinstance(windows, dict):
+        raise ScenarioError(source, "metrics_from", "expected a table of window name = "
+                            "start time (s), e.g. { onset = 5.0 }")
+    for w, t in windows.items():
+        wkey = f"metrics_from.{w}" if _BARE.match(w) else _qkey("metrics_from", w)
+        if not _BARE.match(w):
+            raise ScenarioError(source, wkey, "a window name is a bare key (letters, digits, "
+                                "_ and -): it becomes a suffix of the metric names")
+        t = _finite(source, wkey, t)
+        if t < 0:
+            raise ScenarioError(source, wkey, f"expected a time >= 0, got {t}")
+        common.append(f"metrics.windows.{w}={toml_value(float(t))}")
+        blame.append((wkey, f"metrics.windows.{w}"))
+
+    # variants
+    points_axes: list[tuple[str, list[tuple[Any, list[str], list[tuple[str, str]]]]]] = []
+    variants = raw.get("variants")
+    if variants is not None:
+        if not isinstance(variants, dict) or not variants:
+            raise ScenarioError(source, "variants", "expected [variants.NAME] tables of "
+                                "\"dotted.key\" = value overrides")
+        axis = []
+        for vname, table in variants.items():
+            vkey = f"variants.{vname}" if _BARE.match(vname) else _qkey("variants", vname)
+            if not isinstance(table, dict):
+                raise ScenarioError(source, vkey, "expected a table of \"dotted.key\" = value")
+            ovs, bl = [], []
+            for k, v in table.items():
+                where = _qkey(vkey, k)
+                parts = _check_path(source, where, k)
+                if len(parts) == 1 and isinstance(v, dict):
+                    raise ScenarioError(source, where, f"would replace the whole [{k}] table; "
+                                        "write the dotted path in quotes, e.g. "
+                                        "\"components.controller.type\" = ...")
+                ovs.append(_override(source, where, k, v))
+                bl.append((where, k))
+            axis.append((vname, ovs, bl))
+        points_axes.append(("variant", axis))
+
+    # grid
+    grid_raw = raw.get("grid", {})
+    if not isinstance(grid_raw, dict):
+        raise ScenarioError(source, "grid", "expected a table of \"dotted.key\" = [values]")
+    grid = _flatten(source, "grid", grid_raw, lambda v: isinstance(v, list))
+    for k, values in grid.items():
+        where = _qkey("grid", k)
+        _check_path(source, where, k)
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(source, where, f"expected a non-empty list of values, got "
+                                f"{values!r}")
+        axis = []
+        for j, v in enumerate(values):
+            axis.append((v, [_override(source, f"{where}[{j}]", k, v)], [(where, k)]))
+        points_axes.append((k, axis))
+
+    # vary
+    if not isinstance(vary_raw, dict):
+        raise ScenarioError(source, "vary", "expected a table of \"dotted.key\" = "
+                            "{ distribution = [...] }")
+    vary_flat = _flatten(source, "vary", vary_raw, lambda v: isinstance(v, dict) and bool(v)
+                         and not any(isinstance(x, dict) for x in v.values()))
+    vary: dict[str, Distribution] = {}
+    for k, spec in vary_flat.items():
+        where = _qkey("vary", k)
+        _check_path(source, where, k)
+        if k in grid:
+            raise ScenarioError(source, where, "is in [grid] too; a key is gridded or varied, "
+                                "not both")
+        vary[k] = _distribution(source, where, spec)
+        if vary[k].kind == "choice":
+            for j, v in enumerate(vary[k].args):
+                _override(source, f"{where}.choice[{j}]", k, v)
+
+    n_points = math.prod(len(axis) for _, axis in points_axes) if points_axes else 1
+    if n_points * samples > MAX_RUNS:
+        raise ScenarioError(source, "samples", f"{n_points} grid points x {samples} samples "
+                            f"= {n_points * samples} runs; expected at most {MAX_RUNS}")
+
+    key_metrics = raw.get("key_metrics")
+    known = {f"{k}{s}" for k in TRACKING_KEYS
+             for s in [""] + [f"_{w}" for w in windows]
+             + [f"_{w}" for w in _scenario_windows(base)]}
+    known |= {"max_abs_u", "end_time", "simulated_time_s", "rejected_steps"}
+    if key_metrics is None:
+        key_metrics = list(DEFAULT_KEY_METRICS) + [f"mse_position_{w}" for w in windows]
+    elif not isinstance(key_metrics, list) or not key_metrics or \
+            not all(isinstance(m, str) for m in key_metrics):
+        raise ScenarioError(source, "key_metrics", "expected a non-empty list of metric names")
+    for i, m in enumerate(key_metrics):
+        if m not in known:
+            raise ScenarioError(source, f"key_metrics[{i}]", f"{m!r} is not a metric of these "
+                                f"runs; expected one of {sorted(known)}")
+
+    columns = [c for c, _ in points_axes] + list(vary)
+    study = Study(name=name, source=source, scenario=sc_source, samples=samples, seed=seed,
+                  keep_signals=keep, plots=plots, key_metrics=list(key_metrics),
+                  common=common, columns=columns, vary_keys=list(vary), points=[],
+                  description=description)
+
+    # grid points: each checked with the varied keys at the centres of their distributions
+    centres = [f"{k}={toml_value(d.centre())}" for k, d in vary.items()]
+    centre_blame = [(_qkey("vary", k), k) for k in vary]
+    combos = itertools.product(*(axis for _, axis in points_axes)) if points_axes else [()]
+    for index, combo in enumerate(combos):
+        values, ovs, bl = {}, [], []
+        label = []
+        for (col, _), (v, o, b) in zip(points_axes, combo):
+            values[col] = v
+            ovs += o
+            bl += b
+            label.append(str(v) if col == "variant" else f"{col.split('.')[-1]}={_short(v)}")
+        point = GridPoint(index=index, label=", ".join(label) or "all", values=values,
+                          overrides=ovs)
+        every = common + ovs
+        data = _apply(source, base, every, blame + bl)
+        _check(source, data, sc_source, centres, blame + bl + centre_blame, point.label)
+        point.data = data
+        point.resolved = _resolved(data, sc_source, vary)
+        study.points.append(point)
+    _check_fmu_parameters(study, list(grid) + list(vary))
+
+    # the draws: sample by sample, key by key, from one generator
+    rng = np.random.Generator(np.random.PCG64(seed))
+    draws = [[d.draw(rng) for d in vary.values()] for _ in range(samples)]
+    G = len(study.points)
+    for s in range(samples):
+        drawn = dict(zip(vary, draws[s]))
+        dov = [f"{k}={toml_value(v)}" for k, v in drawn.items()]
+        for p in study.points:
+            run = StudyRun(run=s * G + p.index, sample=s, point=p.index,
+                           values={**p.values, **drawn},
+                           overrides=common + p.overrides + dov)
+            try:
+                data = apply_overrides(p.data, dov)
+                parse_scenario(_with_resolved(data, p.resolved), sc_source)
+                run.data = data
+            except ScenarioError as exc:
+                run.invalid = f"the drawn scenario is invalid: {exc}"
+            study.runs.append(run)
+    study.runs.sort(key=lambda r: r.run)
+    return study
+
+
+def _resolved(data: dict[str, Any], sc_source: str, vary: dict[str, Any]) -> dict[str, Any]:
+    """``simulation`` times that ``data`` leaves to an FMU's DefaultExperiment, with the
+    values the scenario check resolves them to, unless a varied key could change them.
+
+    The check of a scenario reads the FMU's model description for each such time; with
+    these values stated, the check of each drawn run gives the same verdict without it.
+    """
+    if any(k.startswith("simulation.") or k.endswith(".fmu") or ".fmu." in k for k in vary):
+        return {}
+    sim = data.get("simulation")
+    if not isinstance(sim, dict) or all(k in sim for k in ("start_time", "stop_time",
+                                                           "base_step")):
+        return {}
+    sc = parse_scenario(data, sc_source)
+    return {k: v for k, v in (("start_time", sc.start_time), ("stop_time", sc.stop_time),
+                              ("base_step", sc.base_step)) if k not in sim}
+
+
+def _with_resolved(data: dict[str, Any], resolved: dict[str, Any]) -> dict[str, Any]:
+    if not resolved or not isinstance(data.get("simulation"), dict):
+        return data
+    return {**data, "simulation": {**data["simulation"], **resolved}}
+
+
+def _scenario_windows(data: dict[str, Any]) -> list[str]:
+    m = data.get("metrics")
+    w = m.get("windows") if isinstance(m, dict) else None
+    return [str(k) for k in w] if isinstance(w, dict) else []
+
+
+def _override(source: str, where: str, key: str, value: Any) -> str:
+    """``key=value`` as ``--set`` text; refuses values TOML cannot write back."""
+    try:
+        text = toml_value(value)
+        back = tomllib.loads(f"v = {text}")["v"]
+    except (TypeError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(source, where, f"cannot pass {value!r} on ({exc})") from None
+    if back != value and not (isinstance(value, float) and math.isnan(value)):
+        raise ScenarioError(source, where, f"cannot pass {value!r} on as a TOML value")
+    return f"{key}={text}"
+
+
+def _apply(source: str, base: dict[str, Any], overrides: list[str],
+           blame: list[tuple[str, str]]) -> dict[str, Any]:
+    try:
+        return apply_overrides(base, overrides)
+    except ScenarioError as exc:
+        study_key = _blame(exc, blame)
+        raise ScenarioError(source, study_key, exc.message) from None
+
+
+def _check(source: str, data: dict[str, Any], sc_source: str, extra: list[str],
+           blame: list[tuple[str, str]], label: str) -> None:
+    """A grid point (with ``extra`` overrides) must pass the scenario check."""
+    full = _apply(source, data, extra, blame)
+    try:
+        parse_scenario(full, sc_source)
+    except ScenarioError as exc:
+        study_key = _blame(exc, blame)
+        raise ScenarioError(source, study_key, f"grid point [{label}] with the varied keys "
+                            f"at their centres is not a valid scenario: {exc}") from None
+
+
+def _check_fmu_parameters(study: Study, keys: list[str]) -> None:
+    """Varied or gridded FMU parameters must be variables of the FMU (checked on the
+    model description; nothing is loaded)."""
+    from orchestrator.fmi.description import FmuFileError, read_fmu
+    from orchestrator.fmu_component import resolve_fmu
+
+    infos: dict[str, Any] = {}
+    for key in keys:
+        parts = key.split(".")
+        if len(parts) != 4 or parts[0] != "components" or parts[2] != "parameters":
+            continue
+        cname, pname = parts[1], parts[3]
+        for p in study.points:
+            comp = p.data.get("components", {}).get(cname)
+            if not isinstance(comp, dict) or not isinstance(comp.get("fmu"), str):
+                continue
+            target = comp["fmu"]
+            if target not in infos:
+                try:
+                    infos[target] = read_fmu(resolve_fmu(target, Path(study.scenario).parent))
+                except (FmuFileError, OSError, RuntimeError):
+                    infos[target] = None  # the run reports an unusable FMU itself
+            info = infos[target]
+            if info is None:
+                continue
+            own = (comp.get("map") or {}).get(pname, pname)
+            if own not in info.variables and own.split("[")[0] not in info.variables:
+                prefix = "grid" if key not in study.vary_keys else "vary"
+                raise ScenarioError(study.source, _qkey(prefix, key), f"the FMU of component "
+                                    f"{cname!r} ({target}) has no variable {own!r}")
+
+
+# -- running -----------------------------------------------------------------------
+def _row(study: Study, run: StudyRun, res: RunResult | None) -> dict[str, Any]:
+    row: dict[str, Any] = {"run": run.run, "sample": run.sample}
+    for c in study.columns:
+        row[c] = run.values.get(c)
+    if res is None:
+        row["status"], row["error"] = "failed", run.invalid
+        return row
+    row["status"], row["error"] = res.status, res.error
+    for k, v in res.metrics.items():
+        if k in TIMING_METRICS or k in row:
+            continue
+        num = _number(v)
+        if num is not None or v is None and k in _NUMERIC_OR_NONE:
+            row[k] = num
+    return row
+
+
+#: Metrics that may be None (no samples in the window) yet are columns of numbers.
+_NUMERIC_OR_NONE = set(TRACKING_KEYS) | {"max_abs_u"}
+
+
+def _number(v: Any) -> float | int | None:
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, (int, float)):
+        return v
+    if isinstance(v, str) and v in ("inf", "-inf", "nan"):
+        return float(v)
+    return None
+
+
+def _timing(res: RunResult | None, run: StudyRun) -> dict[str, Any]:
+    t: dict[str, Any] = {"run": run.run, "worker": res.worker if res else "",
+                         "seconds": res.seconds if res else 0.0}
+    for k in TIMING_METRICS:
+        t[k] = _number(res.metrics.get(k)) if res else None
+    return t
+
+
+def run_study(study: Study | str | Path, out: str | Path | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              resume: bool = False, progress: bool | None = None,
+              client: Any = None) -> dict[str, Any]:
+    """Run a study and write its results (see the module docstring).
+
+    Parameters
+    ----------
+    study : Study or path
+        A loaded study, or a study file (or a shipped study's name).
+    out : path, optional
+        Output folder (default ``results/<study name>``).
+    workers : int, optional
+        Worker processes of a local Dask cluster (default: the CPUs usable here).
+    scheduler : str, optional
+        Address of an existing Dask scheduler to use instead.
+    resume : bool
+        Skip the runs already in ``out/runs.csv``.
+    progress : bool, optional
+        True: a progress bar; False: nothing; None (default): a bar on terminals, a
+        line per tenth of the runs elsewhere (see :func:`~.engine.run_many`).
+    client : distributed.Client, optional
+        An open client to run on (tests, benchmarks).
+
+    Returns
+    -------
+    dict
+        What ``summary.json`` holds, plus ``executed`` (runs made now) and ``out_dir``.
+    """
+    from orchestrator.outdir import OutputLock, default_out_dir, prepare_out_dir
+
+    if not isinstance(study, Study):
+        study = load_study(study)
+    out = Path(out) if out is not None else default_out_dir(study.name)
+    prepare_out_dir(out)
+    lock = OutputLock(out)
+    lock.acquire()
+    try:
+        return _run_locked(study, out, workers, scheduler, resume, progress, client)
+    finally:
+        lock.release()
+
+
+def _run_locked(study: Study, out: Path, workers, scheduler, resume, progress,
+                client) -> dict[str, Any]:
+    rows: dict[int, dict[str, Any]] = {}
+    timings: dict[int, dict[str, Any]] = {}
+    if resume:
+        rows, timings = _read_previous(study, out)
+    else:
+        _clear(out)
+    _write_study_json(study, out)
+    by_run = {r.run: r for r in study.runs}
+    for r in study.runs:  # runs whose drawn scenario is invalid: failed rows, not run
+        if r.invalid is not None and r.run not in rows:
+            rows[r.run] = _row(study, r, None)
+            timings[r.run] = _timing(None, r)
+    todo = [r for r in study.runs if r.run not in rows]
+    if todo:
+        _build_fmus(study)
+    tasks = []
+    for r in todo:
+        run_dir = str((out / "runs" / str(r.run)).resolve()) if study.keep_signals else None
+        tasks.append(RunTask(key=r.run, data=r.data, source=study.scenario, out_dir=run_dir))
+    state = {"last": time.monotonic(), "executed": 0}
+
+    def on_result(res: RunResult) -> None:
+        state["executed"] += 1
+        run = by_run[res.key]
+        rows[run.run] = _row(study, run, res)
+        timings[run.run] = _timing(res, run)
+        if time.monotonic() - state["last"] > CSV_INTERVAL:
+            _write_csv(out / "runs.csv", _ordered(rows))
+            state["last"] = time.monotonic()
+
+    start = time.perf_counter()
+    n_workers = None
+    try:
+        if tasks:
+            if client is not None:
+                run_many(tasks, client=client, progress=progress, desc=study.name,
+                         on_result=on_result)
+                n_workers = len(client.nthreads())
+            else:
+                from .engine import cluster
+
+                with cluster(workers, scheduler) as cl:
+                    n_workers = len(cl.nthreads())
+                    run_many(tasks, client=cl, progress=progress, desc=study.name,
+                             on_result=on_result)
+    except BaseException:
+        if rows:  # the runs that finished are written all the same
+            _write_outputs(study, out, rows, timings, elapsed=time.perf_counter() - start,
+                           executed=state["executed"], workers=n_workers, complete=False)
+        raise
+    summary = _write_outputs(study, out, rows, timings, elapsed=time.perf_counter() - start,
+                             executed=state["executed"], workers=n_workers, complete=True)
+    summary["out_dir"] = str(out)
+    return summary
+
+
+def _ordered(rows: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
+    return [rows[k] for k in sorted(rows)]
+
+
+def _clear(out: Path) -> None:
+    """Remove the files of an earlier study in ``out`` (a fresh start)."""
+    for name in ("runs.csv", "runs.parquet", "timings.csv", "summary.json", "summary.md",
+                 "distributions.png"):
+        (out / name).unlink(missing_ok=True)
+    for png in out.glob("scatter_*.png"):
+        png.unlink()
+    if (out / "study.json").is_file() and (out / "runs").is_dir():
+        shutil.rmtree(out / "runs", ignore_errors=True)
+    (out / "study.json").unlink(missing_ok=True)
+
+
+def _read_previous(study: Study, out: Path) -> tuple[dict[int, dict], dict[int, dict]]:
+    """Rows of ``out/runs.csv`` (and their timings) that belong to this study."""
+    path = out / "runs.csv"
+    if not path.is_file():
+        return {}, {}
+    by_run = {r.run: r for r in study.runs}
+    rows, timings = {}, {}
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        missing = [c for c in (*_FIXED, *study.columns, "status", "error") if c not in header]
+        if missing:
+            raise ScenarioError(str(path), "", f"was written by another study (no column "
+                                f"{missing[0]!r}); run without --resume or choose another "
+                                "--out")
+        metric_cols = header[header.index("error") + 1:]
+        for line in reader:
+            try:
+                run_id = int(line["run"])
+            except (TypeError, ValueError):
+                continue
+            run = by_run.get(run_id)
+            if run is None:
+                continue  # not a run of this study (fewer samples now): dropped
+            for c in study.columns:
+                if line[c] != _cell(run.values.get(c)):
+                    raise ScenarioError(str(path), c, f"run {run_id} has {line[c]!r} here and "
+                                        f"{_cell(run.values.get(c))!r} in the study; it was "
+                                        "written by another study (or seed): run without "
+                                        "--resume or choose another --out")
+            row = _row(study, run, RunResult(key=run_id, ok=line["status"] == "ok",
+                                             error=line["error"] or None))
+            for c in metric_cols:
+                row[c] = _parse_number(line.get(c))
+            rows[run_id] = row
+    tpath = out / "timings.csv"
+    if tpath.is_file():
+        with open(tpath, newline="", encoding="utf-8") as f:
+            for line in csv.DictReader(f):
+                try:
+                    run_id = int(line["run"])
+                except (TypeError, ValueError, KeyError):
+                    continue
+                if run_id in rows:
+                    timings[run_id] = {k: (v if k == "worker" else _float_or_none(v))
+                                       for k, v in line.items()}
+                    timings[run_id]["run"] = run_id
+    for run_id in rows:
+        timings.setdefault(run_id, {"run": run_id, "worker": "", "seconds": None})
+    return rows, timings
+
+
+def _parse_number(v: str | None) -> float | int | None:
+    """A metric cell back as written: ints without a point, floats with one."""
+    if v in ("", None):
+        return None
+    if re.fullmatch(r"-?[0-9]+", v):
+        return int(v)
+    return _float_or_none(v)
+
+
+def _build_fmus(study: Study) -> None:
+    """Build the built-in FMUs the runs use, once here, not in each worker at once."""
+    from orchestrator.scenario import BUILTIN_FMU_NAMES
+
+    names = {c.get("fmu").lower() for p in study.points
+             for c in p.data.get("components", {}).values()
+             if isinstance(c, dict) and isinstance(c.get("fmu"), str)}
+    wanted = sorted(n for n in names if n in BUILTIN_FMU_NAMES)
+    if wanted:
+        from fmus.build import ensure_fmu
+
+        for n in wanted:
+            ensure_fmu(n)
+
+
+def _float_or_none(v: str | None) -> float | None:
+    try:
+        return float(v) if v not in ("", None) else None
+    except ValueError:
+        return None
+
+
+# -- writing -------------------------------------------------------------------------
+def _columns(rows: list[dict[str, Any]]) -> list[str]:
+    cols: list[str] = []
+    seen = set()
+    for r in rows:
+        for k in r:
+            if k not in seen:
+                seen.add(k)
+                cols.append(k)
+    return cols
+
+
+def _csv_text(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else str(v)
+    return _cell(v)
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str] | None = None
+               ) -> None:
+    cols = columns or _columns(rows)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_csv_text(r.get(c)) for c in cols])
+    os.replace(tmp, path)
+
+
+def _write_parquet(path: Path, rows: list[dict[str, Any]], study: Study) -> str | None:
+    """``runs.parquet``; returns why it was not written, or None."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return "pyarrow is not installed (pip install \"wmr-cosim[studies]\"): no runs.parquet"
+    cols = _columns(rows)
+    arrays = {}
+    for c in cols:
+        vals = [r.get(c) for r in rows]
+        present = [v for v in vals if v is not None]
+        if c in _FIXED:
+            arrays[c] = pa.array(vals, type=pa.int64())
+        elif present and all(isinstance(v, bool) for v in present):
+            arrays[c] = pa.array(vals, type=pa.bool_())
+        elif present and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                             for v in present):
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals],
+                                 type=pa.float64())
+        elif c in study.columns or c in ("status", "error"):
+            arrays[c] = pa.array([None if v is None else _cell(v) for v in vals],
+                                 type=pa.string())
+        else:
+            arrays[c] = pa.array([None if v is None else float(v) for v in vals],
+                                 type=pa.float64())
+    table = pa.table(arrays)
+    table = table.replace_schema_metadata({"study": study.name, "seed": str(study.seed)})
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    return None
+
+
+def _write_study_json(study: Study, out: Path) -> None:
+    from orchestrator.outdir import write_json_atomic
+
+    write_json_atomic(out / "study.json", jsonable({
+        "name": study.name, "source": study.source, "scenario": study.scenario,
+        "samples": study.samples, "seed": study.seed, "columns": study.columns,
+        "varied": study.vary_keys, "common_overrides": study.common,
+        "grid_points": [{"point": p.index, "label": p.label, "values": p.values,
+                         "overrides": p.overrides} for p in study.points],
+        "runs": [{"run": r.run, "sample": r.sample, "point": r.point,
+                  "overrides": r.overrides} for r in study.runs],
+    }))
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    a = np.asarray([v for v in values if v is not None and not math.isnan(v)], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "median": None, "p90": None, "max": None}
+    return {"n": int(a.size), "median": float(np.median(a)),
+            "p90": float(np.percentile(a, 90)), "max": float(a.max())}
+
+
+def summarise(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per grid point: runs, failures, and median, p90 and max of each metric (ok runs)."""
+    cols = _columns(rows)
+    metric_cols = [c for c in cols if c not in (*_FIXED, *study.columns, "status", "error")]
+    point_of = {r.run: r.point for r in study.runs}
+    out = []
+    for p in study.points:
+        mine = [r for r in rows if point_of.get(r["run"]) == p.index]
+        ok = [r for r in mine if r["status"] == "ok"]
+        out.append({
+            "point": p.index, "label": p.label, "values": p.values, "runs": len(mine),
+            "failures": len(mine) - len(ok),
+            "metrics": {m: _stats([r.get(m) for r in ok]) for m in metric_cols
+                        if any(r.get(m) is not None for r in ok)},
+        })
+    return out
+
+
+def _write_outputs(study: Study, out: Path, rows_by_run: dict[int, dict[str, Any]],
+                   timings: dict[int, dict[str, Any]], elapsed: float, executed: int,
+                   workers: int | None, complete: bool) -> dict[str, Any]:
+    from orchestrator.outdir import write_json_atomic
+
+    rows = _ordered(rows_by_run)
+    if rows:
+        _write_csv(out / "runs.csv", rows)
+    t_rows = [timings[k] for k in sorted(timings)]
+    if t_rows:
+        _write_csv(out / "timings.csv", t_rows,
+                   ["run", "worker", "seconds", *TIMING_METRICS])
+    notes = []
+    if rows:
+        why = _write_parquet(out / "runs.parquet", rows, study)
+        if why:
+            notes.append(why)
+    points = summarise(study, rows)
+    errors: dict[str, int] = {}
+    for r in rows:
+        if r["status"] != "ok":
+            e = (r.get("error") or "unknown")
+            e = e if len(e) <= 200 else e[:197] + "..."
+            errors[e] = errors.get(e, 0) + 1
+    summary = {
+        "study": study.name, "description": study.description, "scenario": study.scenario,
+        "samples": study.samples, "seed": study.seed, "runs": len(study.runs),
+        "finished": len(rows), "failed": sum(r["status"] != "ok" for r in rows),
+        "complete": complete and len(rows) == len(study.runs), "executed": executed,
+        "workers": workers, "elapsed_s": elapsed,
+        "run_seconds": sum(t.get("seconds") or 0.0 for t in t_rows),
+        "key_metrics": study.key_metrics,
+        "columns": study.columns, "grid_points": points,
+        "failure_reasons": [{"error": e, "count": n}
+                            for e, n in sorted(errors.items(), key=lambda x: -x[1])],
+        "notes": notes,
+    }
+    summary = jsonable(summary)
+    write_json_atomic(out / "summary.json", summary)
+    (out / "summary.md").write_text(markdown(summary), encoding="utf-8")
+    if study.plots and rows:
+        try:
+            summary["plots"] = [p.name for p in write_plots(study, rows, out)]
+        except Exception as exc:  # a plot is not worth the study's results
+            notes.append(f"plots failed: {type(exc).__name__}: {exc}")
+        write_json_atomic(out / "summary.json", summary)
+    return summary
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, str):
+        return v
+    return f"{v:.3g}"
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    """``summary.md``: per key metric a table of the grid points; the failure reasons."""
+    lines = [f"# Study {summary['study']}", ""]
+    if summary.get("description"):
+        lines += [summary["description"], ""]
+    lines.append(f"{summary['finished']} of {summary['runs']} runs finished, "
+                 f"{summary['failed']} failed; {summary['samples']} samples per grid point, "
+                 f"seed {summary['seed']}. Statistics over the runs with status ok.")
+    lines.append("")
+    for m in summary["key_metrics"]:
+        lines += [f"## {m}", "", "| grid point | runs | failed | median | p90 | max |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for p in summary["grid_points"]:
+            s = p["metrics"].get(m, {})
+            lines.append(f"| {p['label']} | {p['runs']} | {p['failures']} | "
+                         f"{_fmt(s.get('median'))} | {_fmt(s.get('p90'))} | "
+                         f"{_fmt(s.get('max'))} |")
+        lines.append("")
+    if summary["failure_reasons"]:
+        lines += ["## Failures", "", "| runs | reason |", "|---:|---|"]
+        for f in summary["failure_reasons"][:20]:
+            reason = f["error"].replace("|", "\\|")
+            lines.append(f"| {f['count']} | {reason} |")
+        lines.append("")
+    for n in summary.get("notes", []):
+        lines.append(f"Note: {n}")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _log_scale(values: np.ndarray) -> bool:
+    v = values[np.isfinite(values)]
+    return v.size > 0 and bool(np.all(v > 0)) and v.max() / v.min() > 100.0
+
+
+def write_plots(study: Study, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    """``distributions.png`` and one ``scatter_<metric>.png`` per key metric."""
+    from orchestrator.plots import pyplot
+
+    plt = pyplot()
+    point_of = {r.run: r.point for r in study.runs}
+    ok = [r for r in rows if r["status"] == "ok"]
+    labels = [p.label for p in study.points]
+    written = []
+    metrics = [m for m in study.key_metrics if any(r.get(m) is not None for r in ok)]
+    if not metrics:
+        return written
+    n = len(metrics)
+    ncol = min(2, n)
+    nrow = math.ceil(n / ncol)
+    height = 3.2 * nrow + 0.6
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, height), squeeze=False)
+    for ax, m in zip(axes.flat, metrics):
+        groups = []
+        for p in study.points:
+            vals = [r[m] for r in ok if point_of[r["run"]] == p.index and r.get(m) is not None]
+            groups.append(np.asarray(vals, dtype=float))
+        allv = np.concatenate([g for g in groups if g.size]) if any(g.size for g in groups) \
+            else np.zeros(0)
+        ax.boxplot([g[np.isfinite(g)] if g.size else [np.nan] for g in groups],
+                   tick_labels=labels, showfliers=True)
+        if _log_scale(allv):
+            ax.set_yscale("log")
+        ax.set_title(m, fontsize=10)
+        ax.tick_params(axis="x", labelrotation=20 if len(labels) > 2 else 0, labelsize=8)
+        ax.grid(True, alpha=0.3)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle(f"{study.name}: distribution per grid point ({len(ok)} ok runs)",
+                 fontsize=11)
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.6 / height, top=1 - 0.65 / height,
+                        wspace=0.22, hspace=0.6)
+    written.append(_save(fig, out / "distributions.png", plt))
+
+    params = [k for k in study.vary_keys]
+    if not params:
+        return written
+    for m in metrics:
+        ncol = min(4, len(params))
+        nrow = math.ceil(len(params) / ncol)
+        height = 2.7 * nrow + 0.7
+        fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, height), squeeze=False,
+                                 sharey=True)
+        yall = np.asarray([r[m] for r in ok if r.get(m) is not None], dtype=float)
+        for ax, k in zip(axes.flat, params):
+            xs_all = [r.get(k) for r in ok]
+            numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                          for x in xs_all)
+            cats = sorted({_cell(x) for x in xs_all}) if not numeric else []
+            for p in study.points:
+                pr = [r for r in ok if point_of[r["run"]] == p.index and r.get(m) is not None]
+                if not pr:
+                    continue
+                x = [r[k] if numeric else cats.index(_cell(r[k])) for r in pr]
+                ax.scatter(x, [r[m] for r in pr], s=9, alpha=0.6, label=p.label,
+                           color=f"C{p.index % 10}")
+            if not numeric:
+                ax.set_xticks(range(len(cats)), cats, fontsize=7)
+            ax.set_xlabel(k.split(".")[-1], fontsize=9)
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=7)
+        if _log_scale(yall):
+            axes.flat[0].set_yscale("log")
+        for row in axes:
+            row[0].set_ylabel(m, fontsize=9)
+        for ax in list(axes.flat)[len(params):]:
+            ax.set_visible(False)
+        handles, lab = axes.flat[0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, lab, loc="upper right", bbox_to_anchor=(0.985, 0.995),
+                       fontsize=8, markerscale=1.5, ncol=min(len(handles), 4),
+                       frameon=False)
+        fig.suptitle(f"{study.name}: {m} against the varied parameters", fontsize=11,
+                     x=0.02, ha="left")
+        fig.subplots_adjust(left=0.07, right=0.985, bottom=0.5 / height,
+                            top=1 - 0.6 / height, wspace=0.08, hspace=0.5)
+        written.append(_save(fig, out / f"scatter_{_safe(m)}.png", plt))
+    return written
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name)
+
+
+def _save(fig, path: Path, plt) -> Path:
+    """Write ``fig`` as a small PNG: 72 dpi, fixed margins (tight_layout would draw
+    every figure twice), 256 colours."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=72, format="png")
+    plt.close(fig)
+    try:
+        from PIL import Image
+
+        buf.seek(0)
+        with Image.open(buf) as im:
+            im.convert("RGB").quantize(256).save(path, optimize=True)
+    except ImportError:  # matplotlib depends on Pillow; without it, the plain PNG
+        path.write_bytes(buf.getvalue())
+    return path
