@@ -186,3 +186,33 @@ def test_full_paper_runs_meet_the_targets(path, pos_max):
     assert fixed.metrics["mse_position"] >= 100 * m["mse_position"]
     for res in (adaptive, fixed):
         assert res.metrics["max_abs_u"] <= 12.0
+
+
+@pytest.mark.parametrize("jobs", [1, 2], ids=["this-process", "dask-cluster"])
+def test_report_keeps_the_other_runs_when_one_fails(tmp_path, monkeypatch, jobs):
+    """One run whose plant fails at its first step (a voltage source the FMU refuses,
+    set in the data the parent builds): the report writes the other runs' table, says
+    which run failed and why, and the command exits 1 (jobs=2: on the Dask engine)."""
+    import wmr_experiments.report as report
+    from orchestrator.cli import main
+
+    original = report.scenario_variant
+
+    def broken(data, controller):
+        v = original(data, controller)
+        if controller == "baseline":
+            v["components"]["plant"]["parameters"]["K1"] = -1.0  # refused by the FMU
+        return v
+
+    monkeypatch.setattr(report, "scenario_variant", broken)
+    with pytest.raises(report.ReportRunsFailed, match=r"paper_case1/baseline: .*K1") as info:
+        make_report(tmp_path, jobs=jobs, stop_time=0.5, cases=("paper_case1",),
+                    controllers=("adaptive", "baseline"), experiments=())
+    assert set(info.value.failed) == {"paper_case1/baseline"}
+    table = (tmp_path / "table4.md").read_text()
+    assert f"| {LABELS['adaptive']} |" in table
+    saved = json.loads((tmp_path / "report.json").read_text())
+    assert saved["paper_case1"]["adaptive"]["completed"]
+    # The coverage grids came back from the run (the engine's collect hook).
+    assert (tmp_path / "coverage.png").stat().st_size > 100
+    assert main(["report", "--out", str(tmp_path / "cli"), "--jobs", "0"]) == 2

@@ -21,16 +21,26 @@ def register_report(sub) -> None:
     rep.add_argument("--out", type=Path, default=Path("results/report"),
                      help="output folder (default: results/report)")
     rep.add_argument("--jobs", type=int, default=None,
-                     help="parallel processes (default: number of CPUs)")
+                     help="worker processes of the study engine (default: number of CPUs)")
     rep.add_argument("--stop-time", type=float, default=None,
                      help="shorten every run to this many seconds (default: the scenarios')")
     rep.set_defaults(handler=_report)
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .report import make_report
+    import sys
 
-    make_report(args.out, jobs=args.jobs, stop_time=args.stop_time)
+    from orchestrator.errors import ScenarioError
+
+    from .report import ReportRunsFailed, make_report
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ScenarioError("--jobs", str(args.jobs), "expected a whole number >= 1")
+    try:
+        make_report(args.out, jobs=args.jobs, stop_time=args.stop_time)
+    except ReportRunsFailed as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

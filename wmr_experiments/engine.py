@@ -41,9 +41,10 @@ Example::
     for r in run_many(tasks, workers=2):
         print(r.key, r.ok, r.error, r.metrics.get("mse_position"))
 
-``wmr-cosim report`` fits the same mould: one task per case and controller, with
-``out_dir`` set (each run writes its own folder) and ``plot_data=True`` (the thinned
-signals for its figures come back with the metrics).
+``wmr-cosim report`` runs on it too: one task per case and controller, with ``out_dir``
+set (each run writes its own folder), ``plot_data=True`` (the thinned signals for its
+figures come back with the metrics) and, for the runs whose fuzzy model it maps,
+``collect`` naming the function that reads the model after the run.
 """
 
 from __future__ import annotations
@@ -61,8 +62,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CLUSTER_CONFIG", "PREFETCH", "RunResult", "RunTask", "cluster", "default_workers",
-           "execute", "run_many", "warm_up"]
+__all__ = ["CLUSTER_CONFIG", "PREFETCH", "RunResult", "RunTask", "cluster", "dask_available",
+           "default_workers", "execute", "run_local", "run_many", "warm_up"]
 
 #: Scheduler settings of the clusters :func:`cluster` starts (see the module docstring).
 CLUSTER_CONFIG = {
@@ -108,6 +109,11 @@ class RunTask:
         ``plots``).
     allow_modules : tuple of str
         Folders whose modules the scenario's ``type`` keys may name.
+    collect : str, optional
+        ``"module:function"`` of a function called in the worker with the finished
+        :class:`orchestrator.Simulation` (its components still in memory); what it
+        returns (plain, picklable data) comes back in :attr:`RunResult.collected`. A
+        name, not a function, so that nothing but data crosses to the worker.
     """
 
     key: Any
@@ -117,6 +123,7 @@ class RunTask:
     plots: bool = False
     plot_data: bool = False
     allow_modules: tuple[str, ...] = ()
+    collect: str | None = None
 
 
 @dataclass
@@ -135,6 +142,8 @@ class RunResult:
         ``metrics.json`` of the run (as far as it got; empty when it never started).
     plot_data : tuple or None
         ``(time, signals)`` when the task asked for it.
+    collected : object
+        What the task's ``collect`` function returned (None without one).
     worker : str
         ``host:pid`` of the process that ran it ("" when it never reached one).
     seconds : float
@@ -146,6 +155,7 @@ class RunResult:
     error: str | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
     plot_data: Any = None
+    collected: Any = None
     worker: str = ""
     seconds: float = 0.0
 
@@ -187,12 +197,19 @@ def execute(task: RunTask) -> RunResult:
                                      f"initialised: {exc.message}")
             return result
         res = sim.run(progress=False)
-        sim = None
+        finished, sim = sim, None
         result.metrics = res.metrics
         result.ok = res.error is None
         result.error = None if res.error is None else _one_line(res.error)
         if task.plot_data:
             result.plot_data = res.plot_data
+        if task.collect:
+            try:
+                result.collected = _function(task.collect)(finished)
+            except Exception as exc:
+                result.ok = False
+                result.error = _one_line(f"collecting {task.collect} after the run failed: "
+                                         f"{type(exc).__name__}: {exc}")
     except Exception as exc:  # a failed run is a row, never a lost study
         if sim is not None:
             with contextlib.suppress(Exception):
@@ -201,6 +218,37 @@ def execute(task: RunTask) -> RunResult:
     finally:
         result.seconds = time.perf_counter() - start
     return result
+
+
+def _function(name: str) -> Callable[[Any], Any]:
+    """The function ``"module:function"`` names."""
+    import importlib
+
+    module, _, attr = name.partition(":")
+    if not module or not attr:
+        raise ValueError(f"expected \"module:function\", got {name!r}")
+    return getattr(importlib.import_module(module), attr)
+
+
+def run_local(tasks: Sequence[RunTask], *,
+              on_result: Callable[[RunResult], None] | None = None) -> list[RunResult]:
+    """Run every task in this process, one after the other: :func:`run_many`'s results
+    without a cluster (and without its protection: a crash in native code ends this
+    process). For one worker where Dask is not installed."""
+    results = []
+    for task in tasks:
+        res = execute(task)
+        results.append(res)
+        if on_result is not None:
+            on_result(res)
+    return results
+
+
+def dask_available() -> bool:
+    """Whether Dask's distributed scheduler can be imported here."""
+    import importlib.util
+
+    return importlib.util.find_spec("distributed") is not None
 
 
 def default_workers() -> int:

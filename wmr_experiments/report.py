@@ -33,8 +33,9 @@ Beyond the paper (``robustness.md``, ``robustness.csv``; :data:`EXPERIMENTS`):
 
 and the figure of what the adapted fuzzy model knows off its trajectory
 (``coverage.png``: the one-step error at the steady states of a grid of operating
-points, before and after case 1 and the figure-eight). The runs are independent and run
-in parallel processes.
+points, before and after case 1 and the figure-eight). The runs are independent: they
+go to the study engine (:mod:`.engine`, worker processes of a local Dask cluster), each
+writing its own folder, and a failed run is reported without losing the others.
 """
 
 from __future__ import annotations
@@ -43,8 +44,7 @@ import copy
 import csv
 import json
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -53,8 +53,10 @@ import numpy as np
 from fmus.plant_table import table
 from orchestrator.scenario import find_scenario, load_scenario, parse_scenario
 
-__all__ = ["CONTROLLERS", "EXPERIMENTS", "PAPER_TABLE4", "coverage_grid", "make_report",
-           "scenario_variant"]
+from .engine import RunResult, RunTask, dask_available, default_workers, run_local, run_many
+
+__all__ = ["CONTROLLERS", "EXPERIMENTS", "PAPER_TABLE4", "ReportRunsFailed", "coverage_grid",
+           "make_report", "scenario_variant"]
 
 CASES = ("paper_case1", "paper_case2")
 CONTROLLERS = ("adaptive", "non_adaptive", "baseline", "lqi", "offset_free", "oracle")
@@ -301,17 +303,20 @@ def _coverage(sim) -> dict[str, Any] | None:
 
 
 # ---------------------------------------------------------------------- running
-def _run_one(args: tuple) -> tuple[dict[str, Any], Any, Any]:
-    from orchestrator.simulation import Simulation
+def collect_coverage(sim) -> dict[str, Any] | None:
+    """The coverage grids of a finished run (the engine's ``collect`` hook)."""
+    return _coverage(sim)
 
-    data, source, out_dir, stop_time, coverage = args
-    if stop_time is not None:
-        data = copy.deepcopy(data)
-        data["simulation"]["stop_time"] = stop_time
-    sim = Simulation(parse_scenario(data, source), out_dir, keep_in_memory=False)
-    res = sim.run(progress=False)
-    grids = _coverage(sim) if coverage else None
-    return res.metrics, res.plot_data, grids
+
+class ReportRunsFailed(RuntimeError):
+    """Some runs of the report failed; the tables and figures of the others were
+    written. ``failed`` maps ``"group/run"`` to the reason."""
+
+    def __init__(self, failed: dict[str, str], out: Path) -> None:
+        self.failed = failed
+        lines = "; ".join(f"{k}: {v}" for k, v in failed.items())
+        super().__init__(f"{len(failed)} run(s) of the report failed ({lines}); the "
+                         f"others' tables and figures are in {out}")
 
 
 def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
@@ -327,7 +332,8 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
         Output folder; each run's own results go to ``out_dir/<case>/<controller>/``
         (``out_dir/<experiment>/<variant>/`` for the others).
     jobs : int, optional
-        Parallel processes (default: the number of CPUs).
+        Worker processes (default: the number of CPUs; 1, or Dask not installed: the
+        runs go one after the other in this process).
     stop_time : float, optional
         Shorten every run (s); default: the scenarios' 60 s.
     cases, controllers : tuple of str
@@ -352,31 +358,36 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
         raise ValueError(f"unknown experiment(s) {unknown}; expected some of "
                          f"{list(EXPERIMENTS)}")
     tasks, keys = [], []
+
+    def add(data: dict[str, Any], source: str, run_dir: Path, cover: bool) -> None:
+        if stop_time is not None:
+            data = copy.deepcopy(data)
+            data["simulation"]["stop_time"] = stop_time
+        parse_scenario(copy.deepcopy(data), source)  # refuse bad input before any run
+        tasks.append(RunTask(key=len(tasks), data=data, source=source, out_dir=str(run_dir),
+                             plots=True, plot_data=True,
+                             collect=f"{__name__}:collect_coverage" if cover else None))
+
     for case in cases:
         path = find_scenario(case)
         data = load_scenario(path).data
         for ctrl in controllers:
-            variant = scenario_variant(data, ctrl)
-            parse_scenario(copy.deepcopy(variant), str(path))  # refuse bad input up front
-            cover = case == "paper_case1" and ctrl == "adaptive"
-            tasks.append((variant, str(path), str(out / case / ctrl), stop_time, cover))
+            add(scenario_variant(data, ctrl), str(path), out / case / ctrl,
+                case == "paper_case1" and ctrl == "adaptive")
             keys.append((case, ctrl, LABELS[ctrl]))
     for exp, variant, data, src, label in _extended_runs(experiments):
-        parse_scenario(copy.deepcopy(data), src)
-        cover = exp == "figure_eight" and variant == "adaptive"
-        tasks.append((data, src, str(out / exp / _slug(variant)), stop_time, cover))
+        add(data, src, out / exp / _slug(variant), exp == "figure_eight" and variant == "adaptive")
         keys.append((f"extended:{exp}", variant, label))
-    jobs = jobs or os.cpu_count() or 1
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            outcomes = list(pool.map(_run_one, tasks))
-    else:
-        outcomes = [_run_one(t) for t in tasks]
+    outcomes = _run(tasks, jobs)
     results: dict[str, Any] = {}
     data_by_key: dict[tuple[str, str], Any] = {}
     grids: dict[str, Any] = {}
     labels: dict[tuple[str, str], str] = {}
-    for (group, name, label), (m, plot_data, grid) in zip(keys, outcomes):
+    failed: dict[str, str] = {}
+    for (group, name, label), res in zip(keys, outcomes):
+        m, plot_data, grid = res.metrics, res.plot_data, res.collected
+        if not res.ok:
+            failed[f"{group.removeprefix('extended:')}/{name}"] = res.error or "failed"
         if group.startswith("extended:"):
             exp = group.split(":", 1)[1]
             results.setdefault("extended", {}).setdefault(exp, {})[name] = m
@@ -394,7 +405,23 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
         write_science_figures(out, results["extended"], data_by_key, grids)
     elif grids:
         write_science_figures(out, {}, data_by_key, grids)
+    if failed:
+        raise ReportRunsFailed(failed, out)
     return results
+
+
+def _run(tasks: list[RunTask], jobs: int | None) -> list[RunResult]:
+    """The report's runs on the study engine: a local Dask cluster of ``jobs`` worker
+    processes (default: the CPUs), or this process for one job or without Dask."""
+    jobs = min(jobs or default_workers(), len(tasks))
+    if jobs > 1 and not dask_available():
+        print("report: Dask's distributed scheduler is not installed, so the runs go one "
+              "after the other in this process (pip install \"wmr-cosim[studies]\" runs "
+              "them in parallel)", file=sys.stderr)
+        jobs = 1
+    if jobs <= 1:
+        return run_local(tasks)
+    return run_many(tasks, workers=jobs, progress=False, desc="report")
 
 
 # ---------------------------------------------------------------------- tables
