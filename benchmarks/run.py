@@ -11,6 +11,7 @@ against a plain loop).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -75,29 +76,53 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
                               "settings": {"repeat": repeat, "quick": bool(quick)}}
     modules = {key: mod for key, _, mod in SECTIONS}
     start = time.perf_counter()
-    for key in RUN_ORDER:
-        t0 = time.perf_counter()
-        print(f"bench: {key} ...", file=sys.stderr, flush=True)
-        try:
-            result[key] = modules[key].run(repeat=repeat, quick=quick)
-        except Exception as exc:  # one broken section costs its figures, not the others'
-            print(f"bench: {key} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-            result[key] = {"figures": {}, "failed": f"{type(exc).__name__}: {exc}",
-                           "notes": [f"{key}: the section failed ({type(exc).__name__}: "
-                                     f"{exc}); its figures are missing"]}
-        result[key]["elapsed_s"] = time.perf_counter() - t0
+    try:
+        for key in RUN_ORDER:
+            t0 = time.perf_counter()
+            print(f"bench: {key} ...", file=sys.stderr, flush=True)
+            try:
+                result[key] = modules[key].run(repeat=repeat, quick=quick)
+            except Exception as exc:  # one broken section costs its figures, not the others'
+                print(f"bench: {key} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+                result[key] = {"figures": {}, "failed": f"{type(exc).__name__}: {exc}",
+                               "notes": [f"{key}: the section failed ({type(exc).__name__}: "
+                                         f"{exc}); its figures are missing"]}
+            result[key]["elapsed_s"] = time.perf_counter() - t0
+            if key != RUN_ORDER[-1]:  # what is measured survives an interrupted run
+                _write(out, _summarise(result, start, partial=True), markdown_too=False)
+    except KeyboardInterrupt:
+        _write(out, _summarise(result, start, partial=True))
+        raise
+    result = _summarise(result, start, partial=False)
+    text = _write(out, result)
+    print(text)
+    return result
+
+
+def _summarise(result: dict[str, Any], start: float, partial: bool) -> dict[str, Any]:
+    """``result`` with its elapsed time, targets and notes over the sections measured."""
+    done = [key for key, _, _ in SECTIONS if key in result]
     result["elapsed_s"] = time.perf_counter() - start
+    result["partial"] = partial
     result["targets"] = [
         {"name": name, "value": f["value"], "unit": f["unit"], "op": f["target"]["op"],
          "target": f["target"]["value"], "status": f["status"]}
-        for key, _, _ in SECTIONS for name, f in result[key]["figures"].items()
-        if "target" in f]
-    result["notes"] = [n for key, _, _ in SECTIONS for n in result[key].get("notes", [])]
-    (out / "bench.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
-    text = markdown(result)
-    (out / "bench.md").write_text(text)
-    print(text)
+        for key in done for name, f in result[key]["figures"].items() if "target" in f]
+    result["notes"] = [n for key in done for n in result[key].get("notes", [])]
     return result
+
+
+def _write(out: Path, result: dict[str, Any], markdown_too: bool = True) -> str:
+    """Write ``bench.json`` (and ``bench.md``), each replaced whole; the Markdown text."""
+    text = markdown(result) if markdown_too else ""
+    files = [("bench.json", json.dumps(result, indent=2, default=float) + "\n")]
+    if markdown_too:
+        files.append(("bench.md", text))
+    for name, body in files:
+        tmp = out / f".{name}.tmp"
+        tmp.write_text(body)
+        os.replace(tmp, out / name)
+    return text
 
 
 def _fmt(v: float) -> str:
@@ -129,7 +154,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines += ["| section | figure | value | unit | target | status |",
               "|---|---|---:|---|---|---|"]
     for key, title, _ in SECTIONS:
-        for name, f in result[key]["figures"].items():
+        for name, f in result.get(key, {}).get("figures", {}).items():
             tgt = f"{f['target']['op']} {_fmt(f['target']['value'])}" if "target" in f else ""
             lines.append(f"| {title} | {name} | {_fmt(f['value'])} | {f['unit']} | {tgt} | "
                          f"{f.get('status', '')} |")

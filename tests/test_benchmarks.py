@@ -91,3 +91,29 @@ def test_a_failing_section_costs_only_its_own_figures(tmp_path, monkeypatch):
     assert any("b: the section failed" in n for n in result["notes"])
     assert [t["status"] for t in result["targets"]] == ["PASS", "PASS"]
     assert json.loads((tmp_path / "bench.json").read_text())["b"]["failed"]
+
+
+def test_an_interrupted_benchmark_keeps_the_sections_measured(tmp_path, monkeypatch):
+    """Ctrl-C during a section: bench.json and bench.md hold the sections before it,
+    marked partial, and the interrupt goes on to the caller."""
+    import types
+
+    from wmr_benchmarks import run as bench_run
+    from wmr_benchmarks.common import figure
+
+    def good(repeat, quick):
+        return {"figures": {"good_s": figure(1.5, "s")}, "notes": ["measured"]}
+
+    def interrupted(repeat, quick):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(bench_run, "SECTIONS", (("a", "A", types.SimpleNamespace(run=good)),
+                                                ("b", "B", types.SimpleNamespace(
+                                                    run=interrupted))))
+    monkeypatch.setattr(bench_run, "RUN_ORDER", ("a", "b"))
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmarks(tmp_path, repeat=1, quick=True)
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert data["partial"] is True and data["a"]["figures"]["good_s"]["value"] == 1.5
+    assert "b" not in data and data["notes"] == ["measured"]
+    assert "good_s" in (tmp_path / "bench.md").read_text()
