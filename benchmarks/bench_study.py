@@ -1,10 +1,9 @@
 """Parameter studies on Dask: throughput on 1 and 2 workers, and the engine's overhead.
 
 One study (paper case 1, the plant's m_c, I_c, K1, K2 drawn within +/-30 %, the
-scenario's adaptive fuzzy NMPC, the full 60 s, 200 runs; quick mode: 1 s simulated, 4
-runs) is run three ways, one after the other (quick mode: once; otherwise each
-``repeat`` times up to 2, interleaved so that a busy phase of a shared machine hits all
-three alike):
+scenario's adaptive fuzzy NMPC, 20 s simulated, 200 runs; quick mode: 1 s simulated, 4
+runs) is run three ways, once each, one after the other (a study of 200 runs is long
+enough that a repetition would only double the time):
 
 - ``loop``: :func:`wmr_experiments.engine.execute` on each run in a plain ``for`` loop,
   in one process with the thread settings Dask gives its workers (``OMP_NUM_THREADS``,
@@ -39,6 +38,7 @@ from .common import figure, main_for, median
 TARGET_EFFICIENCY = 85.0     # %: 2 workers give >= 1.7x the runs per second of 1
 TARGET_OVERHEAD = 10.0       # %: the engine costs <= 10 % per run against a plain loop
 RUNS = 200                   # runs of the full study
+STOP_S = 20.0                # s simulated per run of the full study
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 STUDY = '''
@@ -63,7 +63,7 @@ def _tasks(quick: bool, folder: Path) -> list:
     from wmr_experiments.engine import RunTask
     from wmr_experiments.study import load_study
 
-    text = STUDY.format(samples=4 if quick else RUNS, stop=1.0 if quick else 60.0,
+    text = STUDY.format(samples=4 if quick else RUNS, stop=1.0 if quick else STOP_S,
                         sets=json.dumps([]))
     path = folder / "bench_study.toml"
     path.write_text(text)
@@ -117,8 +117,8 @@ def _dask(client, tasks: list) -> float:
 
 
 def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
-    """Measure the study ``repeat`` times each way (at most 2 outside quick mode, which
-    uses 1); return the figures and the raw times."""
+    """Measure the study once each way (``repeat`` is not used: see the module
+    docstring); return the figures and the raw times."""
     import importlib.util
 
     from fmus.build import ensure_fmu
@@ -129,7 +129,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
                                          "is not installed (pip install "
                                          "\"wmr-cosim[studies]\")"]}
     ensure_fmu("wmr")
-    reps = 1 if quick else max(1, min(int(repeat), 2))
+    reps = 1
     with tempfile.TemporaryDirectory(prefix="bench-study-") as tmp:
         tasks = _tasks(quick, Path(tmp))
         n = len(tasks)
@@ -152,7 +152,7 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
     rate1, rate2 = n / t1, n / t2
     efficiency = 100.0 * rate2 / (2.0 * rate1)
     overhead = 100.0 * (t1 / t_loop - 1.0)
-    what = f"adaptive fuzzy NMPC, {1 if quick else 60} s simulated"
+    what = f"adaptive fuzzy NMPC, {1.0 if quick else STOP_S:g} s simulated"
     figures = {
         "study_runs_per_s_1_worker": figure(rate1, "runs/s", runs=n),
         "study_runs_per_s_2_workers": figure(rate2, "runs/s", runs=n),
