@@ -348,6 +348,19 @@ def test_cluster_settings_contain_a_crash():
     assert CLUSTER_CONFIG["distributed.scheduler.allowed-failures"] == 0
 
 
+def _worker_environment() -> dict:
+    import os
+
+    return {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")}
+
+
+def test_workers_run_with_one_blas_thread_and_glibc_own_malloc_trimming(client1):
+    """Dask's default MALLOC_TRIM_THRESHOLD_=65536 made every run slower in a worker
+    than in a plain process; the engine's workers do without it."""
+    assert list(client1.run(_worker_environment).values()) == [
+        {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
+
+
 @pytest.mark.parametrize("value", [0, -3, 1.5, 1e-300, float("inf"), "a \"quoted\"\nline\x7f",
                                    True, [1, "x", [2.5]], {"T": 0.1, "a b": [1, 2]}, {}])
 def test_toml_value_reads_back(value):

@@ -80,6 +80,12 @@ CLUSTER_CONFIG = {
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.tick.interval": "500ms",
+    # The environment of the worker processes: one BLAS/OpenMP thread each, and not the
+    # MALLOC_TRIM_THRESHOLD_=65536 Dask sets by default (it returns freed memory to the
+    # system at once, so the NMPC's many small numpy arrays cost a page fault each: a
+    # run of case 1 took 15-30 % longer in a worker than in a plain process).
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                                            "OPENBLAS_NUM_THREADS": 1},
 }
 #: Runs in flight per worker thread (1: a dying worker loses only its own run).
 PREFETCH = 1
