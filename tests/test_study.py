@@ -365,3 +365,17 @@ def test_workers_run_with_one_blas_thread_and_glibc_own_malloc_trimming(client1)
                                    True, [1, "x", [2.5]], {"T": 0.1, "a b": [1, 2]}, {}])
 def test_toml_value_reads_back(value):
     assert tomllib.loads(f"v = {toml_value(value)}")["v"] == value
+
+
+def test_without_dask_the_sweep_is_refused_before_writing_anything(tmp_path, capsys,
+                                                                   monkeypatch):
+    """Dask missing (the base install): exit 2 naming the extra, and no output folder."""
+    import wmr_experiments.engine as engine
+
+    monkeypatch.setattr(engine, "dask_available", lambda: False)
+    study = tmp_path / "s.toml"
+    study.write_text(BASE)
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--out", str(out)]) == 2
+    assert 'pip install "wmr-cosim[studies]"' in capsys.readouterr().err
+    assert not out.exists()

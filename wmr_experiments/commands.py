@@ -163,11 +163,19 @@ def register_sweep(sub) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     from orchestrator.errors import ScenarioError
 
+    from .engine import dask_available
     from .study import load_study, run_study
 
     if args.workers is not None and args.workers < 1:
         raise ScenarioError("--workers", str(args.workers), "expected a whole number >= 1")
     study = load_study(args.study)
+    if not dask_available():  # refused before anything is written (exit 2: nothing ran)
+        import sys
+
+        print("error: parameter studies run on Dask's distributed scheduler, which is not "
+              "installed; install it with: pip install \"wmr-cosim[studies]\" (in a "
+              "checkout: pip install -e \".[studies]\")", file=sys.stderr)
+        return 2
     # SIGTERM (a batch scheduler's time limit, `kill`) stops the study like Ctrl-C: the
     # runs that finished are written, and --resume goes on from there.
     previous = _on_sigterm()
