@@ -409,11 +409,14 @@ class FMUComponent:
     def native_job(self) -> dict | None:
         """What the C batch stepper needs to step this instance, or None when it cannot
         (isolated, model exchange, retries, outputs that are not all 64-bit reals)."""
-        from .fmi.fmi2 import Fmi2Backend
-        from .fmi.fmi3 import Fmi3Backend
-
         b = self._backend
-        if self.model_exchange or self.retries or not isinstance(b, (Fmi2Backend, Fmi3Backend)):
+        # The in-process backend of the FMU's version (imported only for that version:
+        # a system of FMI 2 FMUs never loads the FMI 3 backend).
+        if getattr(b, "fmi_version", 2) == 3:
+            from .fmi.fmi3 import Fmi3Backend as InProcess
+        else:
+            from .fmi.fmi2 import Fmi2Backend as InProcess
+        if self.model_exchange or self.retries or not isinstance(b, InProcess):
             return None
         groups, positions = self._groups(self.outputs)
         if len(groups) > 1 or positions != list(range(len(positions))):

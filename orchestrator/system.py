@@ -375,13 +375,12 @@ def me_groups(system: System) -> list:
         a process of its own (its right-hand side would cross a pipe at every
         evaluation: refused rather than slow).
     """
-    from .model_exchange import MEGroup
-
     sc = system.scenario
     me = [c for c, comp in system.components.items()
           if isinstance(comp, FMUComponent) and comp.model_exchange]
     if not me:
         return []
+    from .model_exchange import MEGroup  # only now: it loads FMPy's SUNDIALS bindings
     parent = {c: c for c in me}
 
     def find(c):
