@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 import pytest
+from test_isolation import faults as isolation_faults
 
 from orchestrator import Simulation, load_scenario
 from orchestrator.fmi import protocol
@@ -67,19 +68,9 @@ def open_loop(tmp_path, fmu: str, isolation: str, stop: float = 0.6, extra: str 
 
 
 def faults(tmp_path, fmu, mode: int, extra: str = "", stop: float = 1.0):
-    p = tmp_path / f"faults{mode}.toml"
-    p.write_text(f'''name = "faults"
-[simulation]
-stop_time = {stop}
-base_step = 0.1
-[components.f]
-fmu = "{fmu}"
-step = 0.1
-isolation = "process"
-parameters = {{ mode = {mode}, fault_time = 0.5 }}
-{extra}
-''')
-    return p
+    """The fault FMU in a process of its own (tests/test_isolation.py's scenario)."""
+    return isolation_faults(tmp_path, fmu, mode, "process", extra=extra, stop=stop,
+                            name=f"faults{mode}")
 
 
 def started(path, component: str):
