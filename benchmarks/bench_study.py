@@ -119,12 +119,10 @@ def _dask(client, tasks: list) -> float:
 def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
     """Measure the study once each way (``repeat`` is not used: see the module
     docstring); return the figures and the raw times."""
-    import importlib.util
-
     from fmus.build import ensure_fmu
-    from wmr_experiments.engine import cluster
+    from wmr_experiments.engine import cluster, dask_available
 
-    if importlib.util.find_spec("distributed") is None:
+    if not dask_available():
         return {"figures": {}, "notes": ["study: not measured, Dask's distributed scheduler "
                                          "is not installed (pip install "
                                          "\"wmr-cosim[studies]\")"]}
