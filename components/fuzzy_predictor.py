@@ -72,8 +72,9 @@ import math
 
 import numpy as np
 
-from components import checks, fuzzy_rules
+from components import checks, fuzzy_native, fuzzy_rules
 from components.fuzzy_kernels import PairKernel, predict_horizon
+from components.fuzzy_native import NativePair
 from components.fuzzy_system import GaussianFuzzySystem
 from components.robot_model import RobotParameters, integrate
 
@@ -305,7 +306,10 @@ class FuzzyPredictor:
         (rad/s)]``, >= 0, default ``[0.01, 0.01]``), ``drift`` (normalised std of the
         consequents' random walk per sample, >= 0; default 5e-5) and ``prior``
         (normalised std of the consequents, > 0; default 0.1). ``alpha`` and the
-        premise options belong to the gradient law.
+        premise options belong to the gradient law. ``kernels``: ``"auto"`` (default;
+        the C kernels of :mod:`components.fuzzy_native` when they can be built here,
+        else numpy), ``"native"`` (the C kernels, or a ValueError saying why not) or
+        ``"numpy"`` (the reference paths).
 
     Attributes
     ----------
@@ -318,6 +322,9 @@ class FuzzyPredictor:
         :meth:`observe` (prediction minus measurement), nan before the second call.
     events : list of str
         Warnings (skipped samples).
+    kernels : {"native", "numpy"}
+        Which code predicts, finds the fixed points and adapts (the gradient law):
+        :mod:`components.fuzzy_native`'s C or the numpy reference.
     """
 
     _OPTIONS = {
@@ -325,7 +332,7 @@ class FuzzyPredictor:
         "tune_widths": True, "premise_rate": 1.0, "max_premise_step": 0.02,
         "sigma_min_ratio": 0.5, "sigma_max_ratio": 2.0, "xbar_limit": 1.5,
         "ybar_limit": 3.0, "h_max": 0.002, "adaptation": "gradient", "noise": None,
-        "drift": 5e-5, "prior": 0.1,
+        "drift": 5e-5, "prior": 0.1, "kernels": "auto",
     }
 
     #: Every keyword option the constructor accepts besides ``model``, ``T``, ``adapt``.
@@ -386,6 +393,30 @@ class FuzzyPredictor:
         self._prev = None
         self.last_error = np.full(2, np.nan)
         self._kernel = PairKernel()
+        self._native = self._native_pair(opt["kernels"])
+        self.kernels = "numpy" if self._native is None else "native"
+
+    def _native_pair(self, kernels: str) -> NativePair | None:
+        if kernels not in ("auto", "native", "numpy"):
+            raise ValueError(f"kernels must be 'auto', 'native' or 'numpy', got {kernels!r}")
+        if kernels == "numpy":
+            return None
+        lib = fuzzy_native.load()
+        pair = None
+        if lib is not None:
+            pair = NativePair(lib, self.v_scale, self.w_scale, self.u_scale)
+            if not pair.bind(*self.systems):
+                pair = None
+        if pair is None and kernels == "native":
+            why = fuzzy_native.unavailable_reason() or "these systems are not served by them"
+            raise ValueError(f"kernels='native': the fuzzy C kernels are not available "
+                             f"({why}); use 'auto' or 'numpy'")
+        return pair
+
+    def _served(self) -> NativePair | None:
+        """The C kernels bound to the current systems, or None: numpy serves them."""
+        nat = self._native
+        return nat if nat is not None and nat.bind(*self.systems) else None
 
     # -------------------------------------------------------------- construction
     def _inputs(self, v, w, u_r, u_l):
@@ -499,8 +530,13 @@ class FuzzyPredictor:
         """
         vn, wn = v / self.v_scale, w / self.w_scale
         s1, s2 = self.systems
-        us = _fixed_point_input(s1, (vn, wn), vn)
-        ud = _fixed_point_input(s2, (wn, vn), wn)
+        nat = self._served()
+        if nat is not None:
+            us = nat.fixed_point(0, (vn, wn), vn)
+            ud = nat.fixed_point(1, (wn, vn), wn)
+        else:
+            us = _fixed_point_input(s1, (vn, wn), vn)
+            ud = _fixed_point_input(s2, (wn, vn), wn)
         if us is None or ud is None:
             return None
         u_sum, u_diff = us * self.u_scale, ud * self.u_scale
@@ -585,8 +621,13 @@ class FuzzyPredictor:
                 opt = self.options
                 kw = {"premise_rate": opt["premise_rate"],
                       "max_premise_step": opt["max_premise_step"]}
-                e1 = s1.adapt(x1, v / self.v_scale, self.alpha, **kw)
-                e2 = s2.adapt(x2, w / self.w_scale, self.alpha, **kw)
+                nat = self._served()
+                if nat is not None:
+                    e1 = nat.adapt(0, x1, v / self.v_scale, self.alpha, **kw)
+                    e2 = nat.adapt(1, x2, w / self.w_scale, self.alpha, **kw)
+                else:
+                    e1 = s1.adapt(x1, v / self.v_scale, self.alpha, **kw)
+                    e2 = s2.adapt(x2, w / self.w_scale, self.alpha, **kw)
                 if not (math.isfinite(e1) and math.isfinite(e2)):
                     self.events.append("fuzzy: non-finite prediction, adaptation skipped")
             else:
@@ -636,6 +677,11 @@ class FuzzyPredictor:
         -----
         The fused kernel :func:`components.fuzzy_kernels.predict_horizon` over
         :meth:`_velocities`; ``tests/test_fuzzy_consistency.py`` pins it to
-        :func:`components.kinematics.pose_step` and :meth:`one_step`.
+        :func:`components.kinematics.pose_step` and :meth:`one_step`; with
+        ``kernels == "native"`` the same in C (:meth:`NativePair.predict`,
+        ``tests/test_fuzzy_native.py``).
         """
+        nat = self._served()
+        if nat is not None:
+            return nat.predict(state, u_seq, self.T, jacobian)
         return predict_horizon(self._velocities, state, u_seq, self.T, jacobian)

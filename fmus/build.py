@@ -24,7 +24,6 @@ Other FMUs register a builder in :data:`BUILDERS`; ``unicycle`` is written in Py
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmus import generate
+from fmus.compiler import NoCompiler, find_compiler
 from fmus.plant_table import TABLE_PATH
 from fmus.platform import binary_folder
 
@@ -143,21 +143,11 @@ def _fmi_include_dir(version: int = 2) -> Path:
 
 
 def _find_compiler() -> str:
-    """The C compiler: ``$CC`` if set, else ``cc`` or ``gcc`` from ``PATH``."""
-    env_cc = os.environ.get("CC")
-    if env_cc:
-        # CC may carry flags ("gcc -m64"); only the program itself must exist.
-        prog = env_cc.split()[0]
-        if shutil.which(prog) is None:
-            raise BuildError(f"the C compiler CC={env_cc!r} was not found on PATH")
-        return env_cc
-    for name in ("cc", "gcc"):
-        if shutil.which(name):
-            return name
-    raise BuildError(
-        "no C compiler found (tried $CC, cc, gcc); the WMR FMU is compiled from C. "
-        "Install one, e.g. `apt-get install gcc`, or set CC to your compiler."
-    )
+    """The C compiler (:func:`fmus.compiler.find_compiler`), a :class:`BuildError` if none."""
+    try:
+        return find_compiler()
+    except NoCompiler as exc:
+        raise BuildError(str(exc)) from None
 
 
 def _compile(model: str, c_files: list[Path], fmi_include: Path, so_path: Path,

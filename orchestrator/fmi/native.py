@@ -17,14 +17,11 @@ another's outputs.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from fmus.compiler import compile_library
 
 __all__ = ["BatchPlan", "Job", "compile_library", "stepper"]
 
@@ -66,52 +63,6 @@ def stepper():
             _FAILED = True
             return None
         return _LIB
-
-
-def compile_library(source: Path) -> Path:
-    """The shared library built from the C file ``source``, compiled on first use.
-
-    The library is cached in a folder of this user's (``wmr-cosim-native-UID`` in the
-    temporary directory) under the source's name and hash, so that a changed source is
-    rebuilt and an unchanged one is compiled once per machine. The compiler is ``$CC``,
-    else ``cc`` or ``gcc``.
-
-    Parameters
-    ----------
-    source : Path
-        The C file (one translation unit, C99, linked with ``-lm``).
-
-    Returns
-    -------
-    Path
-        The compiled library.
-
-    Raises
-    ------
-    RuntimeError
-        When there is no C compiler.
-    subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError
-        When compiling fails.
-    """
-    source = Path(source)
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    cache = Path(tempfile.gettempdir()) / f"wmr-cosim-native-{os.getuid()}"
-    cache.mkdir(mode=0o700, exist_ok=True)
-    lib_path = cache / f"{source.stem}-{digest}.so"
-    if not lib_path.exists():
-        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-        if not cc:
-            raise RuntimeError("no C compiler")
-        fd, tmp = tempfile.mkstemp(prefix=f".{source.stem}-", suffix=".so", dir=cache)
-        os.close(fd)
-        try:
-            subprocess.run([*cc.split(), "-std=c99", "-O2", "-fPIC", "-shared", str(source),
-                            "-o", tmp, "-lm"], check=True, capture_output=True, timeout=120)
-            os.replace(tmp, lib_path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    return lib_path
 
 
 def _build():

@@ -1,0 +1,321 @@
+"""The fuzzy predictor's per-sample work in C (``fuzzy_native.c``), with its numpy twin.
+
+What one controller sample of the adaptive fuzzy NMPC costs in numpy is the number of
+numpy calls on 45-rule arrays, not their arithmetic (case 1: about 0.5 ms per
+prediction, 0.6 ms for the reference input's fixed points, 0.3 ms for the adaptation on
+this project's 2-core machine). :class:`NativePair` does each of them in one call into
+``fuzzy_native.c``: the multi-step prediction with its Jacobian, the fixed point of one
+system in its voltage input, and one step of the gradient law. The numpy paths
+(:class:`~components.fuzzy_system.GaussianFuzzySystem`,
+:func:`~components.fuzzy_kernels.predict_horizon`) stay the readable reference;
+``tests/test_fuzzy_native.py`` pins the two together.
+
+The library is compiled on first use with the project's C compiler
+(:func:`fmus.compiler.compile_library`, cached by the source's hash). Without a
+compiler, or for systems this code does not serve (other than three inputs, more than
+:func:`max_rules` rules, bounds of other shapes), the predictor stays on numpy:
+:func:`load` says why.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from components.fuzzy_system import GaussianFuzzySystem
+
+__all__ = ["NativePair", "load", "max_rules", "unavailable_reason"]
+
+_SOURCE = Path(__file__).with_name("fuzzy_native.c")
+_LOCK = threading.Lock()
+_STATE: dict[str, object] = {}
+_P = ctypes.c_void_p
+_D = ctypes.c_double
+
+
+class _System(ctypes.Structure):
+    """``wmr_fz_system`` of fuzzy_native.c."""
+
+    _fields_ = [("M", ctypes.c_int), ("Y", _P), ("xbar", _P), ("sigma", _P), ("inv", _P),
+                ("sig_lo", _P), ("sig_hi", _P), ("ybar_lo", _D), ("ybar_hi", _D),
+                ("xbar_lo", _D), ("xbar_hi", _D)]
+
+
+def load() -> ctypes.CDLL | None:
+    """The compiled ``fuzzy_native.c``, or None (then :func:`unavailable_reason` says why).
+
+    Compiled once per source version and machine; thread-safe.
+    """
+    with _LOCK:
+        if "lib" not in _STATE:
+            try:
+                _STATE["lib"] = _build()
+                _STATE["reason"] = None
+            except Exception as exc:      # no compiler, a failed build: numpy serves
+                _STATE["lib"] = None
+                _STATE["reason"] = f"{type(exc).__name__}: {exc}"
+        return _STATE["lib"]
+
+
+def unavailable_reason() -> str | None:
+    """Why :func:`load` gave None (None when the library is loaded or not tried yet)."""
+    return _STATE.get("reason")
+
+
+def max_rules() -> int:
+    """Largest number of rules per system the C code serves (0 without the library)."""
+    lib = load()
+    return int(lib.wmr_fz_max_rules()) if lib is not None else 0
+
+
+def _build() -> ctypes.CDLL:
+    from fmus.compiler import compile_library
+
+    lib = ctypes.CDLL(str(compile_library(_SOURCE)))
+    lib.wmr_fz_system_size.restype = ctypes.c_size_t
+    lib.wmr_fz_max_rules.restype = ctypes.c_int
+    if lib.wmr_fz_system_size() != ctypes.sizeof(_System):
+        raise RuntimeError("fuzzy_native.c's system layout differs from ctypes'")
+    lib.wmr_fz_eval.argtypes = [_P, _P, _P]
+    lib.wmr_fz_eval.restype = _D
+    lib.wmr_fz_predict.argtypes = [_P, _P, _P, _P, _P, ctypes.c_int, _D, _P, _P]
+    lib.wmr_fz_predict.restype = ctypes.c_int
+    lib.wmr_fz_fixed_point.argtypes = [_P, _D, _D, _D, _D, ctypes.c_int, _P]
+    lib.wmr_fz_fixed_point.restype = ctypes.c_int
+    lib.wmr_fz_adapt.argtypes = [_P, _P, _D, _D, _D, _D]
+    lib.wmr_fz_adapt.restype = _D
+    return lib
+
+
+def _address(a: np.ndarray, shape: tuple[int, ...]) -> int | None:
+    """The data address of ``a`` if it is a C-contiguous float64 array of ``shape``."""
+    if (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != shape
+            or not a.flags.c_contiguous):
+        return None
+    return a.ctypes.data
+
+
+def _scalar_bounds(bounds) -> tuple[float, float] | None:
+    """``(lo, hi)`` of scalar bounds (``+-inf`` for None), or None for other shapes."""
+    if bounds is None:
+        return -math.inf, math.inf
+    lo, hi = bounds
+    if np.ndim(lo) or np.ndim(hi):
+        return None
+    return float(lo), float(hi)
+
+
+class _Bound:
+    """One system seen from C: the struct, and what it was built from (kept alive, so
+    that its pointers stay valid, and compared by identity before every use)."""
+
+    __slots__ = ("system", "parts", "struct", "ref")
+
+    def __init__(self, system: GaussianFuzzySystem, parts: tuple, struct: _System) -> None:
+        self.system, self.parts, self.struct = system, parts, struct
+        self.ref = ctypes.addressof(struct)
+
+    def current(self, s: GaussianFuzzySystem) -> bool:
+        """Whether ``s`` is the system bound, with the same arrays and bounds."""
+        p = self.parts
+        return (s is self.system and s._Y is p[0] and s.xbar is p[1] and s.sigma is p[2]
+                and s.inv_sigma is p[3] and s.ybar_bounds is p[4]
+                and s.xbar_bounds is p[5] and s.sigma_bounds is p[6])
+
+
+def _bind(s: GaussianFuzzySystem, limit: int) -> _Bound | None:
+    """The C view of ``s``, or None when this code does not serve it."""
+    M = s.M
+    if s.n != 3 or not 0 < M <= limit:
+        return None
+    parts = (s._Y, s.xbar, s.sigma, s.inv_sigma, s.ybar_bounds, s.xbar_bounds,
+             s.sigma_bounds)
+    Y, xbar, sigma, inv, yb, xb, sb = parts
+    addrs = [_address(Y, (M, 2)), _address(xbar, (M, 3)), _address(sigma, (M, 3)),
+             _address(inv, (M, 3))]
+    ybar_b, xbar_b = _scalar_bounds(yb), _scalar_bounds(xb)
+    if None in addrs or ybar_b is None or xbar_b is None:
+        return None
+    lo_addr = hi_addr = None
+    if sb is not None:
+        lo, hi = sb
+        lo_addr, hi_addr = _address(lo, (M, 3)), _address(hi, (M, 3))
+        if lo_addr is None or hi_addr is None:
+            return None
+    struct = _System(M, *addrs, lo_addr, hi_addr, *ybar_b, *xbar_b)
+    return _Bound(s, parts, struct)
+
+
+class NativePair:
+    """The two fuzzy systems of a :class:`~components.fuzzy_predictor.FuzzyPredictor`
+    in C.
+
+    :meth:`bind` points it at the pair (and re-reads their arrays whenever one was
+    replaced: a reset, a copy, new bounds); the other methods work on the pair bound
+    last. The bound arrays are referenced, so their memory outlives any use here. One
+    instance serves one predictor at a time (it keeps work buffers).
+
+    Parameters
+    ----------
+    lib : ctypes.CDLL
+        :func:`load`'s library.
+    v_scale, w_scale, u_scale : float
+        The predictor's normalisation scales (m/s, rad/s, V).
+    """
+
+    def __init__(self, lib: ctypes.CDLL, v_scale: float, w_scale: float,
+                 u_scale: float) -> None:
+        self._lib = lib
+        self._limit = int(lib.wmr_fz_max_rules())
+        self._scales = np.array([v_scale, w_scale, u_scale], dtype=float)
+        self._scales_at = self._scales.ctypes.data
+        self._bound: list[_Bound | None] = [None, None]
+        self._refs: tuple[int, int] | None = None
+        # Work buffers with their addresses: numpy's ``.ctypes.data`` costs more per
+        # call than copying a result out of a buffer.
+        self._x = np.empty(3)
+        self._x_at = self._x.ctypes.data
+        self._state = np.empty(5)
+        self._state_at = self._state.ctypes.data
+        self._u = ctypes.c_double()
+        self._u_at = ctypes.addressof(self._u)
+        self._horizons: dict[int, tuple] = {}
+
+    def __deepcopy__(self, memo) -> NativePair:
+        # The copy binds its own systems on first use (structs hold raw pointers).
+        other = NativePair(self._lib, *self._scales.tolist())
+        memo[id(self)] = other
+        return other
+
+    def __reduce__(self):
+        return (_unpickle, tuple(self._scales.tolist()))
+
+    def bind(self, s1: GaussianFuzzySystem, s2: GaussianFuzzySystem) -> bool:
+        """Point the C code at systems 1 (``v``) and 2 (``omega``).
+
+        Returns
+        -------
+        bool
+            Whether both are served here (three inputs, at most :func:`max_rules`
+            rules, contiguous float arrays, scalar bounds of centres and consequents);
+            when not, nothing is bound and the caller uses numpy.
+        """
+        b1, b2 = self._bound
+        if b1 is None or not b1.current(s1):
+            b1 = self._bound[0] = _bind(s1, self._limit)
+        if b2 is None or not b2.current(s2):
+            b2 = self._bound[1] = _bind(s2, self._limit)
+        self._refs = None if b1 is None or b2 is None else (b1.ref, b2.ref)
+        return self._refs is not None
+
+    def _pair(self) -> tuple[int, int]:
+        if self._refs is None:
+            raise RuntimeError("NativePair: no fuzzy systems bound (bind() first)")
+        return self._refs
+
+    def predict(self, state, u_seq, T: float, jacobian: bool = True):
+        """:func:`components.fuzzy_kernels.predict_horizon` over the fuzzy one-step model
+        of the bound systems.
+
+        Parameters
+        ----------
+        state : array_like, shape (5,)
+            ``[x (m), y (m), theta (rad), v (m/s), omega (rad/s)]`` at sample ``k``
+            (extra entries ignored).
+        u_seq : array_like, shape (N, 2)
+            Voltages ``[u_r, u_l]`` (V) for samples ``k .. k+N-1``.
+        T : float
+            Sample time (s).
+        jacobian : bool
+            Also the Jacobian.
+
+        Returns
+        -------
+        traj : ndarray, shape (N, 5)
+        jac : ndarray, shape (N, 5, N, 2) or None
+            As :func:`~components.fuzzy_kernels.predict_horizon` (new arrays).
+        """
+        r1, r2 = self._pair()
+        u_seq = np.asarray(u_seq, dtype=float).reshape(-1, 2)
+        N = u_seq.shape[0]
+        bufs = self._horizons.get(N)
+        if bufs is None:
+            u, traj, jac = np.empty((N, 2)), np.empty((N, 5)), np.empty((N, 5, N, 2))
+            bufs = self._horizons[N] = (u, u.ctypes.data, traj, traj.ctypes.data, jac,
+                                        jac.ctypes.data)
+        u, u_at, traj, traj_at, jac, jac_at = bufs
+        self._state[:] = state[:5]
+        u[...] = u_seq
+        self._lib.wmr_fz_predict(r1, r2, self._scales_at, self._state_at, u_at, N,
+                                 float(T), traj_at, jac_at if jacobian else None)
+        return traj.copy(), (jac.copy() if jacobian else None)
+
+    def fixed_point(self, k: int, head: tuple[float, float], target: float,
+                    tol: float = 1e-12, max_iter: int = 60) -> float | None:
+        """The input ``u`` in ``[-1, 1]`` with ``system((head..., u)) = target``, or None
+        (:func:`components.fuzzy_predictor._fixed_point_input`).
+
+        Parameters
+        ----------
+        k : int
+            Which bound system (0: system 1, 1: system 2).
+        head : (float, float)
+            Its first two inputs (normalised).
+        target : float
+            The output sought (normalised).
+        tol, max_iter
+            Residual tolerance and most Newton/bisection steps.
+        """
+        ref = self._pair()[k]
+        found = self._lib.wmr_fz_fixed_point(ref, float(head[0]), float(head[1]),
+                                             float(target), float(tol), int(max_iter),
+                                             self._u_at)
+        return self._u.value if found else None
+
+    def adapt(self, k: int, x, y: float, alpha: float, premise_rate: float = 1.0,
+              max_premise_step: float = math.inf) -> float:
+        """:meth:`GaussianFuzzySystem.adapt` of a bound system in C (the same step,
+        bounds and return); the system is updated in place and refreshed.
+
+        Parameters
+        ----------
+        k : int
+            Which bound system (0: system 1, 1: system 2).
+        x : array_like, shape (3,)
+        y, alpha, premise_rate, max_premise_step : float
+            As :meth:`GaussianFuzzySystem.adapt`.
+
+        Returns
+        -------
+        float
+            The error ``f(x) - y`` before the update (nan: nothing changed).
+        """
+        ref = self._pair()[k]
+        xb = self._x
+        xb[0], xb[1], xb[2] = x
+        r = self._lib.wmr_fz_adapt(ref, self._x_at, float(y), float(alpha),
+                                   float(premise_rate), float(max_premise_step))
+        if math.isfinite(r):
+            self._bound[k].system.refresh()
+        return r
+
+    def evaluate(self, k: int, x, gradient: bool = False) -> float | tuple[float, np.ndarray]:
+        """``f(x)`` (and ``df/dx``, shape (3,)) of a bound system, normalised units."""
+        ref = self._pair()[k]
+        self._x[:] = x
+        if not gradient:
+            return self._lib.wmr_fz_eval(ref, self._x_at, None)
+        g = np.empty(3)
+        return self._lib.wmr_fz_eval(ref, self._x_at, g.ctypes.data), g
+
+
+def _unpickle(v_scale: float, w_scale: float, u_scale: float) -> NativePair:
+    lib = load()
+    if lib is None:
+        raise RuntimeError(f"the fuzzy C kernels cannot be built here: "
+                           f"{unavailable_reason()}")
+    return NativePair(lib, v_scale, w_scale, u_scale)
