@@ -255,3 +255,30 @@ def test_inputs_waiting_in_the_slot_go_first_over_the_pipe(tmp_path):
     assert b._staged is None
     res = sim.run(progress=False)
     assert res.ok, res.error
+
+
+def test_the_spinning_policy():
+    """host_loop.c's adaptive spinning, driven without timing anything: one long wait
+    among short ones (a controller's sample every few plant steps) does not stop the
+    spinning; ``runouts_max`` in a row do, for a number of waits that doubles with each
+    miss in a row; an answer seen late (the spinner was descheduled) is a miss at once;
+    a prompt answer resets it all."""
+    lib, _ = protocol.loop_library()
+    policy = {"late_s": 15e-6, "pauses": 64, "backoff_max": 8, "runouts_max": 3}
+    s = protocol.spin(50e-6, policy)
+    for _ in range(10):          # every third wait is long: never a miss
+        lib.wmr_spin_ran_out(ctypes.byref(s))
+        lib.wmr_spin_result(ctypes.byref(s), 1.0, 1.0 + 1e-6)
+        lib.wmr_spin_result(ctypes.byref(s), 1.0, 1.0 + 1e-6)
+        assert s.skip == 0 and s.backoff == 1
+    skips = []
+    for _ in range(5 * 3):       # spins that all run out: a miss every third
+        lib.wmr_spin_ran_out(ctypes.byref(s))
+        skips.append(s.skip)
+        s.skip = 0
+    assert skips == [0, 0, 1, 0, 0, 2, 0, 0, 4, 0, 0, 8, 0, 0, 8]
+    lib.wmr_spin_result(ctypes.byref(s), 1.0, 1.0 + 1e-6)   # prompt: back to the start
+    assert (s.skip, s.backoff, s.runouts) == (0, 1, 0)
+    lib.wmr_spin_result(ctypes.byref(s), 1.0, 1.0 + 1e-3)   # late: a miss at once
+    assert (s.skip, s.backoff, s.late) == (1, 2, 1)
+    assert s.spun == 2 * 10 + 2

@@ -61,10 +61,11 @@ NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: parent spins for a step's answer and the child for the next request before sleeping
 #: (s; a small FMU's step, and the master's own work between two steps of a fast loop),
 #: how late a spinner may see an answer before it counts as having been descheduled (s),
-#: pause instructions before each turn yields the CPU, and the longest run of waits
-#: without spinning after misses in a row.
+#: pause instructions before each turn yields the CPU, the longest run of waits
+#: without spinning after misses in a row, and how many spins in a row may run out
+#: before that counts as a miss.
 _SPIN = {"parent_s": 50e-6, "child_s": 100e-6, "late_s": 15e-6, "pauses": 64,
-         "backoff_max": 256}
+         "backoff_max": 256, "runouts_max": 8}
 
 
 class HostDied(FmiError):

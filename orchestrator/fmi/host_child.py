@@ -102,7 +102,7 @@ class _FastLoop:
         From the parent: ``region`` (the file to map), ``size``, ``in_offset``,
         ``out_offset`` (bytes), ``in_cap`` (input values), ``library`` (the compiled
         ``host_loop.c``), ``spin`` (the spinning policy: ``child_s``, ``late_s``,
-        ``pauses``, ``backoff_max``; see :func:`.protocol.spin`).
+        ``pauses``, ``backoff_max``, ``runouts_max``; see :func:`.protocol.spin`).
 
     Raises
     ------

@@ -115,9 +115,12 @@ typedef struct {
  * machine it costs instead: the spinner holds a CPU the other side may be waiting for,
  * and a spinner the scheduler took off the CPU sees the answer late (the lag between
  * the other side's time stamp and the moment it saw it says so), whereas a sleeper is
- * woken at once. So after a miss (a spin that ran out, or an answer seen late) the side
- * sleeps at once for `backoff` waits, a number that doubles with each miss in a row and
- * is reset by a prompt answer. */
+ * woken at once. So after a miss the side sleeps at once for `backoff` waits, a number
+ * that doubles with each miss in a row and is reset by a prompt answer. An answer seen
+ * late is a miss; a spin that ran out is one only after `runouts_max` in a row: one
+ * long wait among short ones (a controller's sample every few plant steps) says
+ * nothing about the next, and skipping the next spins would make the short waits
+ * that follow pay a sleep and a wake-up each. */
 typedef struct {
     double spin_s;     /* longest spin (s) */
     double late_s;     /* an answer seen later than this after its time stamp (s) is late:
@@ -126,6 +129,8 @@ typedef struct {
     uint32_t skip;     /* waits left without spinning */
     uint32_t backoff;  /* waits to skip after the next miss */
     uint32_t backoff_max;
+    uint32_t runouts;     /* spins in a row that ran out */
+    uint32_t runouts_max; /* spins in a row that may run out before one counts as a miss */
     uint64_t spun;     /* answers seen while spinning */
     uint64_t late;     /* of them, seen late (the spinner had been descheduled) */
     uint64_t slept;    /* answers that needed a sleep */
@@ -227,14 +232,24 @@ static void spin_missed(wmr_spin *s) {
     s->backoff = s->backoff < s->backoff_max ? 2u * s->backoff : s->backoff_max;
 }
 
+/* A spin ran out before the other side's word changed. (Exported, like wmr_spin_result,
+ * so that the tests can drive the policy without timing anything.) */
+void wmr_spin_ran_out(wmr_spin *s) {
+    if (++s->runouts >= s->runouts_max) {
+        s->runouts = 0;
+        spin_missed(s);
+    }
+}
+
 /* A spinner saw the other side's word at `seen`, stamped `stamp` (s). */
-static void spin_result(wmr_spin *s, double stamp, double seen) {
+void wmr_spin_result(wmr_spin *s, double stamp, double seen) {
     s->spun++;
     if (seen - stamp > s->late_s) {
         s->late++;
         spin_missed(s);
     } else {
         s->backoff = 1u;
+        s->runouts = 0;
     }
 }
 
@@ -310,13 +325,13 @@ int wmr_ipc_wait(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, int spin, double w
         for (;;) {
             rc = answered(r, seq);
             if (rc != WAIT_PENDING) {
-                if (k > 0) spin_result(sp, r->answered, now_s());
+                if (k > 0) wmr_spin_result(sp, r->answered, now_s());
                 return rc;
             }
             if (budget <= 0) break;
             ++k;
             if ((k > sp->pauses || (k & 15u) == 0) && now_s() >= spin_until) {
-                spin_missed(sp);
+                wmr_spin_ran_out(sp);
                 break;
             }
             relax(sp, k);
@@ -477,7 +492,7 @@ int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) 
             /* Pipe messages first: the parent sent them before any later request. */
             if (LOAD(&r->pipe) != c->consumed) return SERVE_PIPE;
             if (req != done) {
-                if (k > 0) spin_result(&c->spin, r->posted, now_s());
+                if (k > 0) wmr_spin_result(&c->spin, r->posted, now_s());
                 int rc = handle(r, in, out, c, req);
                 if (rc) return rc;
                 done = req;
@@ -489,7 +504,7 @@ int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) 
             if (budget <= 0) break;
             ++k;
             if ((k > c->spin.pauses || (k & 15u) == 0) && now_s() >= until) {
-                spin_missed(&c->spin);
+                wmr_spin_ran_out(&c->spin);
                 break;
             }
             relax(&c->spin, k);

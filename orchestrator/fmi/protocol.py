@@ -101,6 +101,7 @@ class Spin(ctypes.Structure):
     _fields_ = [("spin_s", ctypes.c_double), ("late_s", ctypes.c_double),
                 ("pauses", ctypes.c_uint32), ("skip", ctypes.c_uint32),
                 ("backoff", ctypes.c_uint32), ("backoff_max", ctypes.c_uint32),
+                ("runouts", ctypes.c_uint32), ("runouts_max", ctypes.c_uint32),
                 ("spun", ctypes.c_uint64),
                 ("late", ctypes.c_uint64), ("slept", ctypes.c_uint64)]
 
@@ -112,10 +113,11 @@ class Spin(ctypes.Structure):
 
 def spin(spin_s: float, policy: dict) -> Spin:
     """A fresh :class:`Spin` that spins up to ``spin_s`` (s), with the ``late_s``,
-    ``pauses`` and ``backoff_max`` of ``policy``."""
+    ``pauses``, ``backoff_max`` and ``runouts_max`` of ``policy``."""
     return Spin(spin_s=float(spin_s), late_s=float(policy["late_s"]),
                 pauses=int(policy["pauses"]), backoff=1,
-                backoff_max=max(1, int(policy["backoff_max"])))
+                backoff_max=max(1, int(policy["backoff_max"])),
+                runouts_max=max(1, int(policy["runouts_max"])))
 
 
 class ChildLoop(ctypes.Structure):
@@ -187,6 +189,10 @@ def loop_library(path: str | None = None) -> tuple[ctypes.CDLL, Path]:
         lib.wmr_ipc_call.restype = ctypes.c_int
         lib.wmr_ipc_wait.argtypes = [vp, vp, u32, ctypes.c_int, dbl, ctypes.c_int]
         lib.wmr_ipc_wait.restype = ctypes.c_int
+        lib.wmr_spin_ran_out.argtypes = [ctypes.POINTER(Spin)]
+        lib.wmr_spin_ran_out.restype = None
+        lib.wmr_spin_result.argtypes = [ctypes.POINTER(Spin), dbl, dbl]
+        lib.wmr_spin_result.restype = None
         lib.wmr_ipc_ack.argtypes = [vp, u32, u32]
         lib.wmr_ipc_ack.restype = None
         lib.wmr_ipc_serve.argtypes = [vp, vp, vp, ctypes.POINTER(ChildLoop)]
