@@ -578,7 +578,7 @@ class NMPCController(StateFeedbackController):
         # the feed-forward (m dv/dt, I domega/dt); the fuzzy model knows its static map
         # only, and the approximate model supplies the rest.
         own = getattr(self.predictor, "model", None) if steady is not None else None
-        if not isinstance(own, RobotParameters) or own == model:
+        if not isinstance(own, RobotParameters) or own is model or own == model:
             own = None
         out = []
         for dt in self._t_ctrl:
@@ -780,12 +780,14 @@ class NMPCController(StateFeedbackController):
         ``events``.
         """
         lb, ub = self._lb, self._ub
-        z = np.clip(np.asarray(z0, dtype=float), lb, ub)
+        # ndarray methods: np.clip's and np.all's Python wrappers cost more than the work
+        # on these few numbers.
+        z = np.asarray(z0, dtype=float).clip(lb, ub)
         ref_pose = self._ref_pose(t)
         uref = self._uref(t)
         traj, jac = self.predictor.predict(state, self._useq(z))
         e = self._errors(traj, ref_pose)
-        if not np.all(np.isfinite(e)) or not np.all(np.isfinite(jac)):
+        if not np.isfinite(e).all() or not np.isfinite(jac).all():
             self._event(t, "prediction_fallback",
                         "predictor returned non-finite values; applied the shifted plan")
             return z, 0
@@ -805,9 +807,9 @@ class NMPCController(StateFeedbackController):
                             f"plan (shifted previous plan or last accepted iterate, clipped "
                             f"to the bounds)")
                 break
-            z_new = np.clip(res.x, lb, ub)
+            z_new = res.x.clip(lb, ub)
             dz = z_new - z
-            if float(np.max(np.abs(dz))) < self.tolerance:
+            if float(np.abs(dz).max()) < self.tolerance:
                 z = z_new
                 break
             last = it == self.max_iterations - 1
@@ -838,7 +840,7 @@ class NMPCController(StateFeedbackController):
                     break
             if not accepted or last:
                 break
-        return np.clip(z, lb, ub), iters
+        return z.clip(lb, ub), iters
 
     def _event(self, t: float, kind: str, message: str) -> None:
         self.events.append({"time": float(t), "component": self.name, "kind": kind,

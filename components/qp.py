@@ -259,7 +259,7 @@ class PersistentClarabel:
                             time.perf_counter() - start)
         status = str(res.status)
         x = np.asarray(res.x, dtype=float)
-        ok = res.status == self._clarabel.SolverStatus.Solved and bool(np.all(np.isfinite(x)))
+        ok = res.status == self._clarabel.SolverStatus.Solved and bool(np.isfinite(x).all())
         return QPResult(x, ok, status, PERSISTENT, time.perf_counter() - start,
                         {"obj": res.obj_val, "iterations": res.iterations})
 
