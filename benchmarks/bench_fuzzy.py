@@ -1,20 +1,27 @@
 """Cost of the adaptive fuzzy model (microseconds per call).
 
 On the fuzzy predictor the paper's case 1 controller builds (its approximate model,
-``alpha = 0.92``), at inputs from the operating range:
+``alpha = 0.92``), at inputs from the operating range. What the controller runs (the C
+kernels of :mod:`components.fuzzy_native` where they can be built, as here):
+
+- ``fuzzy_predict_jac_us`` / ``fuzzy_predict_us``: a 5-step prediction (``Np`` of the
+  paper) with and without the Jacobian (:meth:`FuzzyPredictor.predict`);
+- ``fuzzy_observe_us``: one :meth:`FuzzyPredictor.observe`, both systems adapted;
+- ``fuzzy_steady_us``: the reference input's fixed points,
+  :meth:`FuzzyPredictor.steady_voltages`;
+
+and the same three on the numpy reference paths (``kernels = "numpy"``), as
+``fuzzy_predict_jac_numpy_us``, ``fuzzy_observe_numpy_us``, ``fuzzy_steady_numpy_us``,
+with ``fuzzy_ratio_native_vs_numpy`` (their summed cost, C over numpy). The numpy
+reference's building blocks:
 
 - ``fuzzy_eval_grad_us``: one fuzzy system alone (45 rules, 3 inputs), output and input
-  gradient through the single-system path :meth:`GaussianFuzzySystem.gradient` (what
-  the prediction's fallback far from every rule and ``steady_voltages`` use, not the
-  prediction's fast path);
+  gradient through :meth:`GaussianFuzzySystem.gradient`;
 - ``fuzzy_step_derivatives_us``: one step of the velocity model with its derivatives,
-  both systems, through ``FuzzyPredictor._velocities(..., derivatives=True)``: the call
-  :meth:`FuzzyPredictor.predict` makes at each horizon step with the Jacobian;
+  both systems, through ``FuzzyPredictor._velocities(..., derivatives=True)`` (the fused
+  numpy kernel each horizon step of the numpy prediction calls);
 - ``fuzzy_adapt_us``: one adaptation step of one system (eqs. (23)-(25),
-  :meth:`GaussianFuzzySystem.adapt`);
-- ``fuzzy_observe_us``: one :meth:`FuzzyPredictor.observe`, both systems adapted;
-- ``fuzzy_predict_jac_us`` / ``fuzzy_predict_us``: a 5-step prediction (``Np`` of the
-  paper) with and without the Jacobian.
+  :meth:`GaussianFuzzySystem.adapt`).
 
 Each figure is the median over ``repeat`` rounds of the mean over a batch of calls.
 
@@ -34,12 +41,13 @@ from .common import figure, main_for, median, time_per_call
 MODEL = {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
 
 
-def predictor():
-    """The case 1 controller's fuzzy predictor (freshly initialised)."""
+def predictor(kernels: str = "auto"):
+    """The case 1 controller's fuzzy predictor (freshly initialised), on ``kernels``."""
     from components.predictors import make_predictor
     from components.robot_model import RobotParameters
 
-    return make_predictor("fuzzy", RobotParameters.from_dict(MODEL), 0.1, alpha=0.92)
+    return make_predictor("fuzzy", RobotParameters.from_dict(MODEL), 0.1, alpha=0.92,
+                          fuzzy={"kernels": kernels})
 
 
 def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
@@ -79,33 +87,50 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
         k = next(it) & 63
         work.adapt(xs[k], ys[k], 0.92, premise_rate=1.0, max_premise_step=0.02)
 
-    obs_pred = copy.deepcopy(pred)
     state = np.array([19.0, 24.0, 1.57, 1.4, 0.2])
     u = np.array([6.0, 5.0])
-
-    def observe():
-        k = next(it) & 63
-        state[3] = 1.4 + 0.1 * xs[k][0]
-        obs_pred.observe(state, u)
-
     u_seq = np.tile([6.0, 5.0], (5, 1))
 
-    def predict_jac():
-        pred.predict(state, u_seq)
+    def controller_calls(p, suffix: str = ""):
+        work = copy.deepcopy(p)
 
-    def predict():
-        pred.predict(state, u_seq, jacobian=False)
+        def observe():
+            k = next(it) & 63
+            state[3] = 1.4 + 0.1 * xs[k][0]
+            work.observe(state, u)
+
+        def predict_jac():
+            p.predict(state, u_seq)
+
+        def predict():
+            p.predict(state, u_seq, jacobian=False)
+
+        def steady():
+            k = next(it) & 63
+            p.steady_voltages(1.5 + 0.5 * xs[k][0], 0.2 + 0.2 * xs[k][1])
+
+        out = {f"fuzzy_observe{suffix}_us": observe,
+               f"fuzzy_predict_jac{suffix}_us": predict_jac,
+               f"fuzzy_steady{suffix}_us": steady}
+        if not suffix:
+            out["fuzzy_predict_us"] = predict
+        return out
 
     calls = {"fuzzy_eval_grad_us": grad, "fuzzy_step_derivatives_us": step_deriv,
-             "fuzzy_adapt_us": adapt, "fuzzy_observe_us": observe,
-             "fuzzy_predict_jac_us": predict_jac, "fuzzy_predict_us": predict}
+             "fuzzy_adapt_us": adapt, **controller_calls(pred),
+             **controller_calls(predictor("numpy"), "_numpy")}
     rounds: dict[str, list[float]] = {k: [] for k in calls}
     for _ in range(max(1, repeat)):
         for name, fn in calls.items():
-            n = number // 5 if name.startswith("fuzzy_predict") else number
+            n = number // 5 if name.startswith(("fuzzy_predict", "fuzzy_steady")) else number
             rounds[name] += time_per_call(fn, n, 1)
     figures = {k: figure(1e6 * median(v), "us") for k, v in rounds.items()}
-    return {"figures": figures}
+    parts = ("observe", "predict_jac", "steady")
+    native = sum(figures[f"fuzzy_{k}_us"]["value"] for k in parts)
+    numpy_ = sum(figures[f"fuzzy_{k}_numpy_us"]["value"] for k in parts)
+    figures["fuzzy_ratio_native_vs_numpy"] = figure(native / numpy_, "x")
+    notes = [f"the controller's predictor runs on {pred.kernels!r} kernels"]
+    return {"figures": figures, "notes": notes}
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -22,7 +22,7 @@ import threading
 from importlib import metadata
 from pathlib import Path
 
-from .errors import ScenarioError
+from .errors import MissingExtra, ScenarioError
 
 __all__ = ["COMMAND_GROUP", "main", "one_line"]
 
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         args.handler = _run_supervised
     try:
         return int(args.handler(args))
-    except ScenarioError as exc:
+    except (ScenarioError, MissingExtra) as exc:
         if debug:
             raise
         print(f"error: {one_line(exc)}", file=sys.stderr)

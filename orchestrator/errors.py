@@ -24,6 +24,28 @@ class ScenarioError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
+class MissingExtra(RuntimeError):
+    """A command needs an optional dependency that is not installed; nothing has run.
+
+    ``wmr-cosim`` reports it with exit status 2, like a bad input.
+
+    Parameters
+    ----------
+    what : str
+        What needs it (a command or a feature), e.g. ``"export-fmu"``.
+    package : str
+        The missing package, e.g. ``"PythonFMU"``.
+    extra : str
+        The project's extra that installs it, e.g. ``"interop"``.
+    """
+
+    def __init__(self, what: str, package: str, extra: str) -> None:
+        self.what, self.package, self.extra = what, package, extra
+        super().__init__(f"{what} needs {package}, which is not installed; install it with: "
+                         f"pip install \"wmr-cosim[{extra}]\" (in a checkout: "
+                         f"pip install -e \".[{extra}]\")")
+
+
 class ComponentError(RuntimeError):
     """A component failed during a run (its step raised, an FMU call failed, a NaN appeared).
 

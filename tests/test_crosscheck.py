@@ -265,3 +265,15 @@ def test_lqr_baseline_and_disturbance_as_fmus_in_every_master(tmp_path, wmr_fmu)
     # The disturbance switched on at 1 s reached the plant in every master.
     assert by["libcosim"]["signals"]["disturbance.tau_d_v"] == 0.0
     assert report["ok"]
+
+
+def test_a_scenario_with_python_components_needs_pythonfmu(tmp_path, capsys, monkeypatch):
+    """Its Python components become FMUs for the other masters: without PythonFMU the
+    crosscheck is refused (exit 2, the extra named) before any folder is made."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
+    out = tmp_path / "out"
+    assert main(["crosscheck", "paper_case1", "--out", str(out), "--stop-time", "1"]) == 2
+    assert 'pip install "wmr-cosim[interop]"' in capsys.readouterr().err
+    assert not out.exists()

@@ -312,3 +312,19 @@ def _toml_value(v) -> str:
     if isinstance(v, str):
         return json.dumps(v)
     return repr(v)
+
+
+@pytest.mark.parametrize("version, module", [(2, "pythonfmu.builder"), (3, "pythonfmu3.builder")])
+def test_without_pythonfmu_export_is_refused_before_anything_is_built(tmp_path, capsys,
+                                                                       monkeypatch, version,
+                                                                       module):
+    """The interop extra missing: exit 2 (nothing ran) naming the package and the extra,
+    and no file written."""
+    monkeypatch.setitem(sys.modules, module, None)  # makes the import fail
+    out = tmp_path / "sub" / "c.fmu"
+    code = main(["export-fmu", "paper_case1", "--component", "controller", "-o", str(out),
+                 "--fmi-version", str(version)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "PythonFMU" in err and 'pip install "wmr-cosim[interop]"' in err
+    assert not out.parent.exists()

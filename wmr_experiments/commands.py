@@ -161,7 +161,7 @@ def register_sweep(sub) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from orchestrator.errors import ScenarioError
+    from orchestrator.errors import MissingExtra, ScenarioError
 
     from .engine import dask_available
     from .study import load_study, run_study
@@ -170,12 +170,8 @@ def _sweep(args: argparse.Namespace) -> int:
         raise ScenarioError("--workers", str(args.workers), "expected a whole number >= 1")
     study = load_study(args.study)
     if not dask_available():  # refused before anything is written (exit 2: nothing ran)
-        import sys
-
-        print("error: parameter studies run on Dask's distributed scheduler, which is not "
-              "installed; install it with: pip install \"wmr-cosim[studies]\" (in a "
-              "checkout: pip install -e \".[studies]\")", file=sys.stderr)
-        return 2
+        raise MissingExtra("wmr-cosim sweep (parameter studies on Dask's distributed "
+                           "scheduler)", "dask.distributed", "studies")
     # SIGTERM (a batch scheduler's time limit, `kill`) stops the study like Ctrl-C: the
     # runs that finished are written, and --resume goes on from there.
     previous = _on_sigterm()

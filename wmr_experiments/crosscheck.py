@@ -176,6 +176,10 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
         ovs = list(overrides) + ([f"simulation.stop_time={stop_time!r}"] if stop_time else [])
         scenario = load_scenario(path, ovs)
         name = scenario.name
+    if scenario is not None and any(s.kind == "python" for s in scenario.components.values()):
+        from .export_fmu import builder
+
+        builder(2)  # its Python components become FMUs: refused before any folder is made
     out_dir = Path(out) if out is not None else Path("results") / "crosscheck" / name
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(exist_ok=True)

@@ -89,7 +89,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["EXPORT_DIR", "SampledRuntime", "export_fmu", "validate_fmu_file"]
+__all__ = ["EXPORT_DIR", "SampledRuntime", "builder", "export_fmu", "validate_fmu_file"]
 
 #: Folder below ``resources/`` that holds the export's data, runtime and bundled code.
 EXPORT_DIR = "wmr_export"
@@ -563,11 +563,13 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
 
     Raises
     ------
+    orchestrator.errors.MissingExtra
+        Without PythonFMU (PythonFMU3 for FMI 3), before anything is built.
     orchestrator.errors.ScenarioError
         For a component that cannot be exported (unknown, an FMU, refusing its
         parameters, a parameter named like an input or output).
     RuntimeError
-        When PythonFMU is missing or the FMU it built does not validate.
+        When the FMU PythonFMU built does not validate.
     """
     from orchestrator.errors import ScenarioError
     from orchestrator.python_component import load_python_component, named_parameters, resolve_class
@@ -584,6 +586,7 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
                             f"({spec.target}); export-fmu exports Python components")
     if fmi_version not in (2, 3):
         raise ScenarioError("--fmi-version", "", f"expected 2 or 3, got {fmi_version!r}")
+    builder(fmi_version)  # before anything is built or written
     cls = resolve_class(spec.target, component, sc.source, allow_modules)
     params = dict(spec.parameters)
     takes = named_parameters(cls)
@@ -863,25 +866,35 @@ def _third_party(bundle: list[str]) -> dict[str, str]:
     return out
 
 
+def builder(fmi_version: int = 2):
+    """PythonFMU's (FMI 2) or PythonFMU3's (FMI 3) ``FmuBuilder`` class.
+
+    Raises
+    ------
+    MissingExtra
+        When that package is not installed (the ``interop`` extra).
+    """
+    from orchestrator.errors import MissingExtra
+
+    try:
+        if fmi_version == 2:
+            from pythonfmu.builder import FmuBuilder
+        else:
+            from pythonfmu3.builder import FmuBuilder
+    except ImportError:
+        what = "export-fmu" if fmi_version == 2 else "export-fmu --fmi-version 3"
+        raise MissingExtra(what, "PythonFMU" if fmi_version == 2 else "PythonFMU3",
+                           "interop") from None
+    return FmuBuilder
+
+
 def _build(out: Path, ident: str, py_module: str, export: dict, bundle: list[str],
            description: str, fmi_version: int) -> Path:
     import shutil
     import tempfile
 
-    if fmi_version == 2:
-        try:
-            from pythonfmu.builder import FmuBuilder
-        except ImportError as exc:
-            raise RuntimeError(f"export-fmu needs PythonFMU ({exc}): pip install "
-                               "'wmr-cosim[interop]'") from None
-        template = _SLAVE_FMI2
-    else:
-        try:
-            from pythonfmu3.builder import FmuBuilder
-        except ImportError as exc:
-            raise RuntimeError(f"export-fmu --fmi-version 3 needs PythonFMU3 ({exc}): pip "
-                               "install 'wmr-cosim[interop]'") from None
-        template = _SLAVE_FMI3
+    FmuBuilder = builder(fmi_version)
+    template = _SLAVE_FMI2 if fmi_version == 2 else _SLAVE_FMI3
     with tempfile.TemporaryDirectory(prefix="wmr-export-") as tmp:
         tmp = Path(tmp)
         script = tmp / f"{py_module}.py"
