@@ -166,6 +166,10 @@ def measure_me(repeat: int, stop: float, work: Path) -> dict[str, Any]:
     scenario = work / "bench_me.toml"
     scenario.write_text(me_scenario_text(fmu, n, RTOL))
     times: dict[str, list[float]] = {"orchestrator": [], "fmpy": [], "fmpy_tighter": []}
+    # One untimed run of each first: what a first run pays once (loading the SUNDIALS
+    # bindings, first-touch of the FMU's code) is not the cost per run compared here.
+    time_orchestrator_me(scenario)
+    time_fmpy_me(unzipdir, md, n, RTOL)
     for _ in range(max(1, repeat)):
         t, ours, _ = time_orchestrator_me(scenario)
         times["orchestrator"].append(t)

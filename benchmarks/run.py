@@ -49,7 +49,8 @@ RUN_ORDER = ("fuzzy", "qp", "master", "fmi", "me", "case1", "many", "isolation",
              "study")
 
 
-def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) -> dict[str, Any]:
+def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False,
+                   sections: list[str] | None = None) -> dict[str, Any]:
     """Run all measurements and write ``out_dir/bench.json`` and ``out_dir/bench.md``.
 
     Parameters
@@ -61,6 +62,10 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     quick : bool
         Shorter runs and smaller problem sets (for tests and smoke checks); targets are
         still evaluated but mean less.
+    sections : list of str, optional
+        Measure only these (keys of :data:`SECTIONS`). The other sections of an
+        ``out_dir/bench.json`` measured with the same ``repeat`` and ``quick`` are kept,
+        and the notes say which sections were measured again, when.
 
     Returns
     -------
@@ -72,12 +77,15 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     repeat = max(1, int(repeat))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result: dict[str, Any] = {"machine": machine(),
-                              "settings": {"repeat": repeat, "quick": bool(quick)}}
+    settings = {"repeat": repeat, "quick": bool(quick)}
+    result: dict[str, Any] = {"machine": machine(), "settings": settings}
+    order = [key for key in RUN_ORDER if sections is None or key in sections]
+    if sections is not None:
+        result.update(_kept(out / "bench.json", settings, order))
     modules = {key: mod for key, _, mod in SECTIONS}
     start = time.perf_counter()
     try:
-        for key in RUN_ORDER:
+        for key in order:
             t0 = time.perf_counter()
             print(f"bench: {key} ...", file=sys.stderr, flush=True)
             try:
@@ -88,7 +96,10 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
                                "notes": [f"{key}: the section failed ({type(exc).__name__}: "
                                          f"{exc}); its figures are missing"]}
             result[key]["elapsed_s"] = time.perf_counter() - t0
-            if key != RUN_ORDER[-1]:  # what is measured survives an interrupted run
+            if sections is not None:
+                result[key]["measured_again"] = time.strftime("%Y-%m-%d %H:%M UTC",
+                                                              time.gmtime())
+            if key != order[-1]:  # what is measured survives an interrupted run
                 _write(out, _summarise(result, start, partial=True), markdown_too=False)
     except KeyboardInterrupt:
         _write(out, _summarise(result, start, partial=True))
@@ -97,6 +108,18 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False) ->
     text = _write(out, result)
     print(text)
     return result
+
+
+def _kept(path: Path, settings: dict[str, Any], order: list[str]) -> dict[str, Any]:
+    """The sections of an earlier ``bench.json`` (same settings) not measured now."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(old, dict) or old.get("settings") != settings:
+        return {}
+    return {key: old[key] for key, _, _ in SECTIONS
+            if key not in order and isinstance(old.get(key), dict)}
 
 
 def _summarise(result: dict[str, Any], start: float, partial: bool) -> dict[str, Any]:
@@ -109,6 +132,11 @@ def _summarise(result: dict[str, Any], start: float, partial: bool) -> dict[str,
          "target": f["target"]["value"], "status": f["status"]}
         for key in done for name, f in result[key]["figures"].items() if "target" in f]
     result["notes"] = [n for key in done for n in result[key].get("notes", [])]
+    again = [f"{key} ({result[key]['measured_again']})" for key in done
+             if "measured_again" in result[key]]
+    if again:
+        result["notes"].append("measured again alone, after the other sections: "
+                               + ", ".join(again))
     return result
 
 

@@ -24,6 +24,7 @@ fall back.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -182,6 +183,8 @@ class PersistentClarabel:
         # CSC order of the upper triangle: column by column, rows ascending.
         order = np.lexsort((rows, cols))
         self._rows, self._cols = rows[order], cols[order]
+        # The same entries as flat (C-order) indices: np.take into the buffer is one call.
+        self._flat = self._rows * self.n + self._cols
         self._pvals = np.empty(self._rows.size)
         self._b = np.empty(self.m + 2 * self.n)
         self._solver = None
@@ -235,12 +238,21 @@ class PersistentClarabel:
         if m and (G is None or h is None):
             raise ValueError(f"PersistentClarabel was built with {m} rows of G z <= h; "
                              f"pass G and h")
-        self._pvals[:] = P[self._rows, self._cols]
+        np.take(P, self._flat, out=self._pvals)
         b = self._b
+        # Ufuncs into views of b: its parts are filled without temporaries.
         if m:
-            b[:m] = np.minimum(np.asarray(h, dtype=float), _INF)
-        b[m:m + n] = _INF if ub is None else np.minimum(np.asarray(ub, dtype=float), _INF)
-        b[m + n:] = _INF if lb is None else np.minimum(-np.asarray(lb, dtype=float), _INF)
+            np.minimum(np.asarray(h, dtype=float), _INF, out=b[:m])
+        if ub is None:
+            b[m:m + n] = _INF
+        else:
+            np.minimum(ub, _INF, out=b[m:m + n])
+        if lb is None:
+            b[m + n:] = _INF
+        else:
+            low = b[m + n:]
+            np.negative(lb, out=low)
+            np.minimum(low, _INF, out=low)
         try:
             if self._solver is None:
                 self._build(q, G)
@@ -258,8 +270,9 @@ class PersistentClarabel:
             return QPResult(None, False, f"{type(exc).__name__}: {exc}", PERSISTENT,
                             time.perf_counter() - start)
         status = str(res.status)
-        x = np.asarray(res.x, dtype=float)
-        ok = res.status == self._clarabel.SolverStatus.Solved and bool(np.isfinite(x).all())
+        xs = res.x  # a list: checked in Python, faster than numpy for a few numbers
+        x = np.array(xs, dtype=float)
+        ok = res.status == self._clarabel.SolverStatus.Solved and all(map(math.isfinite, xs))
         return QPResult(x, ok, status, PERSISTENT, time.perf_counter() - start,
                         {"obj": res.obj_val, "iterations": res.iterations})
 

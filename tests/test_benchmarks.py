@@ -119,3 +119,40 @@ def test_an_interrupted_benchmark_keeps_the_sections_measured(tmp_path, monkeypa
     assert data["partial"] is True and data["a"]["figures"]["good_s"]["value"] == 1.5
     assert "b" not in data and data["notes"] == ["measured"]
     assert "good_s" in (tmp_path / "bench.md").read_text()
+
+
+def test_sections_measured_again_keep_the_others(tmp_path, monkeypatch, capsys):
+    """``--sections``: only those run; the other sections of a bench.json with the same
+    settings are kept (of one with other settings, none), and the notes say which were
+    measured again. An unknown section is refused (exit 2) before anything runs."""
+    import types
+
+    from wmr_benchmarks import run as bench_run
+    from wmr_benchmarks.common import figure
+
+    from orchestrator.cli import main
+
+    calls = []
+
+    def section(value):
+        def run(repeat, quick):
+            calls.append(value)
+            return {"figures": {f"f{value}": figure(float(value), "s")}, "notes": []}
+        return types.SimpleNamespace(run=run)
+
+    monkeypatch.setattr(bench_run, "SECTIONS", (("a", "A", section(1)), ("b", "B", section(2))))
+    monkeypatch.setattr(bench_run, "RUN_ORDER", ("a", "b"))
+    run_benchmarks(tmp_path, repeat=1, quick=True)
+    monkeypatch.setattr(bench_run, "SECTIONS", (("a", "A", section(10)), ("b", "B", section(20))))
+    calls.clear()
+    result = run_benchmarks(tmp_path, repeat=1, quick=True, sections=["b"])
+    assert calls == [20]
+    assert result["a"]["figures"]["f1"]["value"] == 1.0 and "measured_again" not in result["a"]
+    assert result["b"]["figures"]["f20"]["value"] == 20.0 and result["b"]["measured_again"]
+    assert any(n.startswith("measured again alone") and "b (" in n for n in result["notes"])
+    assert "| B | f20 |" in (tmp_path / "bench.md").read_text()
+    other = run_benchmarks(tmp_path, repeat=2, quick=True, sections=["a"])
+    assert "b" not in other
+    calls.clear()
+    assert main(["bench", "--out", str(tmp_path), "--sections", "a,nope"]) == 2
+    assert "--sections" in capsys.readouterr().err and calls == []

@@ -328,3 +328,26 @@ def test_without_pythonfmu_export_is_refused_before_anything_is_built(tmp_path, 
     assert code == 2
     assert "PythonFMU" in err and 'pip install "wmr-cosim[interop]"' in err
     assert not out.parent.exists()
+
+
+def test_the_exported_nmpc_runs_the_fuzzy_c_kernels(tmp_path):
+    """The fuzzy predictor's C source travels in the bundle (with the compiler lookup),
+    so the exported controller predicts in C where the importing machine has a compiler,
+    as it does in-process."""
+    fmu = export_fmu(CASE1, "controller", tmp_path / "controller.fmu")
+    with zipfile.ZipFile(fmu) as zf:
+        names = set(zf.namelist())
+        zf.extractall(tmp_path / "unzipped")
+    lib = f"resources/{EXPORT_DIR}/lib"
+    assert {f"{lib}/components/fuzzy_native.c", f"{lib}/components/fuzzy_native.py",
+            f"{lib}/fmus/compiler.py"} <= names
+    rt = SampledRuntime(tmp_path / "unzipped" / "resources")
+    rt.setup(0.0)
+    rt.exit_initialization()
+    try:
+        predictor = rt.component.predictor
+        assert predictor.kernels == "native"
+        assert Path(type(predictor).__init__.__code__.co_filename).is_relative_to(
+            tmp_path / "unzipped")
+    finally:
+        rt.terminate()

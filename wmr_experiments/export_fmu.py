@@ -100,7 +100,7 @@ GRID_TOLERANCE = 1e-6
 #: Top-level packages of the project that a bundle may carry.
 PROJECT_PACKAGES = ("components", "fmus")
 #: Data files of bundled packages (relative to the package) that the code reads.
-PACKAGE_DATA = {"fmus": ("wmr/variables.toml",)}
+PACKAGE_DATA = {"fmus": ("wmr/variables.toml",), "components": ("fuzzy_native.c",)}
 
 _FMI_TYPES = {"real": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String"}
 _ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
