@@ -59,12 +59,15 @@ _CALL_TIMEOUT_MIN = 60.0
 NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: The adaptive spinning of the two ends (``host_loop.c``'s ``wmr_spin``): how long the
 #: parent spins for a step's answer and the child for the next request before sleeping
-#: (s; a small FMU's step, and the master's own work between two steps of a fast loop),
-#: how late a spinner may see an answer before it counts as having been descheduled (s),
+#: (s; a small FMU's step, and the master's own work between two steps: in case 1 on a
+#: slow 2-core machine 80-100 us of reference, recording and bookkeeping per tick, so the
+#: child's budget is a few times that, while a controller's sample of a millisecond
+#: still ends in a sleep and eight isolated FMUs spinning do not crowd two cores), how
+#: late a spinner may see an answer before it counts as having been descheduled (s),
 #: pause instructions before each turn yields the CPU, the longest run of waits
 #: without spinning after misses in a row, and how many spins in a row may run out
 #: before that counts as a miss.
-_SPIN = {"parent_s": 50e-6, "child_s": 100e-6, "late_s": 15e-6, "pauses": 64,
+_SPIN = {"parent_s": 50e-6, "child_s": 300e-6, "late_s": 15e-6, "pauses": 64,
          "backoff_max": 256, "runouts_max": 8}
 
 
