@@ -175,9 +175,11 @@ def markdown(result: dict[str, Any]) -> str:
                  + ", ".join(f"{k} {val}" for k, val in v.items() if val is not None))
     lines.append("")
     s = result["settings"]
+    again = any("measured_again" in result.get(key, {}) for key, _, _ in SECTIONS)
     lines.append(f"Median of {s['repeat']} repetition(s)"
                  + (" (quick mode: shortened runs)" if s["quick"] else "")
-                 + f"; took {result.get('elapsed_s', 0):.0f} s.")
+                 + f"; took {result.get('elapsed_s', 0):.0f} s"
+                 + (" (the sections measured last; see the notes)." if again else "."))
     lines.append("")
     lines += ["| section | figure | value | unit | target | status |",
               "|---|---|---:|---|---|---|"]

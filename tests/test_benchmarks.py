@@ -150,7 +150,8 @@ def test_sections_measured_again_keep_the_others(tmp_path, monkeypatch, capsys):
     assert result["a"]["figures"]["f1"]["value"] == 1.0 and "measured_again" not in result["a"]
     assert result["b"]["figures"]["f20"]["value"] == 20.0 and result["b"]["measured_again"]
     assert any(n.startswith("measured again alone") and "b (" in n for n in result["notes"])
-    assert "| B | f20 |" in (tmp_path / "bench.md").read_text()
+    md = (tmp_path / "bench.md").read_text()
+    assert "| B | f20 |" in md and "(the sections measured last; see the notes)" in md
     other = run_benchmarks(tmp_path, repeat=2, quick=True, sections=["a"])
     assert "b" not in other
     calls.clear()
