@@ -313,9 +313,7 @@ class NativePair:
         return self._lib.wmr_fz_eval(ref, self._x_at, g.ctypes.data), g
 
 
-def _unpickle(v_scale: float, w_scale: float, u_scale: float) -> NativePair:
+def _unpickle(v_scale: float, w_scale: float, u_scale: float) -> NativePair | None:
+    # Unpickled where the library cannot be built, a predictor falls back to numpy.
     lib = load()
-    if lib is None:
-        raise RuntimeError(f"the fuzzy C kernels cannot be built here: "
-                           f"{unavailable_reason()}")
-    return NativePair(lib, v_scale, w_scale, u_scale)
+    return None if lib is None else NativePair(lib, v_scale, w_scale, u_scale)

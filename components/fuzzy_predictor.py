@@ -322,9 +322,6 @@ class FuzzyPredictor:
         :meth:`observe` (prediction minus measurement), nan before the second call.
     events : list of str
         Warnings (skipped samples).
-    kernels : {"native", "numpy"}
-        Which code predicts, finds the fixed points and adapts (the gradient law):
-        :mod:`components.fuzzy_native`'s C or the numpy reference.
     """
 
     _OPTIONS = {
@@ -394,7 +391,11 @@ class FuzzyPredictor:
         self.last_error = np.full(2, np.nan)
         self._kernel = PairKernel()
         self._native = self._native_pair(opt["kernels"])
-        self.kernels = "numpy" if self._native is None else "native"
+
+    @property
+    def kernels(self) -> str:
+        """``"native"`` when the C kernels serve this predictor, else ``"numpy"``."""
+        return "numpy" if self._native is None else "native"
 
     def _native_pair(self, kernels: str) -> NativePair | None:
         if kernels not in ("auto", "native", "numpy"):

@@ -36,8 +36,7 @@ def pair(base: FuzzyPredictor) -> tuple[FuzzyPredictor, FuzzyPredictor]:
     nat = copy.deepcopy(base)
     ref = copy.deepcopy(base)
     ref._native = None
-    ref.kernels = "numpy"
-    assert nat.kernels == "native"
+    assert nat.kernels == "native" and ref.kernels == "numpy"
     return nat, ref
 
 
@@ -209,9 +208,13 @@ def test_replaced_arrays_and_systems_are_seen(base):
                                rtol=1e-12)
 
 
-def test_pickled_predictor_keeps_its_kernels(base):
-    twin = pickle.loads(pickle.dumps(base))
+def test_pickled_predictor_keeps_its_kernels(base, monkeypatch):
+    data = pickle.dumps(base)
+    twin = pickle.loads(data)
     assert twin.kernels == "native"
+    with monkeypatch.context() as m:     # unpickled where the C cannot be built: numpy
+        m.setattr(fuzzy_native, "load", lambda: None)
+        assert pickle.loads(data).kernels == "numpy"
     state = np.array([1.0, 2.0, 0.1, 1.5, 0.2])
     u = np.array([[3.0, 2.0]] * 4)
     np.testing.assert_array_equal(twin.predict(state, u)[0], base.predict(state, u)[0])
