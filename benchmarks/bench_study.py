@@ -33,13 +33,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import figure, main_for, median
+from .common import figure, main_for
 
 TARGET_EFFICIENCY = 85.0     # %: 2 workers give >= 1.7x the runs per second of 1
 TARGET_OVERHEAD = 10.0       # %: the engine costs <= 10 % per run against a plain loop
 RUNS = 200                   # runs of the full study
 STOP_S = 20.0                # s simulated per run of the full study
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 STUDY = '''
 name = "bench_study"
@@ -85,9 +84,13 @@ def _loop(tasks: list) -> float:
 
 @contextlib.contextmanager
 def _loop_process():
-    """A process for the plain loop, started with the workers' thread settings."""
-    saved = {k: os.environ.get(k) for k in THREAD_ENV}
-    os.environ.update({k: "1" for k in THREAD_ENV})
+    """A process for the plain loop, started with the environment the engine gives its
+    workers (``CLUSTER_CONFIG``'s ``distributed.nanny.pre-spawn-environ``)."""
+    from wmr_experiments.engine import CLUSTER_CONFIG
+
+    env = {k: str(v) for k, v in CLUSTER_CONFIG["distributed.nanny.pre-spawn-environ"].items()}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
     try:
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=1, mp_context=multiprocessing.get_context("spawn"))
@@ -127,11 +130,9 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
                                          "is not installed (pip install "
                                          "\"wmr-cosim[studies]\")"]}
     ensure_fmu("wmr")
-    reps = 1
     with tempfile.TemporaryDirectory(prefix="bench-study-") as tmp:
         tasks = _tasks(quick, Path(tmp))
         n = len(tasks)
-        times: dict[str, list[float]] = {"loop": [], "dask_1": [], "dask_2": []}
         starts = {}
         with contextlib.ExitStack() as stack:
             loop = stack.enter_context(_loop_process())
@@ -142,11 +143,10 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
                 clients[w] = stack.enter_context(cluster(workers=w))
                 starts[w] = time.perf_counter() - t0
                 _dask(clients[w], tasks[:w])  # warm: one run per worker
-            for _ in range(reps):
-                times["loop"].append(loop.submit(_loop, tasks).result())
-                times["dask_1"].append(_dask(clients[1], tasks))
-                times["dask_2"].append(_dask(clients[2], tasks))
-    t_loop, t1, t2 = (median(times[k]) for k in ("loop", "dask_1", "dask_2"))
+            t_loop = loop.submit(_loop, tasks).result()
+            t1 = _dask(clients[1], tasks)
+            t2 = _dask(clients[2], tasks)
+    times = {"loop": [t_loop], "dask_1": [t1], "dask_2": [t2]}
     rate1, rate2 = n / t1, n / t2
     efficiency = 100.0 * rate2 / (2.0 * rate1)
     overhead = 100.0 * (t1 / t_loop - 1.0)
@@ -161,8 +161,8 @@ def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
         "study_loop_s_per_run": figure(t_loop / n, "s"),
         "study_cluster_start_s_2_workers": figure(starts[2], "s"),
     }
-    notes = [f"study benchmark: {n} runs of paper case 1 ({what}), median of {reps} "
-             f"interleaved repetition(s): loop {t_loop:.2f} s, 1 worker {t1:.2f} s, "
+    notes = [f"study benchmark: {n} runs of paper case 1 ({what}), each way once, "
+             f"one after the other: loop {t_loop:.2f} s, 1 worker {t1:.2f} s, "
              f"2 workers {t2:.2f} s; cluster start-up {starts[1]:.1f} s (1 worker), "
              f"{starts[2]:.1f} s (2 workers), not included"]
     try:

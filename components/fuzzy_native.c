@@ -145,8 +145,8 @@ static void sinc(double a, double *S, double *dS)
  *   u:     (N, 2) voltages [u_r, u_l] (V) for samples k .. k+N-1
  *   traj:  (N, 5) out, the states at k+1 .. k+N
  *   jac:   (N, 5, N, 2) out, d traj[j] / d u[i] (zero for i > j), or NULL
- * Returns 0 when every value is finite, 1 otherwise (the values are written anyway). */
-int wmr_fz_predict(const wmr_fz_system *s1, const wmr_fz_system *s2, const double *sc,
+ * Non-finite values are passed on as they are: the NMPC checks what it gets. */
+void wmr_fz_predict(const wmr_fz_system *s1, const wmr_fz_system *s2, const double *sc,
                    const double *state, const double *u, int N, double T, double *traj,
                    double *jac)
 {
@@ -154,7 +154,6 @@ int wmr_fz_predict(const wmr_fz_system *s1, const wmr_fz_system *s2, const doubl
     const int cols = 2 * N;
     if (jac)
         memset(jac, 0, sizeof(double) * (size_t)N * 5 * (size_t)cols);
-    int bad = 0;
     for (int j = 0; j < N; ++j) {
         const double u_r = u[2 * j], u_l = u[2 * j + 1];
         double v1, w1, d[6];
@@ -225,16 +224,6 @@ int wmr_fz_predict(const wmr_fz_system *s1, const wmr_fz_system *s2, const doubl
         v = v1;
         w = w1;
     }
-    for (int k = 0; k < 5 * N; ++k)
-        if (!isfinite(traj[k]))
-            bad = 1;
-    if (jac && !bad)
-        for (size_t k = 0; k < (size_t)N * 5 * cols; ++k)
-            if (!isfinite(jac[k])) {
-                bad = 1;
-                break;
-            }
-    return bad;
 }
 
 /* The input u in [-1, 1] with f((h0, h1, u)) = target

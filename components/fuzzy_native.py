@@ -83,7 +83,7 @@ def _build() -> ctypes.CDLL:
     lib.wmr_fz_eval.argtypes = [_P, _P, _P]
     lib.wmr_fz_eval.restype = _D
     lib.wmr_fz_predict.argtypes = [_P, _P, _P, _P, _P, ctypes.c_int, _D, _P, _P]
-    lib.wmr_fz_predict.restype = ctypes.c_int
+    lib.wmr_fz_predict.restype = None
     lib.wmr_fz_fixed_point.argtypes = [_P, _D, _D, _D, _D, ctypes.c_int, _P]
     lib.wmr_fz_fixed_point.restype = ctypes.c_int
     lib.wmr_fz_adapt.argtypes = [_P, _P, _D, _D, _D, _D]
