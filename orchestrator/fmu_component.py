@@ -408,20 +408,31 @@ class FMUComponent:
     # -- the master's batch stepper (orchestrator.fmi.native) --------------------------
     def native_job(self) -> dict | None:
         """What the C batch stepper needs to step this instance, or None when it cannot
-        (isolated, model exchange, retries, outputs that are not all 64-bit reals)."""
+        (model exchange, retries, outputs that are not all 64-bit reals, an isolated FMU
+        whose steps go through the pipe). An isolated FMU's job is a request through
+        the shared region to its process (:meth:`.fmi.host.ProcessBackend.batch_job`)."""
         b = self._backend
+        if self.model_exchange or self.retries:
+            return None
+        groups, positions = self._groups(self.outputs)
+        if len(groups) > 1 or positions != list(range(len(positions))):
+            return None
+        if groups and groups[0].fmi_type not in ("Real", "Float64"):
+            return None
+        if self.isolation == "process":
+            part = b.batch_job()
+            if part is None:
+                return None
+            # Each instance has a process of its own: any thread may step it.
+            return {**part, "vrs": [], "fmi": 0, "binary": str(self.path.resolve()),
+                    "reentrant": True}
         # The in-process backend of the FMU's version (imported only for that version:
         # a system of FMI 2 FMUs never loads the FMI 3 backend).
         if getattr(b, "fmi_version", 2) == 3:
             from .fmi.fmi3 import Fmi3Backend as InProcess
         else:
             from .fmi.fmi2 import Fmi2Backend as InProcess
-        if self.model_exchange or self.retries or not isinstance(b, InProcess):
-            return None
-        groups, positions = self._groups(self.outputs)
-        if len(groups) > 1 or positions != list(range(len(positions))):
-            return None
-        if groups and groups[0].fmi_type not in ("Real", "Float64"):
+        if not isinstance(b, InProcess):
             return None
         dll = b._dll
         step_fn, get_fn = ("fmi2DoStep", "fmi2GetReal") if self.fmi_version == 2 else \
@@ -436,7 +447,15 @@ class FMUComponent:
 
     def native_outcome(self, job, t: float, h: float) -> None:
         """Raise what a batch step that did not simply succeed means (as :meth:`do_step`
-        would have)."""
+        would have); an isolated FMU's step is first waited for on (its outputs then go
+        where the job's would have)."""
+        if job.fmi == 0:
+            try:
+                if not self._backend.finish_batched(job.status, job.out):
+                    self._outcome(self._backend.last_outcome(), t, h)
+            except FmiError as exc:
+                raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
+            return
         if job.stage == 1:
             raise ComponentError(self.name, t + h, self._explain(
                 "get outputs", FmiError("get outputs", job.status)))

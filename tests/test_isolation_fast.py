@@ -110,6 +110,34 @@ def test_isolated_results_are_bit_identical(tmp_path, fmu, events):
     assert np.ptp(a["p.i_r"]) > 1.0  # the currents followed the voltage steps
 
 
+def test_outputs_read_after_a_batched_step_are_the_new_ones(tmp_path):
+    """The master's batch stepper steps the isolated FMU without Python; a read of the
+    outputs afterwards must not answer from what an earlier read through the region
+    cached (here the read after the voltage change at 0.4 s)."""
+    sims = {}
+    for isolation in ("none", "process"):
+        sim, b = started(open_loop(tmp_path, "wmr", isolation, stop=1.0), "p")
+        sim.run_until(0.5)
+        sims[isolation] = sim.system.components["p"].get_output_values()
+        if isolation == "process":
+            assert sim.master.batches[0]["components"] == ["p"]
+            assert b.fast_requests >= 25
+        sim.close()
+    assert sims["process"] == sims["none"]
+
+
+def test_a_closed_link_is_refused_in_c():
+    """A batch job that outlived its region (unmapped: the link's region is NULL) posts
+    nothing and reads as a dead child instead of touching freed memory."""
+    lib, _ = protocol.loop_library()
+    link = protocol.Link(r=None, n_out=2)
+    out = (ctypes.c_double * 2)(1.0, 2.0)
+    lib.wmr_ipc_post(ctypes.byref(link), protocol.OP_STEP, 0.0, 0.1)
+    assert link.seq == 0
+    assert lib.wmr_ipc_collect(ctypes.byref(link), out, 2) == protocol.WAIT_DEAD
+    assert list(out) == [1.0, 2.0]
+
+
 def test_the_pipe_fallback_when_turned_off(tmp_path, monkeypatch):
     plain = Simulation.from_file(open_loop(tmp_path, "wmr", "none"), plots=False)
     ref = plain.run(progress=False)
@@ -127,6 +155,7 @@ def test_the_pipe_fallback_when_turned_off(tmp_path, monkeypatch):
                                                 ("Faults3", "fmi3DoStep")])
 def test_faults_segfault_through_the_fast_path(tmp_path, test_fmu, fmu_name, function):
     sim, b = started(faults(tmp_path, test_fmu(fmu_name), 1), "f")
+    assert sim.master.batches[0]["components"] == ["f"]  # stepped by the C batch stepper
     res = sim.run(progress=False)
     assert b.ipc == "shared-memory"
     assert not res.ok and "signal SIGSEGV" in res.error and function in res.error
@@ -229,7 +258,7 @@ def test_an_answer_breaking_the_protocol_ends_the_child(tmp_path, ack, code):
     fast = b._fast
     os.kill(b.pid, signal.SIGSTOP)
     words = (ctypes.c_uint32 * 2).from_address(fast.addr + protocol.ACK_OFFSET)
-    words[0] = ack if ack is not None else (fast.seq + 1) & protocol.MASK
+    words[0] = ack if ack is not None else (fast.link.seq + 1) & protocol.MASK
     words[1] = code
     start = time.monotonic()
     res = sim.run(progress=False)
@@ -250,9 +279,9 @@ def test_inputs_waiting_in_the_slot_go_first_over_the_pipe(tmp_path):
     sim.run_until(0.1)
     comp.set_inputs({"tau_d_v": 12.5})  # a binding of its own: staged in the slot
     var = comp._element["tau_d_v"][0]
-    assert b._staged is not None
+    assert b._fast.link.in_key != 0
     assert b.get(var.fmi_type, [var.vr]) == [12.5]
-    assert b._staged is None
+    assert b._fast.link.in_key == 0
     res = sim.run(progress=False)
     assert res.ok, res.error
 

@@ -92,6 +92,28 @@ def test_fmi3_plants_are_batched_too(tmp_path, python_path):
         np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
 
 
+def test_isolated_plants_are_batched_with_the_others(tmp_path, python_path):
+    """Two of four plants in processes of their own: their steps are requests the batch
+    stepper posts before stepping the two in this process and collects after; every value
+    equals the all-in-process, one-at-a-time run."""
+    text = open(fleet(tmp_path, 4, workers=2, name="mixed")).read()
+    for i in (1, 3):
+        text = text.replace(f"[components.p{i}]\n", f'[components.p{i}]\nisolation = "process"\n')
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(text)
+    code, (t, batched), m = run(mixed, tmp_path / "b")
+    assert code == 0 and m["completed"]
+    [group] = m["batch_stepping"]
+    assert sorted(group["components"]) == ["p0", "p1", "p2", "p3"]
+    python_path()
+    code, (t2, plain), _ = run(fleet(tmp_path, 4, name="plain"), tmp_path / "p")
+    assert code == 0
+    np.testing.assert_array_equal(t, t2)
+    for key in plain:
+        np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
+    assert len({float(batched[f"p{i}.x"][-1]) for i in range(4)}) == 4
+
+
 def test_auto_workers_keep_small_systems_on_one_thread(tmp_path):
     code, _, m = run(fleet(tmp_path, 3), tmp_path / "out")
     assert code == 0 and m["batch_stepping"][0]["threads"] == 1

@@ -15,7 +15,10 @@ map, the child's C loop, spinning for a while after each step and then asleep on
 futex, sets the inputs, steps, gets the outputs and answers in the region; the parent
 waits in C too (spinning, then asleep on a futex in slices, watching the child's end of
 the reply pipe, so that a dead child, a timeout or a stop request is seen as with the
-pipe). A few microseconds per step instead of a pipe round trip. Whatever is not a plain
+pipe). A few microseconds per step instead of a pipe round trip; and no Python either
+when the master's C batch stepper (:mod:`.native`) steps the FMU, as it does FMUs in
+this process: it posts the requests of all its isolated FMUs, steps the others, then
+collects the answers (:meth:`ProcessBackend.batch_job`). Whatever is not a plain
 successful step (an error, a Discard, a request to stop, a failed get) is answered on the
 pipe, as every other call is. Without a C compiler, off Linux, when setting up the region
 fails, or with the environment variable ``WMR_COSIM_NO_FAST_IPC=1``, every step is one
@@ -109,6 +112,7 @@ class ProcessBackend:
         self.log = logs.new_log()
         self.timeout_s = timeout_s
         self._cached: list | None = None
+        self._cached_at = -1  # the request the cached outputs answered (-1: the pipe's)
         self._step_io: int | None = None
         self._step_packed = True
         self._pending: StepOutcome | None = None
@@ -119,11 +123,9 @@ class ProcessBackend:
         #: ``"pipe"``; :attr:`ipc_note` says why the pipe when it was meant otherwise.
         self.ipc = "pipe"
         self.ipc_note: str | None = None
-        #: Requests answered through the shared region (steps and reads).
-        self.fast_requests = 0
+        self._answered = 0  # requests of regions closed, and answers after a second wait
         self._fast: _Region | None = None
         self._waits: dict[str, int] | None = None
-        self._staged: tuple[int, int] | None = None  # (binding, values) in the slot
         self._child = ChildProcess("orchestrator.fmi.host_child", "the FMU's process",
                                    HostDied)
         self._send, self._recv = self._child.send, self._child.recv
@@ -213,11 +215,11 @@ class ProcessBackend:
             self._cached = None
             fast = self._fast
             if fast_in and fast is not None:
-                staged = self._staged
-                if staged is not None and staged[0] != key:
+                link = fast.link
+                if link.in_key and link.in_key != key:
                     self._flush()
                 fast.inputs[:n_in] = values
-                self._staged = (key, n_in)
+                link.in_key, link.n_in = key, n_in
                 return
             body = struct.pack(f"<{len(values)}d", *values) if packed else \
                 json.dumps(list(values)).encode()
@@ -225,9 +227,11 @@ class ProcessBackend:
 
         def read() -> list:
             if for_step:
-                if self._cached is not None:
+                fast = self._fast
+                if self._cached is not None and \
+                        self._cached_at == (fast.link.seq if fast is not None else -1):
                     return self._cached
-                if self._fast is not None:
+                if fast is not None:
                     return self._fast_read()
             self._send(READ, prefix)
             code, payload = self._recv("reading outputs", self._timeout(False))
@@ -236,7 +240,7 @@ class ProcessBackend:
             vals = list(struct.unpack(f"<{n_out}d", payload)) if packed else \
                 json.loads(payload)
             if for_step:
-                self._cached = vals
+                self._keep(vals)
             return vals
 
         return write, read
@@ -252,11 +256,11 @@ class ProcessBackend:
         old = self._fast  # stepping again: the child leaves the earlier region
         if self._open_region():
             if old is not None:
-                old.close()
+                self._close_region(old)
             return self._fast_step
         self._call("start_stepping")
         if old is not None:
-            old.close()
+            self._close_region(old)
             self._fast, self._send, self.ipc = None, self._child.send, "pipe"
         pack = struct.Struct("<dd").pack
         send, recv = self._send, self._recv
@@ -273,8 +277,8 @@ class ProcessBackend:
         """A step's reply from the pipe: True when the step reached ``t + h``."""
         if code == STEPPED:
             if self._step_io is not None:
-                self._cached = list(struct.unpack(f"<{len(payload) // 8}d", payload)) \
-                    if self._step_packed else json.loads(payload)
+                self._keep(list(struct.unpack(f"<{len(payload) // 8}d", payload))
+                           if self._step_packed else json.loads(payload))
             return True
         self._cached = None
         if code == OUTCOME:
@@ -320,10 +324,10 @@ class ProcessBackend:
             if not addr:
                 self.ipc_note = "mapping the shared region failed"
                 return False
-            region = _Region(lib, addr, size, in_off, out_off, n_out)
             # The parent's end of the reply pipe: the C wait sees it hang up when the
             # child is gone (ChildProcess reads replies from it; it is only polled here).
-            region.reply_fd = self._child._r
+            region = _Region(lib, addr, size, in_off, out_off, n_out, self._child._r,
+                             _Region.first_wait(self.timeout_s))
             answer = self._call("start_stepping", {
                 "region": path, "size": size, "in_offset": in_off, "out_offset": out_off,
                 "in_cap": p.IN_CAP, "library": str(lib_path), "spin": _SPIN})
@@ -356,7 +360,7 @@ class ProcessBackend:
         if fast is None:
             self._child.send(code, payload)
             return
-        if self._staged is not None:
+        if fast.link.in_key:
             self._flush()
         fast.pipes = (fast.pipes + 1) & p.MASK
         fast.lib.wmr_ipc_notify(fast.addr, fast.pipes)
@@ -364,30 +368,26 @@ class ProcessBackend:
 
     def _flush(self) -> None:
         """Send the inputs waiting in the slot through the pipe."""
-        key, n = self._staged
-        self._staged = None
+        link = self._fast.link
+        key, n = link.in_key, link.n_in
+        link.in_key = link.n_in = 0
         self._send_counted(WRITE, struct.pack(f"<I{n}d", key, *self._fast.inputs[:n]))
+
+    def _keep(self, outputs: list) -> None:
+        """Cache the step binding's outputs as the answer to the last request."""
+        self._cached = outputs
+        self._cached_at = self._fast.link.seq if self._fast is not None else -1
 
     def _fast_step(self, t: float, h: float) -> bool:
         """One step through the shared region (see :meth:`step_function`)."""
         fast = self._fast
-        staged = self._staged
-        if staged is None:
-            key = n = 0
-        else:
-            key, n = staged
-            self._staged = None
-        fast.seq = seq = (fast.seq + 1) & p.MASK
-        start = time.monotonic()
-        rc = fast.call(fast.addr, fast.spin_addr, seq, p.OP_STEP, t, h, key, n,
-                       fast.first_wait(self.timeout_s), fast.reply_fd)
+        rc = fast.request(fast.link_addr, p.OP_STEP, t, h)
         if rc == p.WAIT_DONE:
-            self.fast_requests += 1
             if self._step_io is not None:
-                self._cached = fast.outputs[:fast.n_out] if not self._step_convert else \
-                    self._converted(fast)
+                self._keep(fast.outputs[:fast.n_out] if not self._step_convert else
+                           self._converted(fast))
             return True
-        return self._fast_finish(rc, seq, start, p.OP_STEP, self._what, self.timeout_s)
+        return self._fast_finish(rc, p.OP_STEP, self._what, self.timeout_s)
 
     def _converted(self, fast: _Region) -> list:
         """The reply's outputs as the pipe would carry them (integers, booleans)."""
@@ -400,32 +400,28 @@ class ProcessBackend:
         """The step binding's outputs through the shared region (after a write made the
         step's copy stale): the inputs waiting in the slot are set, then read."""
         fast = self._fast
-        staged = self._staged
-        key, n = staged if staged is not None else (0, 0)
-        self._staged = None
-        fast.seq = seq = (fast.seq + 1) & p.MASK
-        timeout = self._timeout(False)
-        start = time.monotonic()
-        rc = fast.call(fast.addr, fast.spin_addr, seq, p.OP_READ, 0.0, 0.0, key, n,
-                       fast.first_wait(timeout), fast.reply_fd)
-        return self._fast_finish(rc, seq, start, p.OP_READ, "reading outputs", timeout)
+        rc = fast.request(fast.link_addr, p.OP_READ, 0.0, 0.0)
+        return self._fast_finish(rc, p.OP_READ, "reading outputs", self._timeout(False))
 
-    def _fast_finish(self, rc: int, seq: int, start: float, op: int, what: str,
-                     timeout: float | None):
-        """Wait on for request ``seq`` as :meth:`ChildProcess.recv` waits on the pipe
-        (death, ``timeout`` (s), stop requests), then take its answer: the outputs in the
-        region, or the reply on the pipe."""
+    def _fast_finish(self, rc: int, op: int, what: str, timeout: float | None):
+        """Wait on for the last request posted (``rc``: how its first wait in C ended),
+        as :meth:`ChildProcess.recv` waits on the pipe (death, ``timeout`` (s), stop
+        requests), then take its answer: the outputs in the region, or the reply on the
+        pipe."""
         fast = self._fast
         child = self._child
+        link = fast.link
+        seq, start = link.seq, link.posted  # CLOCK_MONOTONIC, as time.monotonic()
+        later = 0  # 1 once the wait is Python's: the C collect counted only its own
         while True:
             if rc == p.WAIT_DONE:
-                self.fast_requests += 1
+                self._answered += later
                 vals = self._converted(fast)
                 if self._step_io is not None:
-                    self._cached = vals
+                    self._keep(vals)
                 return True if op == p.OP_STEP else vals
             if rc == p.WAIT_PIPE:
-                self.fast_requests += 1
+                self._answered += 1
                 code, payload = self._recv(what, timeout)
                 if op == p.OP_STEP:
                     return self._step_reply(code, payload)
@@ -433,7 +429,7 @@ class ProcessBackend:
                     self._error(payload)
                 vals = list(struct.unpack(f"<{fast.n_out}d", payload)) \
                     if self._step_packed else json.loads(payload)
-                self._cached = vals
+                self._keep(vals)
                 return vals
             if rc == p.WAIT_DEAD:
                 child.died(what)
@@ -452,6 +448,7 @@ class ProcessBackend:
                                         "was killed")
             rc = fast.wait(fast.addr, fast.spin_addr, seq, 0,
                            POLL if left is None else min(POLL, left), fast.reply_fd)
+            later = 1
 
     def last_outcome(self) -> StepOutcome:
         return self._pending
@@ -478,12 +475,56 @@ class ProcessBackend:
                 self._call("free")
             except (FmiError, HostDied, KeyboardInterrupt):
                 pass
-        self._staged = None
         self._child.close()
         if self._fast is not None:
             self._waits = self._fast.counts()
-            self._fast.close()
+            self._close_region(self._fast)
             self._fast = None
+
+    def _close_region(self, fast: _Region) -> None:
+        self._answered += int(fast.link.done)
+        fast.close()
+
+    @property
+    def fast_requests(self) -> int:
+        """Requests answered through the shared region (steps and reads)."""
+        return self._answered + (int(self._fast.link.done) if self._fast is not None else 0)
+
+    # -- the master's batch stepper (orchestrator.fmi.native) -------------------------
+    def batch_job(self) -> dict | None:
+        """What the master's C batch stepper needs to step this instance through the
+        shared region (``comp``: the channel's parent end, ``do_step``/``get``: post and
+        collect a request, ``n_values``: the step binding's outputs, ``keep``: what
+        must outlive the job), or None without the region or when outputs need
+        converting. Call after :meth:`step_function` and :meth:`io`."""
+        fast = self._fast
+        if fast is None or self._step_io is None or self._step_convert:
+            return None
+        lib = fast.lib
+        return {"comp": fast.link_addr,
+                "do_step": ctypes.cast(lib.wmr_ipc_post, ctypes.c_void_p).value,
+                "get": ctypes.cast(lib.wmr_ipc_collect, ctypes.c_void_p).value,
+                "n_values": fast.n_out, "keep": fast}
+
+    def finish_batched(self, status: int, out) -> bool:
+        """Finish a batch step whose first wait in C did not simply end (``status``:
+        how it ended): wait on as :meth:`step_function`'s steps do; when the step reached
+        its end, put its outputs into ``out`` (a ctypes pointer to doubles) and return
+        True; False for another outcome (:meth:`last_outcome`).
+
+        Raises
+        ------
+        HostDied
+            The child died, broke the protocol, or timed out; or the region is closed.
+        """
+        fast = self._fast
+        if fast is None:
+            raise HostDied(f"{self._what} through a closed shared region")
+        if not self._fast_finish(status, p.OP_STEP, self._what, self.timeout_s):
+            return False
+        for k, v in enumerate(self._cached):
+            out[k] = v
+        return True
 
     @property
     def ipc_waits(self) -> dict[str, int] | None:
@@ -508,17 +549,19 @@ class _Region:
     copies are the child's to spoil)."""
 
     def __init__(self, lib, addr: int, size: int, in_off: int, out_off: int,
-                 n_out: int) -> None:
+                 n_out: int, reply_fd: int, wait_s: float) -> None:
         self.lib, self.addr, self.size = lib, addr, size
-        self.call, self.wait = lib.wmr_ipc_call, lib.wmr_ipc_wait
+        self.request, self.wait = lib.wmr_ipc_request, lib.wmr_ipc_wait
         self.inputs = (ctypes.c_double * p.IN_CAP).from_address(addr + in_off)
         self.outputs = (ctypes.c_double * max(1, n_out)).from_address(addr + out_off)
         self.n_out = n_out
         self.spin = p.spin(_SPIN["parent_s"], _SPIN)
         self.spin_addr = ctypes.addressof(self.spin)
-        self.seq = 0
+        self.link = p.Link(r=addr, sp=self.spin_addr, outputs=addr + out_off, n_out=n_out,
+                           wait_s=wait_s, reply_fd=reply_fd)
+        self.link_addr = ctypes.addressof(self.link)
         self.pipes = 0
-        self.reply_fd = -1
+        self.reply_fd = reply_fd
 
     @staticmethod
     def first_wait(timeout: float | None) -> float:
@@ -535,6 +578,7 @@ class _Region:
 
     def close(self) -> None:
         if self.addr:
+            self.link.r = None  # a batch job still holding the link finds it closed
             self.lib.wmr_ipc_unmap(self.addr, self.size)
             self.addr = 0
 

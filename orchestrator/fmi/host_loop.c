@@ -7,13 +7,14 @@
  * and a reply slot written by the child (the acknowledged sequence number, how the
  * request ended, the bound outputs as doubles). The child's loop (wmr_ipc_serve) spins on
  * the request sequence for a bounded time after each request and then sleeps on a futex
- * (a "doorbell" word the parent bumps), so an idle child costs no CPU; the parent's wait
- * (wmr_ipc_call / wmr_ipc_wait) spins, then sleeps on the acknowledgement word in slices
- * so that it notices a dead child (its end of the reply pipe hangs up) and returns to
- * Python in time for a stop request. Each side rings the other's doorbell only when that
- * side said it sleeps: "I sleep" is stored and then the condition re-checked, with
- * sequentially consistent atomics, so that one of the two always sees the other
- * (a Dekker-style handshake; the futex re-checks the word itself, so no wake is lost).
+ * (a "doorbell" word the parent bumps), so an idle child costs no CPU; the parent posts
+ * a request (wmr_ipc_post) and waits for it (wmr_ipc_collect, wmr_ipc_wait): it spins,
+ * then sleeps on the acknowledgement word in slices so that it notices a dead child (its
+ * end of the reply pipe hangs up) and returns to Python in time for a stop request. Each
+ * side rings the other's doorbell only when that side said it sleeps: "I sleep" is
+ * stored and then the condition re-checked, with sequentially consistent atomics, so
+ * that one of the two always sees the other (a Dekker-style handshake; the futex
+ * re-checks the word itself, so no wake is lost).
  * Spinning adapts (wmr_spin): it yields the CPU after a few pauses, and a side whose spins
  * stop paying (they run out, or see the answer late because the scheduler took the
  * spinner off its CPU, as on a machine with more work than cores) sleeps at once for a
@@ -42,6 +43,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 #include <sys/mman.h>
 #include <sys/syscall.h>
 #include <time.h>
@@ -360,19 +362,64 @@ int wmr_ipc_wait(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, int spin, double w
     }
 }
 
-/* Post request `seq` (operation, t, h, the input binding whose `n_in` values the parent
- * wrote into the slot) and wait for it as wmr_ipc_wait, spinning first. */
-int wmr_ipc_call(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, uint32_t op, double t, double h,
-                 int32_t in_key, uint32_t n_in, double wait_s, int reply_fd) {
+/* The parent's end of one channel, in the parent's own memory (the child can spoil
+ * nothing here): what posting a request and waiting for it need, so that one C call does
+ * each, from Python or from the master's batch stepper (stepper.c), which posts the steps
+ * of all its isolated FMUs before it steps the others and then collects the answers. */
+typedef struct {
+    wmr_ipc_head *r;        /* the region (NULL once it is unmapped) */
+    wmr_spin *sp;           /* this side's spinning */
+    const double *outputs;  /* the region's reply slot */
+    uint32_t n_out;         /* outputs bound to the step */
+    uint32_t seq;           /* the last request posted */
+    int32_t in_key;         /* input binding whose values wait in the slot (0: none) */
+    uint32_t n_in;
+    double wait_s;          /* first wait (s) before the caller looks at timeouts, stops */
+    double posted;          /* when the last request was posted (CLOCK_MONOTONIC, s) */
+    uint64_t done;          /* requests answered in the region by wmr_ipc_collect */
+    int reply_fd;           /* the parent's end of the reply pipe (see wmr_ipc_wait) */
+    int pad;
+} wmr_ipc_link;
+
+size_t wmr_ipc_link_size(void) { return sizeof(wmr_ipc_link); }
+
+/* Post the next request: operation `op`, `t`, `h`, and the input binding waiting in the
+ * slot, which is then no longer waiting. Nothing happens on a link whose region is gone
+ * (wmr_ipc_collect then says the child is dead). */
+void wmr_ipc_post(wmr_ipc_link *l, uint32_t op, double t, double h) {
+    wmr_ipc_head *r = l->r;
+    if (r == NULL) return;
+    l->seq++;
     r->op = op;
     r->t = t;
     r->h = h;
-    r->in_key = in_key;
-    r->n_in = n_in;
-    r->posted = now_s();
-    STORE(&r->req, seq); /* after the fields above: the child reads them once it sees it */
+    r->in_key = l->in_key;
+    r->n_in = l->n_in;
+    l->in_key = 0;
+    l->n_in = 0;
+    l->posted = now_s();
+    r->posted = l->posted;
+    STORE(&r->req, l->seq); /* after the fields above: the child reads them once it sees it */
     ring_child(r);
-    return wmr_ipc_wait(r, sp, seq, 1, wait_s, reply_fd);
+}
+
+/* Wait for the last request posted, as wmr_ipc_wait (spinning first, up to l->wait_s in
+ * all); when it is done, copy up to `n` outputs into `out` (if not NULL). */
+int wmr_ipc_collect(wmr_ipc_link *l, double *out, size_t n) {
+    if (l->r == NULL) return WAIT_DEAD;
+    int rc = wmr_ipc_wait(l->r, l->sp, l->seq, 1, l->wait_s, l->reply_fd);
+    if (rc == WAIT_DONE) {
+        l->done++;
+        if (out != NULL)
+            memcpy(out, l->outputs, sizeof(double) * (n < l->n_out ? n : l->n_out));
+    }
+    return rc;
+}
+
+/* wmr_ipc_post, then wmr_ipc_collect without copying (Python reads the slot). */
+int wmr_ipc_request(wmr_ipc_link *l, uint32_t op, double t, double h) {
+    wmr_ipc_post(l, op, t, h);
+    return wmr_ipc_collect(l, NULL, 0);
 }
 
 /* -- the child's side ------------------------------------------------------------------- */

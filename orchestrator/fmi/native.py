@@ -3,9 +3,13 @@
 :func:`stepper` compiles ``stepper.c`` once (with the C compiler the project builds its
 FMUs with; the library is cached by the source's hash) and loads it. A
 :class:`BatchPlan` holds one ``wmr_job`` per FMU instance that can be stepped this way
-(in this process, co-simulation, real outputs only) and splits them over threads: a
-ctypes call releases the interpreter lock, so each thread's C loop runs in parallel with
-the others, and a tick costs one Python call per thread instead of several per FMU.
+(co-simulation, real outputs only) and splits them over threads: a ctypes call releases
+the interpreter lock, so each thread's C loop runs in parallel with the others, and a
+tick costs one Python call per thread instead of several per FMU. An FMU isolated in a
+process of its own is a job too when its steps go through the shared region
+(:mod:`.host`): its request is posted before the FMUs in this process step and
+collected after, so that the isolated FMUs step meanwhile and cost this process no
+Python per step.
 
 Threads never step two instances of one FMU file at the same time unless it is known to
 be reentrant (the project's own FMUs, or a component with ``thread_safe = true``): the
@@ -84,8 +88,10 @@ class BatchPlan:
     ----------
     parts : list of dict
         One per instance, from :meth:`orchestrator.fmu_component.FMUComponent.native_job`:
-        ``comp``, ``do_step``, ``get`` (addresses), ``vrs``, ``n_values``, ``fmi``,
-        ``binary`` (the library file) and ``reentrant``.
+        ``comp``, ``do_step``, ``get`` (addresses), ``vrs``, ``n_values``, ``fmi`` (2, 3,
+        or 0: an isolated FMU's request through its shared region), ``binary`` (the
+        library file), ``reentrant``, and optionally ``keep`` (what the addresses point
+        into).
     workers : int
         Threads to use (1: the calling thread alone).
     """
@@ -106,7 +112,7 @@ class BatchPlan:
         for k, i in enumerate(order):
             p = parts[i]
             vr = (ctypes.c_uint * max(1, len(p["vrs"])))(*p["vrs"])
-            self._keep.append(vr)
+            self._keep.extend((vr, p.get("keep")))
             job = self.jobs[k]
             job.comp, job.do_step, job.get = p["comp"], p["do_step"], p["get"]
             job.vr, job.nvr = ctypes.cast(vr, ctypes.POINTER(ctypes.c_uint)), len(p["vrs"])

@@ -120,6 +120,18 @@ def spin(spin_s: float, policy: dict) -> Spin:
                 runouts_max=max(1, int(policy["runouts_max"])))
 
 
+class Link(ctypes.Structure):
+    """The C struct ``wmr_ipc_link``: the parent's end of a channel (the region, this
+    side's spinning, the reply slot, the last request's number and time, the input
+    binding waiting in the slot)."""
+
+    _fields_ = [("r", ctypes.c_void_p), ("sp", ctypes.c_void_p), ("outputs", ctypes.c_void_p),
+                ("n_out", ctypes.c_uint32), ("seq", ctypes.c_uint32),
+                ("in_key", ctypes.c_int32), ("n_in", ctypes.c_uint32),
+                ("wait_s", ctypes.c_double), ("posted", ctypes.c_double),
+                ("done", ctypes.c_uint64), ("reply_fd", ctypes.c_int), ("pad", ctypes.c_int)]
+
+
 class ChildLoop(ctypes.Structure):
     """The C struct ``wmr_child``: the FMU's functions, the bindings, the request served."""
 
@@ -175,18 +187,23 @@ def loop_library(path: str | None = None) -> tuple[ctypes.CDLL, Path]:
         else:
             lib_path = Path(path)
         lib = ctypes.CDLL(str(lib_path))
-        u32, i32, dbl, vp = ctypes.c_uint32, ctypes.c_int32, ctypes.c_double, ctypes.c_void_p
+        u32, dbl, vp = ctypes.c_uint32, ctypes.c_double, ctypes.c_void_p
         lib.wmr_ipc_map.argtypes = [ctypes.c_int, ctypes.c_size_t]
         lib.wmr_ipc_map.restype = vp
         lib.wmr_ipc_unmap.argtypes = [vp, ctypes.c_size_t]
         lib.wmr_ipc_unmap.restype = ctypes.c_int
         for name in ("wmr_ipc_head_size", "wmr_ipc_child_size", "wmr_ipc_input_size",
-                     "wmr_ipc_spin_size", "wmr_ipc_ack_offset", "wmr_ipc_output_size"):
+                     "wmr_ipc_spin_size", "wmr_ipc_ack_offset", "wmr_ipc_output_size",
+                     "wmr_ipc_link_size"):
             getattr(lib, name).restype = ctypes.c_size_t
         lib.wmr_ipc_notify.argtypes = [vp, u32]
         lib.wmr_ipc_notify.restype = None
-        lib.wmr_ipc_call.argtypes = [vp, vp, u32, u32, dbl, dbl, i32, u32, dbl, ctypes.c_int]
-        lib.wmr_ipc_call.restype = ctypes.c_int
+        lib.wmr_ipc_post.argtypes = [vp, u32, dbl, dbl]
+        lib.wmr_ipc_post.restype = None
+        lib.wmr_ipc_collect.argtypes = [vp, vp, ctypes.c_size_t]
+        lib.wmr_ipc_collect.restype = ctypes.c_int
+        lib.wmr_ipc_request.argtypes = [vp, u32, dbl, dbl]
+        lib.wmr_ipc_request.restype = ctypes.c_int
         lib.wmr_ipc_wait.argtypes = [vp, vp, u32, ctypes.c_int, dbl, ctypes.c_int]
         lib.wmr_ipc_wait.restype = ctypes.c_int
         lib.wmr_spin_ran_out.argtypes = [ctypes.POINTER(Spin)]
@@ -201,6 +218,7 @@ def loop_library(path: str | None = None) -> tuple[ctypes.CDLL, Path]:
                 lib.wmr_ipc_input_size() != ctypes.sizeof(InputBinding) or \
                 lib.wmr_ipc_output_size() != ctypes.sizeof(OutputGroup) or \
                 lib.wmr_ipc_spin_size() != ctypes.sizeof(Spin) or \
+                lib.wmr_ipc_link_size() != ctypes.sizeof(Link) or \
                 lib.wmr_ipc_ack_offset() != ACK_OFFSET:
             raise RuntimeError("host_loop.c's layout differs from ctypes'")
         _LIBS[key] = (lib, lib_path)

@@ -9,6 +9,14 @@
  * loaded them), the value references of its outputs and a buffer for their values.
  * Anything but a plain successful step (a Discard, an error, FMI 3's terminate or early
  * return) is left for Python to interpret: the job's status and flags say what happened.
+ *
+ * A job may also be an FMU isolated in a process of its own (`fmi` = 0, REMOTE): its
+ * step is a request through the shared-memory channel of host_loop.c, whose functions
+ * the job holds (do_step posts a request, get collects the answer; comp is the
+ * channel's parent end). Every remote job's request is posted before the jobs in this
+ * process step, and collected after, so that the FMUs in other processes step meanwhile.
+ * Whatever is not a plain answer in the region (the child died or answered on the pipe,
+ * the first wait ran out) is left to Python, with the wait's code as the status.
  * Compiled on first use by orchestrator/fmi/native.py; without a C compiler the master
  * steps each FMU from Python instead, with the same results.
  */
@@ -20,6 +28,8 @@ typedef int (*do_step2_fn)(void *, double, double, int);
 typedef int (*get_real2_fn)(void *, const unsigned int *, size_t, double *);
 typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
 typedef int (*get_f64_3_fn)(void *, const unsigned int *, size_t, double *, size_t);
+typedef void (*post_fn)(void *, unsigned int, double, double);
+typedef int (*collect_fn)(void *, double *, size_t);
 
 typedef struct {
     void *comp;
@@ -29,7 +39,7 @@ typedef struct {
     size_t nvr;
     size_t nvalues;
     double *out;
-    int fmi;      /* 2 or 3 */
+    int fmi;      /* 2 or 3, or REMOTE */
     int status;   /* the doStep (or, if it succeeded, the get) status */
     int flags;    /* FMI 3: 1 terminate requested, 2 early return, 4 event */
     double last;  /* FMI 3: last successful time */
@@ -38,6 +48,24 @@ typedef struct {
 } wmr_job;
 
 #define WARNING 1
+#define REMOTE 0
+#define OP_STEP 1   /* host_loop.c's request to step */
+#define WAIT_DONE 1 /* host_loop.c's plain answer in the region */
+
+static void check_outputs(wmr_job *j) {
+    for (size_t k = 0; k < j->nvalues; k++)
+        if (!isfinite(j->out[k])) j->finite = 0;
+}
+
+static void collect_one(wmr_job *j) {
+    j->flags = 0;
+    j->stage = 0;
+    j->finite = 1;
+    j->status = ((collect_fn)j->get)(j->comp, j->out, j->nvalues);
+    if (j->status != WAIT_DONE) return;
+    check_outputs(j);
+    j->stage = 2;
+}
 
 static void step_one(wmr_job *j, double t, double h) {
     int status;
@@ -64,8 +92,7 @@ static void step_one(wmr_job *j, double t, double h) {
             status = ((get_f64_3_fn)j->get)(j->comp, j->vr, j->nvr, j->out, j->nvalues);
         j->status = status;
         if (status > WARNING) return;
-        for (size_t k = 0; k < j->nvalues; k++)
-            if (!isfinite(j->out[k])) j->finite = 0;
+        check_outputs(j);
     }
     j->stage = 2;
 }
@@ -74,8 +101,16 @@ static void step_one(wmr_job *j, double t, double h) {
  * Warning, a flag, or a non-finite output), which Python then looks at one by one. */
 int wmr_step_jobs(wmr_job *jobs, int n, double t, double h) {
     int odd = 0;
+    for (int i = 0; i < n; i++)
+        if (jobs[i].fmi == REMOTE) ((post_fn)jobs[i].do_step)(jobs[i].comp, OP_STEP, t, h);
     for (int i = 0; i < n; i++) {
+        if (jobs[i].fmi == REMOTE) continue;
         step_one(&jobs[i], t, h);
+        if (jobs[i].stage != 2 || !jobs[i].finite) odd++;
+    }
+    for (int i = 0; i < n; i++) {
+        if (jobs[i].fmi != REMOTE) continue;
+        collect_one(&jobs[i]);
         if (jobs[i].stage != 2 || !jobs[i].finite) odd++;
     }
     return odd;
