@@ -80,8 +80,8 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False,
     settings = {"repeat": repeat, "quick": bool(quick)}
     result: dict[str, Any] = {"machine": machine(), "settings": settings}
     order = [key for key in RUN_ORDER if sections is None or key in sections]
-    if sections is not None:
-        result.update(_kept(out / "bench.json", settings, order))
+    kept = _kept(out / "bench.json", settings, order) if sections is not None else {}
+    result.update(kept)
     modules = {key: mod for key, _, mod in SECTIONS}
     start = time.perf_counter()
     try:
@@ -96,7 +96,7 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False,
                                "notes": [f"{key}: the section failed ({type(exc).__name__}: "
                                          f"{exc}); its figures are missing"]}
             result[key]["elapsed_s"] = time.perf_counter() - t0
-            if sections is not None:
+            if kept:  # measured after, and apart from, the sections kept
                 result[key]["measured_again"] = time.strftime("%Y-%m-%d %H:%M UTC",
                                                               time.gmtime())
             if key != order[-1]:  # what is measured survives an interrupted run

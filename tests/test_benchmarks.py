@@ -154,6 +154,9 @@ def test_sections_measured_again_keep_the_others(tmp_path, monkeypatch, capsys):
     assert "| B | f20 |" in md and "(the sections measured last; see the notes)" in md
     other = run_benchmarks(tmp_path, repeat=2, quick=True, sections=["a"])
     assert "b" not in other
+    # Nothing kept (other settings): nothing was measured apart from the rest.
+    assert "measured_again" not in other["a"]
+    assert not any(n.startswith("measured again") for n in other["notes"])
     calls.clear()
     assert main(["bench", "--out", str(tmp_path), "--sections", "a,nope"]) == 2
     assert "--sections" in capsys.readouterr().err and calls == []

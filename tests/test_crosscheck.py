@@ -275,5 +275,7 @@ def test_a_scenario_with_python_components_needs_pythonfmu(tmp_path, capsys, mon
     monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
     out = tmp_path / "out"
     assert main(["crosscheck", "paper_case1", "--out", str(out), "--stop-time", "1"]) == 2
-    assert 'pip install "wmr-cosim[interop]"' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("crosscheck of a scenario with Python components needs PythonFMU") == 1
+    assert 'pip install "wmr-cosim[interop]"' in err
     assert not out.exists()

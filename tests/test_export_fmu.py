@@ -327,6 +327,7 @@ def test_without_pythonfmu_export_is_refused_before_anything_is_built(tmp_path, 
     err = capsys.readouterr().err
     assert code == 2
     assert "PythonFMU" in err and 'pip install "wmr-cosim[interop]"' in err
+    assert "export-fmu" in err
     assert not out.parent.exists()
 
 

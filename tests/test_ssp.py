@@ -358,6 +358,23 @@ def schedule_ssp(tmp_path_factory, wmr_fmu):
     return scen, export_ssp(scen, d / "schedule.ssp")
 
 
+def test_export_ssp_without_pythonfmu_names_itself(tmp_path, capsys, monkeypatch, wmr_fmu):
+    """Its Python components become FMUs: without PythonFMU, exit 2 naming export-ssp
+    (not the export-fmu it calls) and the extra, and no archive written."""
+    import sys
+
+    from orchestrator.cli import main
+
+    monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
+    scen = tmp_path / "schedule.toml"
+    scen.write_text(SCHEDULE_SCENARIO.format(fmu=wmr_fmu.as_posix()))
+    out = tmp_path / "s.ssp"
+    assert main(["export-ssp", str(scen), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "export-ssp of a scenario with Python components needs PythonFMU" in err
+    assert 'pip install "wmr-cosim[interop]"' in err and not out.exists()
+
+
 def test_exported_ssp_validates_against_the_ssp_schemas(schedule_ssp):
     from lxml import etree
 

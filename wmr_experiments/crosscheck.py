@@ -179,7 +179,8 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
     if scenario is not None and any(s.kind == "python" for s in scenario.components.values()):
         from .export_fmu import builder
 
-        builder(2)  # its Python components become FMUs: refused before any folder is made
+        # Its Python components become FMUs: refused before any folder is made.
+        builder(2, "crosscheck of a scenario with Python components")
     out_dir = Path(out) if out is not None else Path("results") / "crosscheck" / name
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(exist_ok=True)

@@ -866,8 +866,15 @@ def _third_party(bundle: list[str]) -> dict[str, str]:
     return out
 
 
-def builder(fmi_version: int = 2):
+def builder(fmi_version: int = 2, what: str | None = None):
     """PythonFMU's (FMI 2) or PythonFMU3's (FMI 3) ``FmuBuilder`` class.
+
+    Parameters
+    ----------
+    fmi_version : int
+        2 or 3.
+    what : str, optional
+        The command that needs it, for the message (default: ``export-fmu``).
 
     Raises
     ------
@@ -882,7 +889,8 @@ def builder(fmi_version: int = 2):
         else:
             from pythonfmu3.builder import FmuBuilder
     except ImportError:
-        what = "export-fmu" if fmi_version == 2 else "export-fmu --fmi-version 3"
+        if what is None:
+            what = "export-fmu" if fmi_version == 2 else "export-fmu --fmi-version 3"
         raise MissingExtra(what, "PythonFMU" if fmi_version == 2 else "PythonFMU3",
                            "interop") from None
     return FmuBuilder

@@ -89,9 +89,11 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
     from orchestrator.errors import ScenarioError
     from orchestrator.scenario import ALGORITHMS, Scenario, load_scenario
 
-    from .export_fmu import export_fmu
+    from .export_fmu import builder, export_fmu
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, list(overrides))
+    if any(spec.kind == "python" for spec in sc.components.values()):
+        builder(2, "export-ssp of a scenario with Python components")  # they become FMUs
     if rates not in RATES:
         raise ScenarioError("--rates", "", f"expected one of {list(RATES)}, got {rates!r}")
     algorithm = algorithm or sc.algorithm
