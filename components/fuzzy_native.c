@@ -10,7 +10,7 @@
  * and returns physical ones (m, rad, m/s, rad/s, V).
  *
  * Nothing here allocates or keeps state: the parameter arrays belong to the Python
- * objects, which this code reads (and, in wmr_fz_adapt, updates in place).
+ * objects, which this code reads (and, in wmr_fz_adapt_pair, updates in place).
  */
 #include <math.h>
 #include <stddef.h>
@@ -29,7 +29,7 @@ typedef struct {
     double *Y;              /* (M, 2): consequents in column 0, ones in column 1 */
     double *xbar;           /* (M, 3) centres */
     double *sigma;          /* (M, 3) widths */
-    const double *inv;      /* (M, 3) 1 / sigma, kept by the Python side */
+    double *inv;            /* (M, 3) 1 / sigma, kept current with sigma */
     const double *sig_lo;   /* (M, 3) width bounds, or NULL */
     const double *sig_hi;
     double ybar_lo, ybar_hi;    /* consequent bounds (+-inf: none) */
@@ -230,7 +230,7 @@ void wmr_fz_predict(const wmr_fz_system *s1, const wmr_fz_system *s2, const doub
  * (components/fuzzy_predictor._fixed_point_input): Newton steps kept inside a bracket
  * that shrinks by bisection whenever a step leaves it. Returns 1 with *u set, 0 when
  * the residual has the same sign at both ends (no fixed point in range). */
-int wmr_fz_fixed_point(const wmr_fz_system *s, double h0, double h1, double target,
+static int fixed_point(const wmr_fz_system *s, double h0, double h1, double target,
                        double tol, int max_iter, double *u)
 {
     double x[N_IN] = {h0, h1, -1.0}, g[N_IN];
@@ -270,6 +270,18 @@ int wmr_fz_fixed_point(const wmr_fz_system *s, double h0, double h1, double targ
     return 1;
 }
 
+/* The voltage inputs (normalised) that hold the normalised velocities vn, wn steady
+ * (FuzzyPredictor.steady_voltages): u[0] with f1((vn, wn, u[0])) = vn and u[1] with
+ * f2((wn, vn, u[1])) = wn, by fixed_point. Returns bit k set when system k + 1 has one
+ * in range (else u[k] is left as it was). One call for both: the NMPC needs both at
+ * every sample. */
+int wmr_fz_fixed_points(const wmr_fz_system *s1, const wmr_fz_system *s2, double vn,
+                        double wn, double tol, int max_iter, double u[2])
+{
+    return fixed_point(s1, vn, wn, vn, tol, max_iter, &u[0])
+           | fixed_point(s2, wn, vn, wn, tol, max_iter, &u[1]) << 1;
+}
+
 static double clamp(double v, double lo, double hi)
 {
     /* np.minimum(np.maximum(v, lo), hi) */
@@ -278,10 +290,10 @@ static double clamp(double v, double lo, double hi)
 }
 
 /* One step of the normalised gradient law (GaussianFuzzySystem.adapt, eqs. (23)-(25))
- * towards f(x) = y, in place; the caller refreshes 1 / sigma afterwards. Returns the
- * error f(x) - y before the update, NaN (nothing changed) when it or the step's norm is
- * not finite. */
-double wmr_fz_adapt(wmr_fz_system *s, const double *x, double y, double alpha,
+ * towards f(x) = y, in place, 1 / sigma included (GaussianFuzzySystem.refresh). Returns
+ * the error f(x) - y before the update, NaN (nothing changed) when it or the step's
+ * norm is not finite. */
+static double adapt(wmr_fz_system *s, const double *x, double y, double alpha,
                     double premise_rate, double max_step)
 {
     const int M = s->M;
@@ -330,7 +342,19 @@ double wmr_fz_adapt(wmr_fz_system *s, const double *x, double y, double alpha,
             if (s->sig_lo)
                 sg = clamp(sg, s->sig_lo[k], s->sig_hi[k]);
             s->sigma[k] = sg > 1e-6 ? sg : 1e-6;
+            s->inv[k] = 1.0 / s->sigma[k];
         }
     }
     return r;
+}
+
+/* One adaptation step of each system (FuzzyPredictor.observe): system 1 at x[0..2]
+ * towards y[0], system 2 at x[3..5] towards y[1]; r[k] is adapt's return for system
+ * k + 1 (the steps are independent: a NaN of one leaves the other's step). */
+void wmr_fz_adapt_pair(wmr_fz_system *s1, wmr_fz_system *s2, const double x[6],
+                       const double y[2], double alpha, double premise_rate,
+                       double max_step, double r[2])
+{
+    r[0] = adapt(s1, x, y[0], alpha, premise_rate, max_step);
+    r[1] = adapt(s2, x + N_IN, y[1], alpha, premise_rate, max_step);
 }

@@ -4,8 +4,8 @@ What one controller sample of the adaptive fuzzy NMPC costs in numpy is the numb
 numpy calls on 45-rule arrays, not their arithmetic (case 1: about 0.5 ms per
 prediction, 0.6 ms for the reference input's fixed points, 0.3 ms for the adaptation on
 this project's 2-core machine). :class:`NativePair` does each of them in one call into
-``fuzzy_native.c``: the multi-step prediction with its Jacobian, the fixed point of one
-system in its voltage input, and one step of the gradient law. The numpy paths
+``fuzzy_native.c``: the multi-step prediction with its Jacobian, the fixed points of both
+systems in their voltage inputs, and one step of the gradient law of both. The numpy paths
 (:class:`~components.fuzzy_system.GaussianFuzzySystem`,
 :func:`~components.fuzzy_kernels.predict_horizon`) stay the readable reference;
 ``tests/test_fuzzy_native.py`` pins the two together.
@@ -84,10 +84,10 @@ def _build() -> ctypes.CDLL:
     lib.wmr_fz_eval.restype = _D
     lib.wmr_fz_predict.argtypes = [_P, _P, _P, _P, _P, ctypes.c_int, _D, _P, _P]
     lib.wmr_fz_predict.restype = None
-    lib.wmr_fz_fixed_point.argtypes = [_P, _D, _D, _D, _D, ctypes.c_int, _P]
-    lib.wmr_fz_fixed_point.restype = ctypes.c_int
-    lib.wmr_fz_adapt.argtypes = [_P, _P, _D, _D, _D, _D]
-    lib.wmr_fz_adapt.restype = _D
+    lib.wmr_fz_fixed_points.argtypes = [_P, _P, _D, _D, _D, ctypes.c_int, _P]
+    lib.wmr_fz_fixed_points.restype = ctypes.c_int
+    lib.wmr_fz_adapt_pair.argtypes = [_P, _P, _P, _P, _D, _D, _D, _P]
+    lib.wmr_fz_adapt_pair.restype = None
     return lib
 
 
@@ -181,8 +181,13 @@ class NativePair:
         self._x_at = self._x.ctypes.data
         self._state = np.empty(5)
         self._state_at = self._state.ctypes.data
-        self._u = ctypes.c_double()
-        self._u_at = ctypes.addressof(self._u)
+        # ctypes arrays for a few numbers in and out: their items are Python floats,
+        # which numpy's are not (and they cost more to read).
+        self._xy = (ctypes.c_double * 8)()
+        self._xy_at = ctypes.addressof(self._xy)
+        self._y_at = self._xy_at + 6 * ctypes.sizeof(ctypes.c_double)
+        self._out = (ctypes.c_double * 2)()
+        self._out_at = ctypes.addressof(self._out)
         self._horizons: dict[int, tuple] = {}
 
     def __deepcopy__(self, memo) -> NativePair:
@@ -254,54 +259,65 @@ class NativePair:
                                  float(T), traj_at, jac_at if jacobian else None)
         return traj.copy(), (jac.copy() if jacobian else None)
 
-    def fixed_point(self, k: int, head: tuple[float, float], target: float,
-                    tol: float = 1e-12, max_iter: int = 60) -> float | None:
-        """The input ``u`` in ``[-1, 1]`` with ``system((head..., u)) = target``, or None
-        (:func:`components.fuzzy_predictor._fixed_point_input`).
+    def steady_inputs(self, vn: float, wn: float, tol: float = 1e-12,
+                      max_iter: int = 60) -> tuple[float | None, float | None]:
+        """The voltage inputs at which the bound systems hold ``(vn, wn)`` steady.
+
+        :func:`components.fuzzy_predictor._fixed_point_input` of system 1 at head
+        ``(vn, wn)`` with target ``vn`` and of system 2 at head ``(wn, vn)`` with target
+        ``wn``, in one call.
 
         Parameters
         ----------
-        k : int
-            Which bound system (0: system 1, 1: system 2).
-        head : (float, float)
-            Its first two inputs (normalised).
-        target : float
-            The output sought (normalised).
+        vn, wn : float
+            Linear and angular velocity (normalised by ``v_scale``, ``w_scale``).
         tol, max_iter
-            Residual tolerance and most Newton/bisection steps.
-        """
-        ref = self._pair()[k]
-        found = self._lib.wmr_fz_fixed_point(ref, float(head[0]), float(head[1]),
-                                             float(target), float(tol), int(max_iter),
-                                             self._u_at)
-        return self._u.value if found else None
+            Residual tolerance and most Newton/bisection steps of each.
 
-    def adapt(self, k: int, x, y: float, alpha: float, premise_rate: float = 1.0,
-              max_premise_step: float = math.inf) -> float:
-        """:meth:`GaussianFuzzySystem.adapt` of a bound system in C (the same step,
-        bounds and return); the system is updated in place and refreshed.
+        Returns
+        -------
+        (float or None, float or None)
+            The normalised voltage sum (system 1) and difference (system 2) in
+            ``[-1, 1]``, None for a system without a fixed point in range.
+        """
+        r1, r2 = self._pair()
+        out = self._out
+        found = self._lib.wmr_fz_fixed_points(r1, r2, vn, wn, tol, max_iter, self._out_at)
+        return (out[0] if found & 1 else None), (out[1] if found & 2 else None)
+
+    def adapt_pair(self, x1, y1: float, x2, y2: float, alpha: float,
+                   premise_rate: float = 1.0,
+                   max_premise_step: float = math.inf) -> tuple[float, float]:
+        """:meth:`GaussianFuzzySystem.adapt` of both bound systems in C (the same steps,
+        bounds and returns); the systems are updated in place, ``1 / sigma`` included.
 
         Parameters
         ----------
-        k : int
-            Which bound system (0: system 1, 1: system 2).
-        x : array_like, shape (3,)
-        y, alpha, premise_rate, max_premise_step : float
+        x1, x2 : sequence of 3 float
+            Inputs of systems 1 and 2 (normalised).
+        y1, y2 : float
+            Their targets (normalised).
+        alpha, premise_rate, max_premise_step : float
             As :meth:`GaussianFuzzySystem.adapt`.
 
         Returns
         -------
-        float
-            The error ``f(x) - y`` before the update (nan: nothing changed).
+        (float, float)
+            Each system's error ``f(x) - y`` before its update (nan: that system did
+            not change).
         """
-        ref = self._pair()[k]
-        xb = self._x
-        xb[0], xb[1], xb[2] = x
-        r = self._lib.wmr_fz_adapt(ref, self._x_at, float(y), float(alpha),
-                                   float(premise_rate), float(max_premise_step))
-        if math.isfinite(r):
-            self._bound[k].system.refresh()
-        return r
+        r1, r2 = self._pair()
+        xy = self._xy
+        xy[0], xy[1], xy[2] = x1
+        xy[3], xy[4], xy[5] = x2
+        xy[6], xy[7] = y1, y2
+        self._lib.wmr_fz_adapt_pair(r1, r2, self._xy_at, self._y_at, alpha,
+                                    premise_rate, max_premise_step, self._out_at)
+        e1, e2 = self._out
+        for bound, e in zip(self._bound, (e1, e2), strict=True):
+            if math.isfinite(e):
+                bound.system.changed()
+        return e1, e2
 
     def evaluate(self, k: int, x, gradient: bool = False) -> float | tuple[float, np.ndarray]:
         """``f(x)`` (and ``df/dx``, shape (3,)) of a bound system, normalised units."""

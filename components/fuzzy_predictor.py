@@ -533,8 +533,7 @@ class FuzzyPredictor:
         s1, s2 = self.systems
         nat = self._served()
         if nat is not None:
-            us = nat.fixed_point(0, (vn, wn), vn)
-            ud = nat.fixed_point(1, (wn, vn), wn)
+            us, ud = nat.steady_inputs(vn, wn)
         else:
             us = _fixed_point_input(s1, (vn, wn), vn)
             ud = _fixed_point_input(s2, (wn, vn), wn)
@@ -603,7 +602,8 @@ class FuzzyPredictor:
         """
         v, w = float(state[3]), float(state[4])
         u_r, u_l = float(u_prev[0]), float(u_prev[1])
-        if not all(math.isfinite(a) for a in (v, w, u_r, u_l)):
+        finite = math.isfinite
+        if not (finite(v) and finite(w) and finite(u_r) and finite(u_l)):
             self.events.append("fuzzy: non-finite measurement or voltage, sample skipped")
             self._prev = None
             return
@@ -620,15 +620,16 @@ class FuzzyPredictor:
                     self.events.append("fuzzy: non-finite prediction, adaptation skipped")
             elif self.adapt:
                 opt = self.options
-                kw = {"premise_rate": opt["premise_rate"],
-                      "max_premise_step": opt["max_premise_step"]}
+                rate, step = opt["premise_rate"], opt["max_premise_step"]
                 nat = self._served()
                 if nat is not None:
-                    e1 = nat.adapt(0, x1, v / self.v_scale, self.alpha, **kw)
-                    e2 = nat.adapt(1, x2, w / self.w_scale, self.alpha, **kw)
+                    e1, e2 = nat.adapt_pair(x1, v / self.v_scale, x2, w / self.w_scale,
+                                            self.alpha, rate, step)
                 else:
-                    e1 = s1.adapt(x1, v / self.v_scale, self.alpha, **kw)
-                    e2 = s2.adapt(x2, w / self.w_scale, self.alpha, **kw)
+                    e1 = s1.adapt(x1, v / self.v_scale, self.alpha, premise_rate=rate,
+                                  max_premise_step=step)
+                    e2 = s2.adapt(x2, w / self.w_scale, self.alpha, premise_rate=rate,
+                                  max_premise_step=step)
                 if not (math.isfinite(e1) and math.isfinite(e2)):
                     self.events.append("fuzzy: non-finite prediction, adaptation skipped")
             else:

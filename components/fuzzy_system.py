@@ -141,6 +141,11 @@ class GaussianFuzzySystem:
         np.divide(1.0, self.sigma, out=self._inv_sigma)
         self.generation += 1
 
+    def changed(self) -> None:
+        """Mark derived tables stale after an in-place change that kept ``1 / sigma``
+        current (the C kernels' adaptation writes it with the widths)."""
+        self.generation += 1
+
     def copy(self) -> GaussianFuzzySystem:
         """An independent copy.
 

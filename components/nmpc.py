@@ -41,6 +41,8 @@ Beyond the paper (every default keeps the paper's controller, bit for bit):
 from __future__ import annotations
 
 import math
+import operator
+import struct
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -51,7 +53,6 @@ import numpy as np
 
 from components import checks
 from components.base import StateFeedbackController
-from components.kinematics import wrap_angle
 from components.predictors import make_predictor
 from components.qp import QPSolver
 from components.references import Trajectory, feedforward_float, trajectory_parameter
@@ -225,6 +226,18 @@ def _inertial(r: Mapping[str, float], model: RobotParameters) -> tuple[float, fl
     u_r, u_l = feedforward_float(r, model)
     s_r, s_l = steady_state_voltages_float(model, r["v"], r["omega"])
     return u_r - s_r, u_l - s_l
+
+
+_TWO_PI = 2.0 * math.pi
+#: The bytes of the rates (v, omega, dv, domega) the model's voltages depend on.
+_RATES = struct.Struct("4d")
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of ``a`` is finite."""
+    # A sum is finite only if every term is (an overflow of finite terms falls through to
+    # the exact test): one reduction instead of a test and a reduction, mostly.
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
 #: Candidate first linearisation points of the multi-start (see ``multistart``), in the
@@ -426,7 +439,8 @@ class NMPCController(StateFeedbackController):
         self._applied = np.zeros(2)
 
     def _horizon_tables(self) -> None:
-        """Constant arrays of the horizons, built once."""
+        """Constant tables of the horizons, weights and reference input, built when the
+        settings are (construction, :meth:`set_parameters`)."""
         Np_, Nc_ = self.Np, self.Nc
         # Move blocking: u_seq (2 Np) = M z (2 Nc); moves after Nc repeat the last one.
         M = np.zeros((2 * Np_, 2 * Nc_))
@@ -434,7 +448,11 @@ class NMPCController(StateFeedbackController):
             j = min(i, Nc_ - 1)
             M[2 * i, 2 * j] = M[2 * i + 1, 2 * j + 1] = 1.0
         self._M = M
-        self._block = np.minimum(np.arange(Np_), Nc_ - 1)
+        # The same as indices into z, shape (Np, 2): one fancy index gives u_seq.
+        block = np.minimum(np.arange(Np_), Nc_ - 1)
+        self._useq_index = 2 * block[:, None] + np.arange(2)
+        # The plan shifted by one sample, its last move repeated.
+        self._shift_index = np.concatenate([np.arange(2, 2 * Nc_), [2 * Nc_ - 2, 2 * Nc_ - 1]])
         # Errors per predicted sample: the pose (cost (13)), and the velocities when they
         # are weighted.
         self._nerr = 5 if np.any(self.Qv > 0) else 3
@@ -443,12 +461,48 @@ class NMPCController(StateFeedbackController):
         if self.terminal_weight != 1.0:
             self._qw[-self._nerr:] *= self.terminal_weight
         self._rw = np.tile(self.R, Nc_)
-        self._Rdiag = np.diag(self._rw)
+        # The factor 2 of the QP's P and q folded into the weights: scaling by a power
+        # of two is exact, so the QP data are those of 2 (G'QG + R) and 2 (...) bit for
+        # bit, with fewer numpy calls per iteration.
+        self._qw2_col = (2.0 * self._qw)[:, None]
+        self._rw2 = 2.0 * self._rw
+        self._Rdiag2 = np.diag(self._rw2)
+        # Work arrays of the QP data, filled in place (``_qp_data``), with the views of
+        # them it reads, made once.
+        self._G3 = np.empty((Np_, self._nerr, 2 * Nc_))
+        self._G = self._G3.reshape(self._nerr * Np_, 2 * Nc_)
+        self._QG = np.empty_like(self._G)
+        self._GT, self._QGT = self._G.T, self._QG.T
+        self._P = np.empty((2 * Nc_, 2 * Nc_))
+        self._q = np.empty(2 * Nc_)
+        self._res = np.empty(self._nerr * Np_)
         self._lb = np.tile(self.u_min, Nc_)
         self._ub = np.tile(self.u_max, Nc_)
         # Offsets (s) of the predicted and the controlled samples from the sample instant.
         self._t_pred = [self.T * k for k in range(1, Np_ + 1)]
         self._t_ctrl = [self.T * k for k in range(Nc_)]
+        names = ("x", "y", "theta") if self._nerr == 3 else ("x", "y", "theta", "v", "omega")
+        self._ref_values = operator.itemgetter(*names)
+        # The reference rows of the last sample by time (see _ref_pose_now).
+        self._ref_rows: dict[float, tuple] = {}
+        self._reference_sources()
+
+    def _reference_sources(self) -> None:
+        """What the reference input comes from (see ``reference_input``), looked up once
+        instead of at every sample."""
+        model = self.model
+        steady = (getattr(self.predictor, "steady_voltages", None)
+                  if self.reference_input == "predictor" else None)
+        # A predictor with a physical model of its own (the oracle's true one, the
+        # offset-free's nominal one with its disturbance) also knows the inertial part of
+        # the feed-forward (m dv/dt, I domega/dt); the fuzzy model knows its static map
+        # only, and the approximate model supplies the rest.
+        own = getattr(self.predictor, "model", None) if steady is not None else None
+        if not isinstance(own, RobotParameters) or own is model or own == model:
+            own = None
+        self._steady, self._own = steady, own
+        # The reference values that the model's voltages were last computed for.
+        self._model_key = b""
 
     # -- run-time changes ------------------------------------------------------------
     def set_parameters(self, values: Mapping[str, Any]) -> None:
@@ -570,20 +624,11 @@ class NMPCController(StateFeedbackController):
             return np.zeros(2 * self.Nc)
         # Float arithmetic per instant: for a handful of instants numpy's per-call cost
         # on tiny arrays is far above the arithmetic.
-        at, model = self.trajectory.at_float, self.model
-        steady = (getattr(self.predictor, "steady_voltages", None)
-                  if self.reference_input == "predictor" else None)
-        # A predictor with a physical model of its own (the oracle's true one, the
-        # offset-free's nominal one with its disturbance) also knows the inertial part of
-        # the feed-forward (m dv/dt, I domega/dt); the fuzzy model knows its static map
-        # only, and the approximate model supplies the rest.
-        own = getattr(self.predictor, "model", None) if steady is not None else None
-        if not isinstance(own, RobotParameters) or own is model or own == model:
-            own = None
+        at, steady, own, model = self.trajectory.at_float, self._steady, self._own, self.model
         out = []
         for dt in self._t_ctrl:
             r = at(t + dt)
-            u_r, u_l = feedforward_float(r, model)
+            u_r, u_l, m_r, m_l = self._model_voltages_at(r)
             if steady is not None:
                 # Shift the model's feed-forward by the predictor's own static map, so
                 # that the R term pulls towards what holds the reference *in the model
@@ -591,7 +636,6 @@ class NMPCController(StateFeedbackController):
                 # by the mismatch of the two maps (a steady offset on the circle).
                 held = steady(r["v"], r["omega"])
                 if held is not None and math.isfinite(held[0]) and math.isfinite(held[1]):
-                    m_r, m_l = steady_state_voltages_float(model, r["v"], r["omega"])
                     u_r += held[0] - m_r
                     u_l += held[1] - m_l
                     if own is not None:
@@ -602,6 +646,22 @@ class NMPCController(StateFeedbackController):
                         u_l += p_l - q_l
             out.extend((u_r, u_l))
         return np.array(out)
+
+    def _model_voltages_at(self, r: Mapping[str, float]) -> tuple[float, float, float, float]:
+        """The controller model's feed-forward ``(u_r, u_l)`` and steady-state
+        ``(m_r, m_l)`` voltages (V) at the reference values ``r``.
+
+        Remembered for the last operating point: a reference of constant velocities
+        (the circle, a line) computes them once. The rates are compared as bytes, so
+        that any other bits (-0.0 for 0.0 included) compute them afresh.
+        """
+        key = _RATES.pack(r["v"], r["omega"], r.get("dv", 0.0), r.get("domega", 0.0))
+        if key != self._model_key:
+            model = self.model
+            self._model_voltages = (*feedforward_float(r, model),
+                                    *steady_state_voltages_float(model, r["v"], r["omega"]))
+            self._model_key = key
+        return self._model_voltages
 
     def _ref_pose(self, t: float) -> np.ndarray:
         """References at ``t + T .. t + Np T``: shape (Np, 3) (the pose), or (Np, 5)
@@ -615,32 +675,37 @@ class NMPCController(StateFeedbackController):
         return self._ref_pose_now(t)
 
     def _ref_pose_now(self, t: float) -> np.ndarray:
-        at = self.trajectory.at_float
-        rows = []
-        if self._nerr == 3:
-            for dt in self._t_pred:
-                r = at(t + dt)
-                rows.append((r["x"], r["y"], r["theta"]))
-        else:
-            for dt in self._t_pred:
-                r = at(t + dt)
-                rows.append((r["x"], r["y"], r["theta"], r["v"], r["omega"]))
+        # The horizons of consecutive samples overlap: most instants were evaluated at
+        # the previous sample (when the two sums of times round alike), and are reused.
+        at, values, last = self.trajectory.at_float, self._ref_values, self._ref_rows
+        rows, by_time = [], {}
+        for dt in self._t_pred:
+            ti = t + dt
+            row = last.get(ti)
+            if row is None:
+                row = values(at(ti))
+            rows.append(row)
+            by_time[ti] = row
+        self._ref_rows = by_time
         return np.array(rows)
 
     def _shifted(self, z: np.ndarray) -> np.ndarray:
-        return np.concatenate([z[2:], z[-2:]])
+        return z[self._shift_index]
 
     def _errors(self, traj: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:
         e = traj[:, :self._nerr] - ref_pose
-        e[:, 2] = wrap_angle(e[:, 2])
+        # wrap_angle's formula on Python floats, whose % is numpy's mod bit for bit: for
+        # a handful of angles three ufunc calls cost more than the arithmetic.
+        pi, turn = math.pi, _TWO_PI
+        e[:, 2] = [pi - (pi - a) % turn for a in e[:, 2].tolist()]
         return e.ravel()
 
     def _cost(self, e: np.ndarray, z: np.ndarray, uref: np.ndarray) -> float:
         du = z - uref
-        return float(self._qw @ (e * e) + self._rw @ (du * du))
+        return float(self._qw.dot(e * e) + self._rw.dot(du * du))
 
     def _useq(self, z: np.ndarray) -> np.ndarray:
-        return z.reshape(self.Nc, 2)[self._block]
+        return z[self._useq_index]
 
     def _rollout_seq(self, state, u_seq) -> np.ndarray:
         if self._rollout is not None:
@@ -678,17 +743,29 @@ class NMPCController(StateFeedbackController):
         uref = self._uref(t)
         traj, jac = self.predictor.predict(state, self._useq(z))
         e0 = self._errors(traj, ref_pose)
-        P, q, G = self._qp_data(jac, e0, z, uref)
+        P, q, G = (a.copy() for a in self._qp_data(jac, e0, z, uref))
         return {"P": P, "q": q, "lb": self._lb.copy(), "ub": self._ub.copy(), "G": G,
                 "e0": e0, "z0": z.copy(), "uref": uref, "qw": self._qw.copy(),
                 "rw": self._rw.copy(), "traj": traj, "cost": self._cost(e0, z, uref)}
 
-    def _qp_data(self, jac, e0, z, uref):
+    def _qp_data(self, jac, e0: np.ndarray, z: np.ndarray,
+                 uref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``P = 2 (G'QG + R)``, ``q = 2 (G'Q (e0 - G z) - R uref)`` and ``G`` (errors per
+        V) of the QP about ``z``, in work arrays that the next call overwrites."""
         Np_, n = self.Np, self._nerr
-        G = np.asarray(jac)[:, :n, :, :].reshape(n * Np_, 2 * Np_) @ self._M
-        QG = self._qw[:, None] * G
-        P = 2.0 * (G.T @ QG + self._Rdiag)
-        q = 2.0 * (QG.T @ (e0 - G @ z) - self._rw * uref)
+        # ndarray.dot, not matmul: on these few numbers matmul's dispatch costs several
+        # times the arithmetic. The rows of the weighted states are a view, (Np, n, 2 Np),
+        # times M per sample.
+        rows = np.asarray(jac)[:, :n].reshape(Np_, n, 2 * Np_)
+        rows.dot(self._M, out=self._G3)
+        G, QG = self._G, self._QG
+        np.multiply(self._qw2_col, G, out=QG)
+        P = self._GT.dot(QG, out=self._P)
+        P += self._Rdiag2
+        res = G.dot(z, out=self._res)
+        np.subtract(e0, res, out=res)
+        q = self._QGT.dot(res, out=self._q)
+        q -= self._rw2 * uref
         return P, q, G
 
     def start_candidates(self, t: float) -> list[tuple[str, np.ndarray]]:
@@ -787,11 +864,13 @@ class NMPCController(StateFeedbackController):
         uref = self._uref(t)
         traj, jac = self.predictor.predict(state, self._useq(z))
         e = self._errors(traj, ref_pose)
-        if not np.isfinite(e).all() or not np.isfinite(jac).all():
+        cost = self._cost(e, z, uref)
+        # A finite cost has finite errors (its weights are >= 0): e is tested only when
+        # the cost is not.
+        if (not math.isfinite(cost) and not np.isfinite(e).all()) or not _all_finite(jac):
             self._event(t, "prediction_fallback",
                         "predictor returned non-finite values; applied the shifted plan")
             return z, 0
-        cost = self._cost(e, z, uref)
         iters = 0
         for it in range(self.max_iterations):
             P, q, _ = self._qp_data(jac, e, z, uref)
@@ -809,7 +888,9 @@ class NMPCController(StateFeedbackController):
                 break
             z_new = res.x.clip(lb, ub)
             dz = z_new - z
-            if float(np.abs(dz).max()) < self.tolerance:
+            # max |dz| < tolerance (false for a NaN, as numpy's), on Python floats.
+            tol = self.tolerance
+            if all(abs(d) < tol for d in dz.tolist()):
                 z = z_new
                 break
             last = it == self.max_iterations - 1

@@ -187,6 +187,13 @@ class PersistentClarabel:
         self._flat = self._rows * self.n + self._cols
         self._pvals = np.empty(self._rows.size)
         self._b = np.empty(self.m + 2 * self.n)
+        # Views of b's parts, made once: slicing per call costs more than filling them.
+        self._b_h, self._b_ub = self._b[:self.m], self._b[self.m:self.m + self.n]
+        self._b_lb = self._b[self.m + self.n:]
+        # The bounds b was last sent with, as lists: constant bounds (the NMPC's) are
+        # then neither refilled nor sent again.
+        self._b_sent: tuple | None = None
+        self._solved = clarabel.SolverStatus.Solved
         self._solver = None
         self._G_pattern = None
 
@@ -230,7 +237,9 @@ class PersistentClarabel:
         """
         start = time.perf_counter()
         n, m = self.n, self.m
-        P = P.toarray() if sp.issparse(P) else np.asarray(P, dtype=float)
+        if not isinstance(P, np.ndarray):
+            P = P.toarray() if sp.issparse(P) else P
+        P = np.asarray(P, dtype=float)
         q = np.asarray(q, dtype=float)
         if P.shape != (n, n) or q.shape != (n,):
             raise ValueError(f"PersistentClarabel expects P ({n}, {n}) and q ({n},), "
@@ -238,43 +247,75 @@ class PersistentClarabel:
         if m and (G is None or h is None):
             raise ValueError(f"PersistentClarabel was built with {m} rows of G z <= h; "
                              f"pass G and h")
-        np.take(P, self._flat, out=self._pvals)
-        b = self._b
-        # Ufuncs into views of b: its parts are filled without temporaries.
-        if m:
-            np.minimum(np.asarray(h, dtype=float), _INF, out=b[:m])
-        if ub is None:
-            b[m:m + n] = _INF
-        else:
-            np.minimum(ub, _INF, out=b[m:m + n])
-        if lb is None:
-            b[m + n:] = _INF
-        else:
-            low = b[m + n:]
-            np.negative(lb, out=low)
-            np.minimum(low, _INF, out=low)
+        # The method, not np.take: its dispatch costs more than the copy of a few entries.
+        P.take(self._flat, out=self._pvals)
+        b = self._fill_b(lb, ub, h)
         try:
             if self._solver is None:
                 self._build(q, G)
-            elif m:
-                Gd = np.asarray(G.toarray() if sp.issparse(G) else G, dtype=float)
-                if np.any((Gd != 0) & ~self._G_pattern):
-                    raise ValueError("G has non-zeros outside the pattern of the first call")
-                self._solver.update(P=self._pvals, q=q, A=self._A_values(Gd), b=b)
             else:
-                self._solver.update(P=self._pvals, q=q, b=b)
+                self._update(q, G, b)
             res = self._solver.solve()
         except ValueError:
+            self._b_sent = None
             raise
         except Exception as exc:  # Clarabel raises on numerical trouble in some versions
+            self._b_sent = None
             return QPResult(None, False, f"{type(exc).__name__}: {exc}", PERSISTENT,
                             time.perf_counter() - start)
-        status = str(res.status)
         xs = res.x  # a list: checked in Python, faster than numpy for a few numbers
-        x = np.array(xs, dtype=float)
-        ok = res.status == self._clarabel.SolverStatus.Solved and all(map(math.isfinite, xs))
-        return QPResult(x, ok, status, PERSISTENT, time.perf_counter() - start,
+        ok = res.status == self._solved and all(map(math.isfinite, xs))
+        return QPResult(np.array(xs, dtype=float), ok, str(res.status), PERSISTENT,
+                        time.perf_counter() - start,
                         {"obj": res.obj_val, "iterations": res.iterations})
+
+    def _update(self, q: np.ndarray, G, b: np.ndarray | None) -> None:
+        """Send the new data (``b`` None: the bounds are those the solver has) to the
+        solver.
+
+        As lists: Clarabel reads a list's floats directly but an array's one numpy scalar
+        at a time, which costs several microseconds per call (more with cold caches, as
+        between the samples of a co-simulation).
+        """
+        data = {"P": self._pvals.tolist(), "q": q.tolist()}
+        if self.m:
+            Gd = np.asarray(G.toarray() if sp.issparse(G) else G, dtype=float)
+            if np.any((Gd != 0) & ~self._G_pattern):
+                raise ValueError("G has non-zeros outside the pattern of the first call")
+            data["A"] = self._A_values(Gd).tolist()
+            b = self._b
+        if b is not None:
+            data["b"] = b.tolist()
+        self._solver.update(**data)
+
+    def _fill_b(self, lb, ub, h) -> np.ndarray | None:
+        """Write ``b = [h; ub; -lb]`` (capped at ``_INF``, absent bounds as ``_INF``).
+
+        Returns
+        -------
+        ndarray or None
+            ``b``, or None when the bounds equal those of the last call (``b`` already
+            holds them and the solver has them).
+        """
+        sent = (None if h is None else np.asarray(h, dtype=float).tolist(),
+                None if ub is None else np.asarray(ub, dtype=float).tolist(),
+                None if lb is None else np.asarray(lb, dtype=float).tolist())
+        if sent == self._b_sent:
+            return None
+        # Ufuncs into views of b: its parts are filled without temporaries.
+        if self.m:
+            np.minimum(np.asarray(h, dtype=float), _INF, out=self._b_h)
+        if ub is None:
+            self._b_ub.fill(_INF)
+        else:
+            np.minimum(ub, _INF, out=self._b_ub)
+        if lb is None:
+            self._b_lb.fill(_INF)
+        else:
+            np.negative(lb, out=self._b_lb)
+            np.minimum(self._b_lb, _INF, out=self._b_lb)
+        self._b_sent = sent
+        return self._b
 
     def _A_values(self, Gd: np.ndarray) -> np.ndarray:
         # Values of A in its CSC storage order with the G block replaced.

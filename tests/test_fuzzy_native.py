@@ -108,14 +108,15 @@ def test_fixed_points_equal_numpy(base):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
     # Both kinds of answer were met: in range, and speeds beyond what 12 V reaches.
     assert found > 50 and missing > 5
-    s1 = nat.systems[0]
-    nat._native.bind(*nat.systems)
-    for head, target in (((0.2, 0.0), 0.2), ((0.0, 0.1), -0.3), ((0.5, 0.5), 5.0)):
-        u_c = nat._native.fixed_point(0, head, target)
-        u_p = _fixed_point_input(s1, head, target)
-        assert (u_c is None) == (u_p is None)
-        if u_c is not None:
-            assert u_c == pytest.approx(u_p, abs=1e-10)
+    s1, s2 = nat.systems
+    nat._native.bind(s1, s2)
+    for vn, wn in ((0.2, 0.0), (0.0, 0.1), (-0.5, 0.5), (3.0, 0.2)):
+        u_c = nat._native.steady_inputs(vn, wn)
+        u_p = (_fixed_point_input(s1, (vn, wn), vn), _fixed_point_input(s2, (wn, vn), wn))
+        for c, p in zip(u_c, u_p, strict=True):
+            assert (c is None) == (p is None)
+            if c is not None:
+                assert c == pytest.approx(p, abs=1e-10)
 
 
 @pytest.mark.parametrize("premise_rate", [1.0, 0.0])
@@ -159,16 +160,19 @@ def test_adaptation_equals_numpy_over_many_samples(base, premise_rate):
 
 
 def test_a_non_finite_sample_changes_nothing(base):
+    """A NaN target leaves its system as it was; the other system's step is taken."""
     nat, _ = pair(base)
     nat._native.bind(*nat.systems)
-    s1 = nat.systems[0]
+    s1, s2 = nat.systems
     before = (s1.ybar.copy(), s1.xbar.copy(), s1.sigma.copy(), s1.generation)
-    r = nat._native.adapt(0, (0.1, 0.0, 0.2), float("nan"), 0.92)
-    assert np.isnan(r)
+    generation2 = s2.generation
+    r1, r2 = nat._native.adapt_pair((0.1, 0.0, 0.2), float("nan"), (0.0, 0.1, 0.0), 0.3, 0.92)
+    assert np.isnan(r1) and np.isfinite(r2)
     np.testing.assert_array_equal(s1.ybar, before[0])
     np.testing.assert_array_equal(s1.xbar, before[1])
     np.testing.assert_array_equal(s1.sigma, before[2])
-    assert s1.generation == before[3]
+    assert s1.generation == before[3] and s2.generation == generation2 + 1
+    np.testing.assert_array_equal(s2.inv_sigma, 1.0 / s2.sigma)
 
 
 def test_evaluate_equals_the_reference_system(base):

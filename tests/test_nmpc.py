@@ -229,6 +229,83 @@ def test_gauss_newton_lowers_the_cost():
         assert ctrl.linearise(s, 0.0, zt)["cost"] >= c1 - 1e-9
 
 
+@pytest.mark.parametrize("kwargs", [{"Nc": 1}, {"Nc": 3, "Qv": (0.5, 0.2), "terminal_weight": 4.0}])
+def test_qp_data_equal_the_formulas(kwargs):
+    """The QP data built in place with the factor 2 folded into the weights equal
+    ``P = 2 (G'QG + R)`` and ``q = 2 (G'Q (e0 - G z) - R uref)`` written out, and a
+    later linearisation leaves an earlier one's arrays alone."""
+    ctrl = NMPCController(predictor="oracle", Np=5, **kwargs)
+    state = np.array([19.0, 24.0, np.pi / 2, 0.3, -0.1])
+    z = np.tile([3.0, 2.5], ctrl.Nc)
+    lin = ctrl.linearise(state, 0.0, z)
+    _, jac = ctrl.predictor.predict(state, ctrl._useq(z))
+    n, Np = ctrl._nerr, ctrl.Np
+    G = jac[:, :n].reshape(n * Np, 2 * Np) @ ctrl._M
+    QG = ctrl._qw[:, None] * G
+    np.testing.assert_allclose(lin["G"], G, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(lin["P"], 2.0 * (G.T @ QG + np.diag(ctrl._rw)), rtol=1e-13)
+    np.testing.assert_allclose(
+        lin["q"], 2.0 * (QG.T @ (lin["e0"] - G @ z) - ctrl._rw * lin["uref"]), rtol=1e-12)
+    kept = {k: lin[k].copy() for k in ("P", "q", "G")}
+    ctrl.linearise(state, 0.0, z + 1.0)
+    for k, v in kept.items():
+        np.testing.assert_array_equal(lin[k], v)
+
+
+@pytest.mark.parametrize("trajectory", [None, {"kind": "figure_eight", "amplitude": 4.0}])
+def test_reference_tables_equal_the_direct_evaluation(trajectory):
+    """The reused reference rows and model voltages equal the reference evaluated afresh
+    at every instant, for a circle (constant velocities) and a figure eight (not), over
+    consecutive samples and after the trajectory changes."""
+    from components.references import feedforward_float
+    from components.robot_model import steady_state_voltages_float
+
+    ctrl = NMPCController(predictor="fuzzy", trajectory=trajectory,
+                          fuzzy={"n_samples": 300})
+
+    def direct(t):
+        at = ctrl.trajectory.at_float
+        pose = np.array([[at(t + dt)[k] for k in ("x", "y", "theta")] for dt in ctrl._t_pred])
+        r = at(t)
+        u = np.array(feedforward_float(r, ctrl.model))
+        held = ctrl.predictor.steady_voltages(r["v"], r["omega"])
+        if held is not None and all(map(math.isfinite, held)):
+            u += np.array(held) - steady_state_voltages_float(ctrl.model, r["v"], r["omega"])
+        return pose, u
+
+    for k in range(12):
+        if k == 6:
+            ctrl.set_parameters({"trajectory": {"kind": "circle", "radius": 3.0}})
+        t = 0.1 * k
+        pose, u = direct(t)
+        np.testing.assert_array_equal(ctrl._ref_pose_now(t), pose)
+        np.testing.assert_array_equal(ctrl._uref_now(t), u)
+
+
+@pytest.mark.parametrize("where", ["pose", "velocity_jacobian"])
+def test_non_finite_prediction_falls_back(where):
+    """A NaN in the predicted pose, or only in the Jacobian rows of the velocities (which
+    the pose cost does not read), is caught before any QP."""
+    ctrl = NMPCController(predictor="oracle")
+    real = ctrl.predictor.predict
+
+    def broken(state, u_seq):
+        traj, jac = real(state, u_seq)
+        if where == "pose":
+            traj = traj.copy()
+            traj[2, 0] = np.nan
+        else:
+            jac = jac.copy()
+            jac[1, 3, 0, 0] = np.nan
+        return traj, jac
+
+    ctrl.predictor.predict = broken
+    z0 = np.array([3.0, 2.0])
+    z, iters = ctrl.solve(np.array([19.0, 24.0, np.pi / 2, 0.0, 0.0]), 0.0, z0)
+    assert iters == 0 and ctrl.events[-1]["kind"] == "prediction_fallback"
+    np.testing.assert_array_equal(z, z0)
+
+
 # -- failures ----------------------------------------------------------------------
 def test_forced_solver_failure_falls_back(monkeypatch):
     ctrl = NMPCController(predictor="oracle", Nc=2)

@@ -179,3 +179,26 @@ def test_checked_fast_path_switches_off_on_disagreement():
     assert s._persistent is None and s.events[0]["kind"] == "qp_fast_path_off"
     res = s.solve(P, q, -np.ones(2), np.ones(2))
     np.testing.assert_allclose(res.x, [0.5, -0.25], atol=1e-7)
+
+
+def test_persistent_bounds_resent_only_when_they_change():
+    """The persistent solver skips sending b when the bounds equal the last call's: the
+    same bounds again, new values, values changed in place in the same arrays, other
+    arrays and back must all give qpsolvers' solutions."""
+    rng = np.random.default_rng(5)
+    n = 3
+    pc = PersistentClarabel(n)
+    lb, ub = -np.ones(n), np.ones(n)
+    for k in range(24):
+        P, q, _, _ = _random_qp(rng, n)
+        if k % 6 == 2:
+            lb, ub = lb * 0.5, ub * 2.0            # new arrays, new values
+        elif k % 6 == 4:
+            lb[1] = -0.1                          # the same array, changed in place
+            ub[0] = 0.2
+        bounds = (-50.0 * np.ones(n), 50.0 * np.ones(n)) if k % 6 == 5 else (lb, ub)
+        a = pc.solve(P, q, *bounds)
+        b = solve_qp(P, q, *bounds, solver="clarabel")
+        assert a.success and b.success
+        np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+    assert pc._solver is not None
