@@ -24,6 +24,7 @@ the same parameters, and :meth:`Trajectory.spec` gives back the TOML-style table
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping
 
 import numpy as np
@@ -241,11 +242,16 @@ class Circle(Trajectory):
         }
 
     def at_float(self, t: float) -> dict[str, float]:
-        a = self.omega * t + self.phase
-        return {"x": self.cx + self.radius * math.cos(a),
-                "y": self.cy + self.radius * math.sin(a),
-                "theta": self.omega * t + self._heading0,
-                "v": self.radius * abs(self.omega), "omega": self.omega,
+        # The controller evaluates this at every prediction step and the reference at
+        # every tick: ``w t`` is computed once for the angle and the heading (the same
+        # operations in the same order as :meth:`at`, so the same bits).
+        omega, radius = self.omega, self.radius
+        wt = omega * t
+        a = wt + self.phase
+        return {"x": self.cx + radius * math.cos(a),
+                "y": self.cy + radius * math.sin(a),
+                "theta": wt + self._heading0,
+                "v": radius * abs(omega), "omega": omega,
                 "dv": 0.0, "domega": 0.0}
 
 
@@ -432,6 +438,10 @@ def trajectory_parameter(value) -> Trajectory:
         raise ValueError(f"trajectory: {exc}") from None
 
 
+#: Packs the rates the feed-forward depends on, (v, omega, dv, domega), into bytes.
+_RATES = struct.Struct("4d")
+
+
 class ReferenceComponent:
     """Sampled co-simulation component publishing a reference and its feed-forward.
 
@@ -458,7 +468,13 @@ class ReferenceComponent:
         self.trajectory = make_trajectory(trajectory if trajectory is not None
                                           else {"kind": "circle"})
         self.model = RobotParameters.from_dict(model)
-        self._out = dict.fromkeys(self.outputs, 0.0)
+        #: Current outputs in the order of ``outputs`` (a tuple: handed out as it is).
+        self._values: tuple[float, ...] = (0.0,) * len(self.outputs)
+        # The last feed-forward (u_r, u_l) (V), the model it was computed for and the
+        # bytes of the (v, omega, dv, domega) it was computed from.
+        self._ff: tuple[float, float] = (0.0, 0.0)
+        self._ff_model: RobotParameters | None = None
+        self._ff_key = b""
 
     def initialize(self, t0: float, step: float) -> None:
         """Publish the values at ``t0`` (s)."""
@@ -502,14 +518,32 @@ class ReferenceComponent:
     def do_step(self, t: float, h: float) -> None:
         """Evaluate the reference at ``t`` (s)."""
         r = self.trajectory.at_float(float(t))
-        out = self._out
-        for k in ("x", "y", "theta", "v", "omega"):
-            out[k] = r[k]
-        out["u_r"], out["u_l"] = feedforward_float(r, self.model)
+        u_r, u_l = self._feedforward(r)
+        self._values = (r["x"], r["y"], r["theta"], r["v"], r["omega"], u_r, u_l)
+
+    def _feedforward(self, r: Mapping[str, float]) -> tuple[float, float]:
+        """:func:`feedforward_float` of ``r`` with the component's model, (V, V).
+
+        The voltages depend on ``v``, ``omega``, ``dv``, ``domega`` and the model only,
+        which stay the same over a circle or a line; they are computed again only when
+        one of them changes. The rates are compared as their bytes, so a value that
+        differs in any bit (0.0 and -0.0 included, which ``==`` would not tell apart)
+        counts as a change and the result is always the one computed from these very
+        floats.
+        """
+        key = _RATES.pack(r["v"], r["omega"], r.get("dv", 0.0), r.get("domega", 0.0))
+        if key != self._ff_key or self.model is not self._ff_model:
+            self._ff = feedforward_float(r, self.model)
+            self._ff_key, self._ff_model = key, self.model
+        return self._ff
+
+    def get_output_values(self) -> tuple[float, ...]:
+        """Current outputs in the order of :attr:`outputs` (the master's fast path)."""
+        return self._values
 
     def get_outputs(self) -> dict[str, float]:
         """Current outputs by name."""
-        return dict(self._out)
+        return dict(zip(self.outputs, self._values))
 
     def terminate(self) -> None:
         """Nothing to release."""

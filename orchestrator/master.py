@@ -78,6 +78,7 @@ names it, and the run counts as completed.
 from __future__ import annotations
 
 import math
+import operator
 import os
 import time as _time
 from collections.abc import Callable
@@ -86,7 +87,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ComponentError, ScenarioError, StopRequested
-from .observers import Observer
+from .observers import Observer, picker
 from .system import System
 
 __all__ = ["Master"]
@@ -113,6 +114,9 @@ class Master:
         self.system = system
         sc = system.scenario
         self.scenario = sc
+        #: (start_time, stop_time - start_time, n_ticks) of :meth:`time_of`, looked up
+        #: twice a tick.
+        self._clock = (sc.start_time, sc.stop_time - sc.start_time, sc.n_ticks)
         self.observers = list(observers)
         #: Time (s) of the last recorded row, None before the first.
         self.last_recorded: float | None = None
@@ -146,6 +150,10 @@ class Master:
             e.bind()
         self._sampled = [e for e in self._entries if e.sampled]
         self._continuous = [e for e in self._entries if not e.sampled]
+        # Under Jacobi the values as they were when the tick began are copied for the
+        # components that read them; a side where nobody reads inputs needs no copy.
+        self._sampled_read = any(e.in_idx for e in self._sampled)
+        self._continuous_read = any(e.in_idx for e in self._continuous)
         self._pending: dict[int, list[_Entry]] = {}
         self._plans: list = []
         #: components in processes of their own whose steps may run at once
@@ -235,8 +243,8 @@ class Master:
         steps this rounds once instead of accumulating, and tick ``N`` is the stop time
         exactly (140 ticks of 0.01 s end at 1.4, not 1.4000000000000001).
         """
-        sc = self.scenario
-        return sc.start_time + (sc.stop_time - sc.start_time) * n / sc.n_ticks
+        start, span, n_ticks = self._clock
+        return start + span * n / n_ticks
 
     @property
     def time(self) -> float:
@@ -368,22 +376,33 @@ class Master:
     def _publish(self, e: _Entry, t: float, read: Callable | None = None) -> None:
         vals = (read or e.read)()
         if e.all_real:
-            if not all(map(math.isfinite, vals)):
+            # One finite sum says every value is finite (an infinite or NaN value makes
+            # the sum infinite or NaN); when it is not (or finite values overflow the
+            # sum, or cannot be added), the values are checked one by one as always.
+            try:
+                fine = math.isfinite(sum(vals))
+            except (TypeError, ValueError, ArithmeticError):
+                fine = False
+            if not fine and not all(map(math.isfinite, vals)):
                 for var, v in zip(e.comp.outputs, vals):
                     if not math.isfinite(v):
                         raise ComponentError(e.name, t, f"output {var!r} is {v!r} (not finite)")
         else:
             vals = e.convert(vals, t)
         values = self.values
-        for idx, v in zip(e.out_idx, vals):
-            values[idx] = v
+        out = e.out_slice
+        if out is not None and len(vals) == e.n_out:
+            values[out] = vals  # contiguous bus positions: one slice assignment
+        else:
+            for idx, v in zip(e.out_idx, vals):
+                values[idx] = v
 
     def _feed(self, e: _Entry, values: list[Any], force: bool = False) -> bool:
         """Set ``e``'s connected inputs from ``values``; True when they changed (or when
         ``force``), i.e. when outputs with direct feedthrough must be read again."""
         if not e.in_names:
             return False
-        new = [values[i] for i in e.in_idx]
+        new = list(e.take_in(values))
         if e.holds_inputs and not force and new == e.last_in:
             return False
         e.write(new)
@@ -422,7 +441,7 @@ class Master:
                                         "scenario_event", "message": f"events[{ev.index}] set "
                                         + ", ".join(f"{k} = {v!r}" for k, v in vals.items())})
                 current = None
-            snapshot = values if gs else list(values)
+            snapshot = values if gs or not self._sampled_read else list(values)
             started: list[_Entry] = []  # steps running in the components' own processes
             waiting: set[int] = set()  # the outputs they will publish
             for e in self._sampled:
@@ -438,7 +457,8 @@ class Master:
                         beacon.mark(n, e.index)
                     if e.in_loop:
                         e.saved = e.comp.get_state()
-                    self._feed(e, snapshot)
+                    if e.in_idx:  # a source (a reference, a schedule) has nothing to read
+                        self._feed(e, snapshot)
                     if e.parallel:
                         if len(started) >= self._max_parallel:
                             s = started.pop(0)  # as many in flight as workers allow
@@ -457,7 +477,7 @@ class Master:
                 current = s
                 s.comp.finish_step()
                 self._publish(s, t)
-            source = values if gs else list(values)
+            source = values if gs or not self._continuous_read else list(values)
             for e in self._continuous:
                 if n % e.ticks == 0:
                     current = e
@@ -758,7 +778,8 @@ class _Entry:
 
     __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
                  "read", "write", "kinds", "all_real", "holds_inputs", "last_in", "reread",
-                 "in_loop", "saved", "feedthrough", "index", "batched", "parallel")
+                 "in_loop", "saved", "feedthrough", "index", "batched", "parallel",
+                 "out_slice", "n_out", "take_in")
 
     def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx, kinds,
                  feedthrough):
@@ -768,8 +789,16 @@ class _Entry:
         self.step = step
         self.sampled = sampled
         self.out_idx = out_idx
+        self.n_out = len(out_idx)
+        #: The outputs' bus positions as a slice when they are contiguous (a component's
+        #: outputs are, as the bus lists them component by component), else None.
+        self.out_slice = slice(out_idx[0], out_idx[0] + len(out_idx)) \
+            if out_idx and out_idx == list(range(out_idx[0], out_idx[0] + len(out_idx))) \
+            else None
         self.in_names = in_names
         self.in_idx = in_idx
+        #: values -> the connected inputs' values, as a tuple (picked in C)
+        self.take_in = picker(in_idx)
         self.kinds = kinds
         self.all_real = all(k == "real" for k in kinds)
         self.feedthrough = feedthrough
@@ -805,10 +834,15 @@ class _Entry:
         else:
             names = tuple(comp.outputs)
             get = comp.get_outputs
+            if len(names) > 1:
+                pick = operator.itemgetter(*names)  # the values in C, as a tuple
 
-            def read():
-                outs = get()
-                return [outs[n] for n in names]
+                def read():
+                    return pick(get())
+            else:
+                def read():
+                    outs = get()
+                    return [outs[n] for n in names]
 
             self.read = read
         setter = getattr(comp, "input_setter", None)

@@ -27,10 +27,13 @@ The metrics read the whole signal bus, so a ``record`` list that leaves a signal
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from .observers import picker
 
 __all__ = ["TRACKING_KEYS", "TrackingMetrics", "jsonable"]
 
@@ -111,28 +114,44 @@ class TrackingMetrics:
         self._has_vel = None not in (i["v"], i["omega"], i["v_r"], i["omega_r"])
         self._has_head = None not in (i["theta"], i["theta_r"])
         self._u = [j for j in (i["u_r"], i["u_l"]) if j is not None]
+        # Each row is read through these: the columns picked in C, once per row, instead
+        # of a dict lookup and an index per value.
+        self._take_u = picker(self._u)
+        self._take_pos = picker([i["x"], i["x_r"], i["y"], i["y_r"]] if self._has_pos else [])
+        self._take_vel = picker([i["v"], i["v_r"], i["omega"], i["omega_r"]]
+                                if self._has_vel else [])
+        self._take_head = picker([i["theta"], i["theta_r"]] if self._has_head else [])
 
     def record(self, n: int, t: float, values: Sequence[Any]) -> None:
         """Accumulate the row (the tracking sums only on the controller's grid)."""
-        if self._u:
-            m = max(abs(values[j]) for j in self._u)
+        u = self._take_u(values)
+        if u:
+            m = max(map(abs, u))
             if self.max_abs_u is None or m > self.max_abs_u:
                 self.max_abs_u = float(m)
         if n % self.k:
             return
-        i = self._idx
         e2 = v2 = h2 = None
         if self._has_pos:
-            dx, dy = values[i["x"]] - values[i["x_r"]], values[i["y"]] - values[i["y_r"]]
+            x, x_r, y, y_r = self._take_pos(values)
+            dx, dy = x - x_r, y - y_r
             e2 = dx * dx + dy * dy
         if self._has_vel:
-            dv, dw = values[i["v"]] - values[i["v_r"]], values[i["omega"]] - values[i["omega_r"]]
+            v, v_r, omega, omega_r = self._take_vel(values)
+            dv, dw = v - v_r, omega - omega_r
             v2 = dv * dv + dw * dw
-            reverse = values[i["v"]] * values[i["v_r"]] < 0
+            reverse = v * v_r < 0
         if self._has_head:
-            d = values[i["theta"]] - values[i["theta_r"]]
+            theta, theta_r = self._take_head(values)
+            d = theta - theta_r
             d = math.pi - (math.pi - d) % _TWO_PI  # wrapped to (-pi, pi]
             h2 = d * d
+        if u:
+            # The same for every window: computed once. The bus holds finite numbers
+            # only (the master refuses others), so "some |u| >= limit" is "max |u| >=
+            # limit".
+            effort = sum(map(operator.mul, u, u)) * self.T
+            saturated = self.u_limit is not None and m >= self.u_limit
         for w in self.windows.values():
             if t < w.start - 1e-12:
                 continue
@@ -144,11 +163,10 @@ class TrackingMetrics:
                 w.reverse += reverse
             if h2 is not None:
                 w.head2.append(h2)
-            if self._u:
-                w.effort += sum(values[j] * values[j] for j in self._u) * self.T
+            if u:
+                w.effort += effort
                 w.u_n += 1
-                if self.u_limit is not None and any(abs(values[j]) >= self.u_limit
-                                                    for j in self._u):
+                if saturated:
                     w.saturated += 1
 
     def close(self) -> None:

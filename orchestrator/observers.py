@@ -26,14 +26,17 @@ from __future__ import annotations
 
 import csv
 import io
+import operator
 import os
-from collections.abc import Sequence
+import struct
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["CsvWriter", "MemoryRecorder", "Observer", "PlotBuffer", "read_signals_csv"]
+__all__ = ["CsvWriter", "MemoryRecorder", "Observer", "PlotBuffer", "picker",
+           "read_signals_csv"]
 
 #: Value kinds on the bus; see :mod:`orchestrator.system`.
 KINDS = ("real", "integer", "boolean", "string")
@@ -57,6 +60,20 @@ def _select(signals: Sequence[str], names: Sequence[str] | None) -> list[int]:
         return list(range(len(signals)))
     index = {s: i for i, s in enumerate(signals)}
     return [index[n] for n in names]
+
+
+def picker(idx: Sequence[int]) -> Callable[[Sequence[Any]], tuple]:
+    """A function ``values -> (values[i] for i in idx)`` as a tuple.
+
+    ``operator.itemgetter`` picks the columns in C, a few times faster than a list
+    comprehension per row; it returns a bare value for one index, hence the cases.
+    """
+    if not idx:
+        return lambda values: ()
+    if len(idx) == 1:
+        (i,) = idx
+        return lambda values: (values[i],)
+    return operator.itemgetter(*idx)
 
 
 class CsvWriter:
@@ -96,15 +113,15 @@ class CsvWriter:
             raise OSError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") \
                 from None
         self._write(_csv_line(["time", *names]))
-        idx = self._idx
+        take = picker(self._idx)
         if all(k == "real" for k in kinds_sel):
             def fmt(t, values):
-                return ",".join([repr(t), *[repr(values[i]) for i in idx]]) + "\n"
+                return ",".join([repr(t), *map(repr, take(values))]) + "\n"
         else:
             conv = [_CONVERT[k] for k in kinds_sel]
 
             def fmt(t, values):
-                return ",".join([repr(t), *[c(values[i]) for c, i in zip(conv, idx)]]) + "\n"
+                return ",".join([repr(t), *[c(v) for c, v in zip(conv, take(values))]]) + "\n"
         self._format = fmt
 
     def _write(self, text: str) -> None:
@@ -166,6 +183,9 @@ class MemoryRecorder:
     Reals are kept as float64, booleans as bool, integers and strings as Python objects
     (integers come out as int64 arrays when every value fits, so an FMI 3 UInt64 above
     2**63 - 1 is kept exactly).
+
+    A row's reals are written into the array's memory by one ``struct`` pack (the same
+    float64 values a numpy row assignment stores, at a fraction of its per-call cost).
     """
 
     def __init__(self, max_rows: int, columns: Sequence[str] | None = None) -> None:
@@ -179,6 +199,10 @@ class MemoryRecorder:
         self._real = np.zeros((0, 0))
         self._other: list[tuple[int, np.ndarray]] = []
         self._other_names: list[str] = []
+        self._take = picker(())
+        self._pack_row = None
+        self._time_view = memoryview(self._time)
+        self._real_view = memoryview(self._real)
 
     def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
         """Allocate the arrays."""
@@ -192,6 +216,13 @@ class MemoryRecorder:
         self._other = [(i, np.empty(self.max_rows, dtype=dtypes[kinds[i]]))
                        for i in idx if kinds[i] != "real"]
         self._other_names = [signals[i] for i, _ in self._other]
+        self._take = picker(self._real_idx)
+        # Packs one row of reals into self._real at a byte offset; native float64, so
+        # the bytes are those of the floats themselves.
+        self._pack_row = struct.Struct(f"@{len(self._real_idx)}d").pack_into
+        self._row_bytes = 8 * len(self._real_idx)
+        self._time_view = memoryview(self._time)
+        self._real_view = memoryview(self._real)
 
     def record(self, n: int, t: float, values: Sequence[Any]) -> None:
         """Store the row."""
@@ -199,9 +230,9 @@ class MemoryRecorder:
         if k >= self.max_rows:
             raise RuntimeError(f"the in-memory results hold {self.max_rows} rows; the run "
                                "produced more")
-        self._time[k] = t
+        self._time_view[k] = t
         if self._real_idx:
-            self._real[k] = [values[i] for i in self._real_idx]
+            self._pack_row(self._real_view, k * self._row_bytes, *self._take(values))
         for i, arr in self._other:
             arr[k] = values[i]
         self.n_rows = k + 1
@@ -250,19 +281,22 @@ class PlotBuffer:
         self.stride = 1
         self.names: list[str] = []
         self._idx: list[int] = []
-        self._rows: list[list[float]] = []
+        self._take = picker(())
+        #: Kept rows ``(t, value, ...)``.
+        self._rows: list[tuple[float, ...]] = []
         self._seen = 0
-        self._last: list[float] | None = None
+        self._last: tuple[float, ...] | None = None
 
     def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
         """Choose the columns that exist and are real."""
         index = {s: i for i, s in enumerate(signals)}
         self.names = [c for c in self.wanted if c in index and kinds[index[c]] == "real"]
         self._idx = [index[c] for c in self.names]
+        self._take = picker(self._idx)
 
     def record(self, n: int, t: float, values: Sequence[Any]) -> None:
         """Keep the row if it falls on the current stride."""
-        row = [t, *[values[i] for i in self._idx]]
+        row = (t, *self._take(values))
         self._last = row
         if self._seen % self.stride == 0:
             self._rows.append(row)

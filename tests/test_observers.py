@@ -126,3 +126,91 @@ def test_tracking_metrics_missing_signals_are_none():
     r = m.result()
     assert r["mse_position"] is None and r["mse_velocity"] is None and r["max_abs_u"] is None
     assert r["n_samples"] == 1
+
+
+def _naive_csv_row(t, values, idx):
+    """A row as the plain formula writes it."""
+    return ",".join([repr(t), *[repr(values[i]) for i in idx]]) + "\n"
+
+
+def test_csv_rows_are_the_picked_columns_in_order(tmp_path):
+    """The columns picked in the order asked for, each as its repr: a held float, signed
+    zeros, a mutable number changed in place, numpy scalars, ints and booleans."""
+    held = 0.1 + 0.2
+    box = np.array(1.5)  # a 0-d array: mutable, so never reused
+    rows = [[held, 0.0, box, np.float64(2.5)],
+            [held, -0.0, box, np.float64(2.5)],
+            [held, 0.0, box, 7],
+            [1e-310, float("1e300") * 10, box, True]]
+    w = CsvWriter(tmp_path / "s.csv", columns=["b", "a", "c", "d"])
+    signals = ["a", "b", "c", "d"]
+    w.start(signals, ["real"] * 4, 0.0)
+    want = "time,b,a,c,d\n"
+    for n, row in enumerate(rows):
+        if n == 2:
+            box[()] = -3.25
+        values = [row[1], row[0], row[2], row[3]]
+        want += _naive_csv_row(0.02 * n, values, [1, 0, 2, 3])
+        w.record(n, 0.02 * n, values)
+    w.close()
+    assert (tmp_path / "s.csv").read_text() == want
+
+
+def _naive_memory_row(arr, k, values, idx):
+    arr[k] = [values[i] for i in idx]
+
+
+@pytest.mark.parametrize("columns", [None, ["b"], ["c", "a"]])
+def test_memory_recorder_stores_the_bits_of_a_numpy_row_assignment(columns):
+    """The packed rows are what ``array[k] = [values...]`` stored, bit for bit, for the
+    numbers a real signal may hold (floats, ints, bools, numpy scalars)."""
+    signals = ["a", "b", "c"]
+    rows = [[0.1, -0.0, 5e-324], [np.float64(1 / 3), 7, True], [np.float32(0.1), 2**60 + 1,
+                                                                   -1e308]]
+    m = MemoryRecorder(len(rows), columns)
+    m.start(signals, ["real"] * 3, 0.0)
+    idx = list(range(3)) if columns is None else [signals.index(c) for c in columns]
+    want = np.empty((len(rows), len(idx)))
+    for k, row in enumerate(rows):
+        m.record(k, 0.5 * k, row)
+        _naive_memory_row(want, k, row, idx)
+    t, sig = m.arrays()
+    assert t.tobytes() == np.array([0.0, 0.5, 1.0]).tobytes()
+    for j, name in enumerate(m.names):
+        assert sig[name].tobytes() == want[:, j].tobytes(), name
+
+
+def test_tracking_metrics_sums_are_the_sequential_formulas_bit_for_bit():
+    """The per-window sums in the order the rows come: effort ``(0 + u_r^2 + u_l^2) T``
+    added row by row, saturation ``any |u| >= limit`` (ties with the limit included)."""
+    rng = np.random.default_rng(7)
+    names = [f"plant.{v}" for v in ("x", "y", "theta", "v", "omega")] + \
+            [f"ref.{v}" for v in ("x", "y", "theta", "v", "omega")] + ["ctl.u_r", "ctl.u_l"]
+    n = 400
+    data = rng.normal(size=(n, len(names))).tolist()
+    lim = 12.0 * (1.0 - 1e-9)
+    for k in range(0, n, 7):
+        data[k][10 + k % 2] = -lim if k % 3 else lim  # exactly at the limit
+    m = TrackingMetrics("plant", "ref", "ctl", sample_ticks=3, sample_step=0.1,
+                        settle_time=1.0, windows={"late": 4.0}, u_limit=12.0)
+    m.start(names, ["real"] * len(names), 0.0)
+    effort = {"": 0.0, "_late": 0.0}
+    saturated = {"": 0, "_late": 0}
+    biggest = None
+    for k, row in enumerate(data):
+        t = 0.02 * k
+        m.record(k, t, row)
+        u = row[10:]
+        big = max(abs(v) for v in u)
+        biggest = big if biggest is None or big > biggest else biggest
+        if k % 3:
+            continue
+        for suffix, start in (("", 1.0), ("_late", 4.0)):
+            if t >= start - 1e-12:
+                effort[suffix] += sum(v * v for v in u) * 0.1
+                saturated[suffix] += any(abs(v) >= lim for v in u)
+    r = m.result()
+    for suffix in effort:
+        assert r[f"control_effort{suffix}"] == effort[suffix]
+        assert r[f"saturation_fraction{suffix}"] == saturated[suffix] / r[f"n_samples{suffix}"]
+    assert saturated[""] > 0 and r["max_abs_u"] == biggest

@@ -328,3 +328,94 @@ def test_a_plot_failure_keeps_the_run(tmp_path, monkeypatch):
     assert res.ok
     m = json.loads((out / "metrics.json").read_text())
     assert m["events"][-1]["kind"] == "plot_failed" and "no display" in m["events"][-1]["message"]
+
+
+EMITTER = '''
+import math
+
+
+class Emitter:
+    """Outputs a, b, c: row k of ``rows`` at its k-th step (strings: float("inf") etc.)."""
+
+    sampled = True
+    inputs = ()
+    outputs = ("a", "b", "c")
+
+    def __init__(self, rows, fast=False):
+        named = {"text": "text", "none": None}
+        self.rows = [[(named[v] if v in named else float(v)) if isinstance(v, str) else v
+                      for v in r] for r in rows]
+        self.k = 0
+        if fast:
+            self.get_output_values = lambda: list(self.rows[min(self.k, len(self.rows) - 1)])
+
+    def initialize(self, t0, step):
+        self.k = 0
+
+    def set_inputs(self, values):
+        pass
+
+    def do_step(self, t, h):
+        self.k = int(round(t / h))
+
+    def get_outputs(self):
+        return dict(zip(self.outputs, self.rows[min(self.k, len(self.rows) - 1)]))
+
+    def terminate(self):
+        pass
+'''
+
+
+@pytest.fixture(scope="module")
+def emitter_dir(tmp_path_factory):
+    """A folder holding the Emitter's module (one per run: a module is imported once)."""
+    folder = tmp_path_factory.mktemp("emitter")
+    (folder / "emitter_mod.py").write_text(EMITTER)
+    return folder
+
+
+def _emit(tmp_path, folder, rows, fast):
+    text = f"""
+[simulation]
+stop_time = {0.1 * (len(rows) - 1)}
+base_step = 0.1
+[components.emitter]
+type = "emitter_mod:Emitter"
+step = 0.1
+parameters = {{ rows = {json.dumps(rows)}, fast = {str(fast).lower()} }}
+"""
+    sim = Simulation(load_scenario(write(tmp_path, text)), allow_modules=[folder])
+    return sim.run(progress=False)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_finite_check_accepts_an_overflowing_sum_of_finite_outputs(tmp_path, emitter_dir,
+                                                                   fast):
+    """The one-sum finite test fails on 1e308 + 1e308 = inf; the values are then checked
+    one by one and, all finite, recorded as they are."""
+    rows = [[1.0, 2.0, 3.0], [1e308, 1e308, -1.0], [-1e308, -1e308, 2.0], [0.5, 1, True]]
+    res = _emit(tmp_path, emitter_dir, rows, fast)
+    assert res.ok, res.error
+    assert [res.signals[f"emitter.{v}"].tolist() for v in "abc"] == \
+        [[r[j] for r in rows] for j in range(3)]
+
+
+@pytest.mark.parametrize("fast", [False, True])
+@pytest.mark.parametrize("bad, message", [
+    (["inf", 1.0, 2.0], "output 'a' is inf (not finite)"),
+    ([1.0, "-inf", "inf"], "output 'b' is -inf (not finite)"),
+    ([1.0, 2.0, "nan"], "output 'c' is nan (not finite)"),
+    ([1.0, "nan", "text"], "output 'b' is nan (not finite)"),
+    (["text", "nan", 1.0], "TypeError: must be real number, not str"),
+    ([1.0, "none", 2.0], "TypeError: must be real number, not NoneType"),
+])
+def test_non_finite_outputs_are_refused_naming_the_first(tmp_path, emitter_dir, fast, bad,
+                                                         message):
+    """Never a non-finite value on the bus: the error names the component, the first
+    bad output and the time, as the value-by-value check always did."""
+    res = _emit(tmp_path, emitter_dir, [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], bad], fast)
+    assert not res.ok
+    ev = [e for e in res.metrics["events"] if e["kind"] == "error"]
+    assert ev[0]["component"] == "emitter" and ev[0]["time"] == pytest.approx(0.2)
+    assert ev[0]["message"] == message
+    assert len(res.time) == 2  # the rows before the failing step

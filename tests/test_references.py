@@ -1,6 +1,7 @@
 """Reference trajectories, feed-forward voltages and the sampled source components."""
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from components.references import (
     Line,
     ReferenceComponent,
     Trajectory,
+    feedforward_float,
     feedforward_voltages,
     make_trajectory,
 )
@@ -195,3 +197,85 @@ def test_step_disturbance():
     assert d.get_outputs() == {"tau_d_v": 40.0, "tau_d_w": 8.0}
     with pytest.raises(ValueError, match="t_on"):
         StepDisturbance(t_on="soon")
+
+
+def _bits(*values: float) -> bytes:
+    return struct.pack(f"{len(values)}d", *values)
+
+
+class _Rates(Trajectory):
+    """A trajectory whose rates are given from outside (signed zeros included)."""
+
+    def __init__(self) -> None:
+        self.rates = (1.5, 0.2, 0.0, 0.0)
+
+    def at_float(self, t):
+        v, w, dv, dw = self.rates
+        return {"x": t, "y": 0.0, "theta": 0.0, "v": v, "omega": w, "dv": dv, "domega": dw}
+
+
+def _direct(comp: ReferenceComponent, t: float) -> tuple:
+    """The outputs as the component computed them before the feed-forward was kept."""
+    r = comp.trajectory.at_float(float(t))
+    return (r["x"], r["y"], r["theta"], r["v"], r["omega"], *feedforward_float(r, comp.model))
+
+
+@pytest.mark.parametrize("spec", [{"kind": "circle", "center": [10, 25], "omega": -0.3},
+                                  {"kind": "figure_eight", "amplitude": 4.0, "omega": 0.15},
+                                  {"kind": "line", "heading": 0.7, "speed": 0.8}])
+def test_reference_outputs_are_the_direct_computation_bit_for_bit(spec):
+    """Keeping the feed-forward between steps changes no bit, also when the rates move
+    (figure eight) and when an event changes the model or the trajectory mid-run."""
+    comp = ReferenceComponent(trajectory=spec, model={"m_c": 25.2, "K1": 8.64})
+    comp.initialize(0.0, 0.02)
+    for k in range(300):
+        t = 0.02 * k
+        if k == 100:
+            comp.set_parameters({"model": {"m_c": 30.0}})
+        if k == 200:
+            comp.set_parameters({"trajectory": {"kind": "circle", "radius": 3.0}})
+        comp.do_step(t, 0.02)
+        values = comp.get_output_values()
+        assert _bits(*values) == _bits(*_direct(comp, t)), t
+        assert comp.get_outputs() == dict(zip(comp.outputs, values))
+
+
+def test_reference_feedforward_tells_signed_zeros_apart(monkeypatch):
+    """-0.0 == 0.0, but the feed-forward of one is not taken for the other's: the kept
+    voltages are reused only for rates equal to the last bit and the same model."""
+    import components.references as references
+
+    calls = []
+
+    def counted(ref, model=None, tau_v=0.0, tau_w=0.0):
+        calls.append((ref["v"], ref["omega"], ref["dv"], ref["domega"]))
+        return feedforward_float(ref, model, tau_v, tau_w)
+
+    monkeypatch.setattr(references, "feedforward_float", counted)
+    comp = ReferenceComponent(trajectory=_Rates(), model={})
+    sequence = [(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (-0.0, 0.0, 0.0, 0.0),
+                (-0.0, 0.0, 0.0, 0.0), (-0.0, -0.0, 0.0, 0.0), (0.0, -0.0, -0.0, 0.0),
+                (0.0, -0.0, -0.0, -0.0), (1.5, 0.2, 0.0, 0.0), (1.5, 0.2, 0.0, 0.0)]
+    computed = []
+    for k, rates in enumerate(sequence):
+        comp.trajectory.rates = rates
+        before = len(calls)
+        comp.do_step(0.02 * k, 0.02)
+        computed.append(len(calls) > before)
+        assert _bits(*comp.get_output_values()) == _bits(*_direct(comp, 0.02 * k)), rates
+    assert computed == [True, False, True, False, True, True, True, True, False]
+    comp.set_parameters({"model": {"m_c": 30.0}})  # a new model: computed again
+    comp.do_step(1.0, 0.02)
+    assert len(calls) == 7 and _bits(*comp.get_output_values()) == _bits(*_direct(comp, 1.0))
+
+def test_circle_at_float_is_the_formula_bit_for_bit():
+    """``w t`` computed once for the angle and the heading gives the bits of the formula
+    written out (``w t + phase``, ``w t + heading0``)."""
+    for c in (Circle(), Circle(center=(-3.0, 1e3), radius=0.37, omega=-1.7, phase=2.9)):
+        for t in np.linspace(0.0, 1e4, 1001).tolist() + [1e-300, 12345.678901]:
+            a = c.omega * t + c.phase
+            want = (c.cx + c.radius * math.cos(a), c.cy + c.radius * math.sin(a),
+                    c.omega * t + c._heading0, c.radius * abs(c.omega), c.omega, 0.0, 0.0)
+            r = c.at_float(t)
+            assert _bits(*[r[k] for k in ("x", "y", "theta", "v", "omega", "dv",
+                                          "domega")]) == _bits(*want), t
