@@ -6,8 +6,9 @@ orchestrator (:class:`orchestrator.Simulation`, in-memory recording) three ways:
 
 - ``in_process``: ``isolation = "none"`` (the master's C batch stepper steps it);
 - ``fast``: ``isolation = "process"`` with the shared-memory step channel
-  (:mod:`orchestrator.fmi.host`: the child's C loop answers each step, the parent waits
-  in C, spinning while that pays and asleep on a futex otherwise);
+  (:mod:`orchestrator.fmi.host`: the master's C batch stepper posts each step's request,
+  the child's C loop answers it, the parent waits in C, spinning while that pays and
+  asleep on a futex otherwise);
 - ``pipe``: the same child with ``WMR_COSIM_NO_FAST_IPC=1``: one pipe round trip per
   step through Python on both sides (the fallback, and what isolation cost before).
 

@@ -58,14 +58,18 @@ class ChildProcess:
         What the child is, for messages (``"the FMU's process"``).
     died : callable
         Builds the exception raised when the child is gone, from the message.
+    env : dict, optional
+        The child's environment (default: this process's); ``PYTHONPATH`` gains the
+        project's folder either way.
     """
 
-    def __init__(self, module: str, label: str, died: Callable[[str], Exception]) -> None:
+    def __init__(self, module: str, label: str, died: Callable[[str], Exception],
+                 env: dict[str, str] | None = None) -> None:
         self.label = label
         self._error = died
         r_req, w_req = os.pipe()
         r_rep, w_rep = os.pipe()
-        env = dict(os.environ)
+        env = dict(os.environ if env is None else env)
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import builtins
 import json
+import os
 import struct
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from . import blas
 from .child import ChildProcess
 from .errors import ComponentError, ScenarioError
 from .fmi.protocol import CALL, ERR, STEP, STEPPED, WRITE
@@ -119,8 +121,10 @@ class ProcessComponent:
         self._terminated = False
         self.events: list = []
         self.step_times: list[float] = []
+        # One BLAS thread in the child too (orchestrator.blas says why).
         self._child = ChildProcess("orchestrator.python_host_child",
-                                   f"the process of component {name!r}", ComponentProcessDied)
+                                   f"the process of component {name!r}", ComponentProcessDied,
+                                   env=blas.child_environment(os.environ))
         # Sent now, answered in ready(): components of a system are built in parallel.
         self._child.send(CALL, json.dumps({"m": "open", "a": [
             type_path, params, name, source, folders, shared_values]}).encode())

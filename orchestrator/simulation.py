@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from . import child
+from . import blas, child
 from .errors import ComponentError, ScenarioError
 from .fmi.backend import keep_cwd
 from .master import Master
@@ -119,7 +119,13 @@ class Simulation:
         self._guard = threading.Lock()
         self._lock: OutputLock | None = None
         self._made_out_dir = False
-        self.system = build_system(scenario, allow_modules)
+        # Held until the results are final (orchestrator.blas says why).
+        self._blas = blas.one_thread()
+        try:
+            self.system = build_system(scenario, allow_modules)
+        except BaseException:
+            self._release_blas()
+            raise
         try:
             keep = keep_in_memory or self.out_dir is None
             n_rec = len(self.system.recorded)
@@ -139,8 +145,14 @@ class Simulation:
             self.system.terminate()
             if self._lock is not None:
                 self._lock.release()
+            self._release_blas()
             raise
         self._results: Results | None = None
+
+    def _release_blas(self) -> None:
+        if self._blas:
+            self._blas = False
+            blas.release()
 
     @contextlib.contextmanager
     def _exclusive(self):
@@ -218,6 +230,7 @@ class Simulation:
         """Terminate the components and close ``signals.csv`` (also done by :meth:`run`
         and :meth:`results`); stepping afterwards raises ``RuntimeError``."""
         self.master.close()
+        self._release_blas()
         if self._lock is not None:
             self._lock.release()
 
@@ -264,6 +277,7 @@ class Simulation:
         try:
             m.close()  # results are final: close the CSV, terminate the components
         finally:
+            self._release_blas()
             if self._lock is not None and self.out_dir is None:
                 self._lock.release()
         sc = self.scenario
@@ -319,6 +333,7 @@ class Simulation:
         """Give up before running: terminate the components and remove ``signals.csv``
         (and the output folder, if this simulation created it and it is empty)."""
         self.master.close()
+        self._release_blas()
         if self.out_dir is not None:
             for name in ("signals.csv", "metrics.json"):
                 (self.out_dir / name).unlink(missing_ok=True)

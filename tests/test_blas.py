@@ -1,0 +1,79 @@
+"""One BLAS thread while simulating (orchestrator/blas.py).
+
+A Simulation runs BLAS on one thread from its construction until its results are final,
+and restores the earlier thread counts after; a user who set a thread count keeps it;
+isolated Python components start with one BLAS thread.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from orchestrator import Simulation, blas, load_scenario
+from orchestrator.errors import ScenarioError
+
+threadpoolctl = pytest.importorskip("threadpoolctl")
+
+
+def blas_threads() -> set[int]:
+    return {i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
+
+
+@pytest.fixture
+def no_user_choice(monkeypatch):
+    for name in blas.ENV:
+        monkeypatch.delenv(name, raising=False)
+
+
+@pytest.fixture
+def two_threads():
+    """BLAS on two threads, as on a 2-core machine by default (restored after)."""
+    import scipy.linalg  # noqa: F401  (its BLAS loaded too)
+
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        yield
+
+
+def short_case1():
+    return load_scenario("paper_case1", ["simulation.stop_time=0.4"])
+
+
+def test_one_thread_from_construction_to_the_results(no_user_choice, two_threads):
+    sim = Simulation(short_case1(), plots=False)
+    assert blas_threads() == {1}
+    res = sim.run(progress=False)
+    assert res.ok, res.error
+    assert blas_threads() == {2}
+    sim.close()  # releasing twice gives nothing back twice
+    assert blas_threads() == {2}
+
+
+def test_the_last_simulation_restores(no_user_choice, two_threads):
+    a = Simulation(short_case1(), plots=False)
+    b = Simulation(short_case1(), plots=False)
+    a.run(progress=False)
+    assert blas_threads() == {1}  # b still runs
+    b.run(progress=False)
+    assert blas_threads() == {2}
+
+
+def test_a_failed_construction_gives_the_limit_back(no_user_choice, two_threads):
+    sc = load_scenario("paper_case1", ['components.controller.type="os:system"'])
+    with pytest.raises(ScenarioError, match="not allowed"):
+        Simulation(sc, plots=False)
+    assert blas_threads() == {2}
+
+
+def test_a_thread_count_the_user_chose_is_kept(monkeypatch, two_threads):
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    sim = Simulation(short_case1(), plots=False)
+    assert blas_threads() == {2}
+    sim.run(progress=False)
+    assert blas_threads() == {2}
+
+
+def test_component_processes_get_one_thread():
+    env = blas.child_environment({"PATH": "/bin"})
+    assert all(env[name] == "1" for name in blas.ENV) and env["PATH"] == "/bin"
+    chosen = blas.child_environment({"OMP_NUM_THREADS": "4"})
+    assert chosen == {"OMP_NUM_THREADS": "4"}
