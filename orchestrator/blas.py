@@ -35,7 +35,8 @@ def _user_chose(env: Mapping[str, str]) -> bool:
 
 def one_thread() -> bool:
     """Limit the BLAS libraries loaded in this process to one thread (held until the
-    matching :func:`release`; limits are counted, the first one sets them).
+    matching :func:`release`; limits are counted, the first one sets them, on the
+    libraries loaded by then: numpy's, and scipy's once scipy.linalg was imported).
 
     Returns
     -------
@@ -53,10 +54,6 @@ def one_thread() -> bool:
                 from threadpoolctl import threadpool_limits
             except ImportError:
                 return False
-            # scipy carries a BLAS of its own, loaded with scipy.linalg: loaded first, so
-            # that the limit covers it too (the components load it anyway).
-            import scipy.linalg  # noqa: F401
-
             _LIMITER = threadpool_limits(limits=1, user_api="blas")
         _HOLDERS += 1
         return True

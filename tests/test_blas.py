@@ -15,8 +15,14 @@ from orchestrator.errors import ScenarioError
 threadpoolctl = pytest.importorskip("threadpoolctl")
 
 
+_BEFORE: set[str] = set()  # the BLAS libraries loaded when the limit is first set
+
+
 def blas_threads() -> set[int]:
-    return {i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"}
+    """Thread counts of the BLAS libraries loaded before the simulations (numpy's: the
+    limit covers what is loaded when it is set)."""
+    return {i["num_threads"] for i in threadpoolctl.threadpool_info()
+            if i["user_api"] == "blas" and i["filepath"] in _BEFORE}
 
 
 @pytest.fixture
@@ -28,9 +34,11 @@ def no_user_choice(monkeypatch):
 @pytest.fixture
 def two_threads():
     """BLAS on two threads, as on a 2-core machine by default (restored after)."""
-    import scipy.linalg  # noqa: F401  (its BLAS loaded too)
-
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        _BEFORE.clear()
+        _BEFORE.update(i["filepath"] for i in threadpoolctl.threadpool_info()
+                       if i["user_api"] == "blas")
+        assert _BEFORE
         yield
 
 
