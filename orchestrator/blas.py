@@ -27,6 +27,9 @@ ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 _LOCK = threading.Lock()
 _HOLDERS = 0
 _LIMITER = None  # threadpoolctl's limiter while a simulation holds the limit
+# threadpoolctl's view of the loaded libraries, made once: finding them takes
+# milliseconds, setting their thread counts microseconds.
+_CONTROLLER = None
 
 
 def _user_chose(env: Mapping[str, str]) -> bool:
@@ -36,7 +39,8 @@ def _user_chose(env: Mapping[str, str]) -> bool:
 def one_thread() -> bool:
     """Limit the BLAS libraries loaded in this process to one thread (held until the
     matching :func:`release`; limits are counted, the first one sets them, on the
-    libraries loaded by then: numpy's, and scipy's once scipy.linalg was imported).
+    libraries loaded when a simulation first asked: numpy's, and scipy's if
+    scipy.linalg was imported by then).
 
     Returns
     -------
@@ -45,16 +49,18 @@ def one_thread() -> bool:
         when nothing was changed: one of :data:`ENV` is set, or ``threadpoolctl`` is
         missing.
     """
-    global _HOLDERS, _LIMITER
+    global _HOLDERS, _LIMITER, _CONTROLLER
     if _user_chose(os.environ):
         return False
     with _LOCK:
         if _HOLDERS == 0:
-            try:
-                from threadpoolctl import threadpool_limits
-            except ImportError:
-                return False
-            _LIMITER = threadpool_limits(limits=1, user_api="blas")
+            if _CONTROLLER is None:
+                try:
+                    from threadpoolctl import ThreadpoolController
+                except ImportError:
+                    return False
+                _CONTROLLER = ThreadpoolController()
+            _LIMITER = _CONTROLLER.limit(limits=1, user_api="blas")
         _HOLDERS += 1
         return True
 

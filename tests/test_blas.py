@@ -15,14 +15,14 @@ from orchestrator.errors import ScenarioError
 threadpoolctl = pytest.importorskip("threadpoolctl")
 
 
-_BEFORE: set[str] = set()  # the BLAS libraries loaded when the limit is first set
-
-
 def blas_threads() -> set[int]:
-    """Thread counts of the BLAS libraries loaded before the simulations (numpy's: the
-    limit covers what is loaded when it is set)."""
-    return {i["num_threads"] for i in threadpoolctl.threadpool_info()
-            if i["user_api"] == "blas" and i["filepath"] in _BEFORE}
+    """Thread counts of numpy's BLAS (the limit covers the libraries loaded when a
+    simulation first asks; numpy's always is)."""
+    got = {i["num_threads"] for i in threadpoolctl.threadpool_info()
+           if i["user_api"] == "blas" and "numpy" in i["filepath"]}
+    if not got:
+        pytest.skip("numpy's BLAS is not a library of its own here")
+    return got
 
 
 @pytest.fixture
@@ -35,10 +35,6 @@ def no_user_choice(monkeypatch):
 def two_threads():
     """BLAS on two threads, as on a 2-core machine by default (restored after)."""
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
-        _BEFORE.clear()
-        _BEFORE.update(i["filepath"] for i in threadpoolctl.threadpool_info()
-                       if i["user_api"] == "blas")
-        assert _BEFORE
         yield
 
 
