@@ -18,6 +18,11 @@ import os
 import threading
 from collections.abc import Mapping
 
+try:
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # an install without it: thread counts are left as they are
+    ThreadpoolController = None
+
 __all__ = ["ENV", "child_environment", "one_thread", "release"]
 
 #: Environment variables that set BLAS and OpenMP thread counts; when any is set, the
@@ -55,9 +60,7 @@ def one_thread() -> bool:
     with _LOCK:
         if _HOLDERS == 0:
             if _CONTROLLER is None:
-                try:
-                    from threadpoolctl import ThreadpoolController
-                except ImportError:
+                if ThreadpoolController is None:
                     return False
                 _CONTROLLER = ThreadpoolController()
             _LIMITER = _CONTROLLER.limit(limits=1, user_api="blas")
