@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import operator
-import struct
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -55,7 +54,12 @@ from components import checks
 from components.base import StateFeedbackController
 from components.predictors import make_predictor
 from components.qp import QPSolver
-from components.references import Trajectory, feedforward_float, trajectory_parameter
+from components.references import (
+    OperatingPointMemo,
+    Trajectory,
+    feedforward_float,
+    trajectory_parameter,
+)
 from components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["NMPCConfig", "NMPCController"]
@@ -229,8 +233,14 @@ def _inertial(r: Mapping[str, float], model: RobotParameters) -> tuple[float, fl
 
 
 _TWO_PI = 2.0 * math.pi
-#: The bytes of the rates (v, omega, dv, domega) the model's voltages depend on.
-_RATES = struct.Struct("4d")
+
+
+def _model_voltages(r: Mapping[str, float],
+                    model: RobotParameters) -> tuple[float, float, float, float]:
+    """The model's feed-forward ``(u_r, u_l)`` and steady-state ``(m_r, m_l)`` voltages
+    (V) at the reference values ``r``."""
+    return (*feedforward_float(r, model),
+            *steady_state_voltages_float(model, r["v"], r["omega"]))
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -501,8 +511,9 @@ class NMPCController(StateFeedbackController):
         if not isinstance(own, RobotParameters) or own is model or own == model:
             own = None
         self._steady, self._own = steady, own
-        # The reference values that the model's voltages were last computed for.
-        self._model_key = b""
+        # The controller model's feed-forward (u_r, u_l) and steady-state (m_r, m_l)
+        # voltages (V) at a reference point.
+        self._model_voltages_at = OperatingPointMemo(_model_voltages)
 
     # -- run-time changes ------------------------------------------------------------
     def set_parameters(self, values: Mapping[str, Any]) -> None:
@@ -628,7 +639,7 @@ class NMPCController(StateFeedbackController):
         out = []
         for dt in self._t_ctrl:
             r = at(t + dt)
-            u_r, u_l, m_r, m_l = self._model_voltages_at(r)
+            u_r, u_l, m_r, m_l = self._model_voltages_at(r, model)
             if steady is not None:
                 # Shift the model's feed-forward by the predictor's own static map, so
                 # that the R term pulls towards what holds the reference *in the model
@@ -646,22 +657,6 @@ class NMPCController(StateFeedbackController):
                         u_l += p_l - q_l
             out.extend((u_r, u_l))
         return np.array(out)
-
-    def _model_voltages_at(self, r: Mapping[str, float]) -> tuple[float, float, float, float]:
-        """The controller model's feed-forward ``(u_r, u_l)`` and steady-state
-        ``(m_r, m_l)`` voltages (V) at the reference values ``r``.
-
-        Remembered for the last operating point: a reference of constant velocities
-        (the circle, a line) computes them once. The rates are compared as bytes, so
-        that any other bits (-0.0 for 0.0 included) compute them afresh.
-        """
-        key = _RATES.pack(r["v"], r["omega"], r.get("dv", 0.0), r.get("domega", 0.0))
-        if key != self._model_key:
-            model = self.model
-            self._model_voltages = (*feedforward_float(r, model),
-                                    *steady_state_voltages_float(model, r["v"], r["omega"]))
-            self._model_key = key
-        return self._model_voltages
 
     def _ref_pose(self, t: float) -> np.ndarray:
         """References at ``t + T .. t + Np T``: shape (Np, 3) (the pose), or (Np, 5)

@@ -442,6 +442,37 @@ def trajectory_parameter(value) -> Trajectory:
 _RATES = struct.Struct("4d")
 
 
+class OperatingPointMemo:
+    """``compute(ref, model)`` remembered for the last operating point.
+
+    Voltages that depend on the reference's ``v``, ``omega``, ``dv``, ``domega`` and on
+    the model only stay the same over a circle or a line: they are computed again only
+    when one of the rates or the model (by identity) changes. The rates are compared as
+    their bytes, so a value that differs in any bit (0.0 and -0.0 included, which ``==``
+    would not tell apart) counts as a change, and the result is always the one computed
+    from these very floats.
+
+    Parameters
+    ----------
+    compute : callable
+        ``compute(ref, model)``, e.g. :func:`feedforward_float`.
+    """
+
+    def __init__(self, compute) -> None:
+        self._compute = compute
+        self._key = b""
+        self._model: RobotParameters | None = None
+        self._value = None
+
+    def __call__(self, ref: Mapping[str, float], model: RobotParameters):
+        """``compute(ref, model)``, from memory when the operating point is the last."""
+        key = _RATES.pack(ref["v"], ref["omega"], ref.get("dv", 0.0), ref.get("domega", 0.0))
+        if key != self._key or model is not self._model:
+            self._value = self._compute(ref, model)
+            self._key, self._model = key, model
+        return self._value
+
+
 class ReferenceComponent:
     """Sampled co-simulation component publishing a reference and its feed-forward.
 
@@ -470,11 +501,7 @@ class ReferenceComponent:
         self.model = RobotParameters.from_dict(model)
         #: Current outputs in the order of ``outputs`` (a tuple: handed out as it is).
         self._values: tuple[float, ...] = (0.0,) * len(self.outputs)
-        # The last feed-forward (u_r, u_l) (V), the model it was computed for and the
-        # bytes of the (v, omega, dv, domega) it was computed from.
-        self._ff: tuple[float, float] = (0.0, 0.0)
-        self._ff_model: RobotParameters | None = None
-        self._ff_key = b""
+        self._feedforward = OperatingPointMemo(feedforward_float)
 
     def initialize(self, t0: float, step: float) -> None:
         """Publish the values at ``t0`` (s)."""
@@ -518,24 +545,8 @@ class ReferenceComponent:
     def do_step(self, t: float, h: float) -> None:
         """Evaluate the reference at ``t`` (s)."""
         r = self.trajectory.at_float(float(t))
-        u_r, u_l = self._feedforward(r)
+        u_r, u_l = self._feedforward(r, self.model)
         self._values = (r["x"], r["y"], r["theta"], r["v"], r["omega"], u_r, u_l)
-
-    def _feedforward(self, r: Mapping[str, float]) -> tuple[float, float]:
-        """:func:`feedforward_float` of ``r`` with the component's model, (V, V).
-
-        The voltages depend on ``v``, ``omega``, ``dv``, ``domega`` and the model only,
-        which stay the same over a circle or a line; they are computed again only when
-        one of them changes. The rates are compared as their bytes, so a value that
-        differs in any bit (0.0 and -0.0 included, which ``==`` would not tell apart)
-        counts as a change and the result is always the one computed from these very
-        floats.
-        """
-        key = _RATES.pack(r["v"], r["omega"], r.get("dv", 0.0), r.get("domega", 0.0))
-        if key != self._ff_key or self.model is not self._ff_model:
-            self._ff = feedforward_float(r, self.model)
-            self._ff_key, self._ff_model = key, self.model
-        return self._ff
 
     def get_output_values(self) -> tuple[float, ...]:
         """Current outputs in the order of :attr:`outputs` (the master's fast path)."""

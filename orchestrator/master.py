@@ -78,7 +78,6 @@ names it, and the run counts as completed.
 from __future__ import annotations
 
 import math
-import operator
 import os
 import time as _time
 from collections.abc import Callable
@@ -833,18 +832,8 @@ class _Entry:
             self.read = fast_read
         else:
             names = tuple(comp.outputs)
-            get = comp.get_outputs
-            if len(names) > 1:
-                pick = operator.itemgetter(*names)  # the values in C, as a tuple
-
-                def read():
-                    return pick(get())
-            else:
-                def read():
-                    outs = get()
-                    return [outs[n] for n in names]
-
-            self.read = read
+            get, pick = comp.get_outputs, picker(names)
+            self.read = lambda: pick(get())
         setter = getattr(comp, "input_setter", None)
         if callable(setter) and self.in_names:
             self.write = setter(tuple(self.in_names))

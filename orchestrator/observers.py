@@ -62,8 +62,9 @@ def _select(signals: Sequence[str], names: Sequence[str] | None) -> list[int]:
     return [index[n] for n in names]
 
 
-def picker(idx: Sequence[int]) -> Callable[[Sequence[Any]], tuple]:
-    """A function ``values -> (values[i] for i in idx)`` as a tuple.
+def picker(idx: Sequence[Any]) -> Callable[[Any], tuple]:
+    """A function ``values -> (values[i] for i in idx)`` as a tuple (indices into a
+    sequence, or keys of a mapping).
 
     ``operator.itemgetter`` picks the columns in C, a few times faster than a list
     comprehension per row; it returns a bare value for one index, hence the cases.
