@@ -447,7 +447,7 @@ class ProcessBackend:
                 raise KeyboardInterrupt(f"stopped while {what} was running; {child.label} "
                                         "was killed")
             rc = fast.wait(fast.addr, fast.spin_addr, seq, 0,
-                           POLL if left is None else min(POLL, left), fast.reply_fd)
+                           POLL if left is None else min(POLL, left), link.reply_fd)
             later = 1
 
     def last_outcome(self) -> StepOutcome:
@@ -561,7 +561,6 @@ class _Region:
                            wait_s=wait_s, reply_fd=reply_fd)
         self.link_addr = ctypes.addressof(self.link)
         self.pipes = 0
-        self.reply_fd = reply_fd
 
     @staticmethod
     def first_wait(timeout: float | None) -> float:
