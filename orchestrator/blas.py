@@ -6,10 +6,13 @@ hands some of them to its thread pool (numpy's ``A @ A.T`` becomes a threaded
 ``dsyrk``), and the pool's threads then spin waiting for more work before they sleep:
 in paper case 1 on a 2-core machine, a tenth of a second of a core per run, taken from
 the FMUs and components that run in processes of their own. So, unless the user chose
-a thread count (one of :data:`ENV` set), a :class:`orchestrator.Simulation` runs BLAS
-on one thread in its process from its construction until its results are final, and
-the processes it starts for isolated Python components are started with one BLAS
-thread. The earlier limits come back when the last simulation of the process ends.
+a thread count (one of :data:`ENV` set), a :class:`orchestrator.Simulation` with Python
+components in its own process runs BLAS on one thread there from its construction until
+its results are final, and the processes it starts for isolated Python components are
+started with one BLAS thread. The earlier limits come back when the last simulation of
+the process ends. A system of FMUs alone does no BLAS work in the tool's process (the
+master moves a few numbers per step) and is left alone: finding the BLAS libraries costs
+milliseconds of its set-up.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ try:
 except ImportError:  # an install without it: thread counts are left as they are
     ThreadpoolController = None
 
-__all__ = ["ENV", "child_environment", "one_thread", "release"]
+__all__ = ["ENV", "child_environment", "needed", "one_thread", "release"]
 
 #: Environment variables that set BLAS and OpenMP thread counts; when any is set, the
 #: user chose, and the thread counts are left alone.
@@ -39,6 +42,13 @@ _CONTROLLER = None
 
 def _user_chose(env: Mapping[str, str]) -> bool:
     return any(name in env for name in ENV)
+
+
+def needed(scenario) -> bool:
+    """Whether ``scenario`` (an :class:`orchestrator.scenario.Scenario`) runs Python
+    components in this process, the only ones of a system that call BLAS here."""
+    return any(spec.kind == "python" and spec.isolation != "process"
+               for spec in scenario.components.values())
 
 
 def one_thread() -> bool:

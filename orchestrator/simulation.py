@@ -119,8 +119,8 @@ class Simulation:
         self._guard = threading.Lock()
         self._lock: OutputLock | None = None
         self._made_out_dir = False
-        # Held until the results are final (orchestrator.blas says why).
-        self._blas = blas.one_thread()
+        # Held until the results are final (orchestrator.blas says why and when).
+        self._blas = blas.needed(scenario) and blas.one_thread()
         try:
             self.system = build_system(scenario, allow_modules)
         except BaseException:

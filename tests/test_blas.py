@@ -76,6 +76,25 @@ def test_a_thread_count_the_user_chose_is_kept(monkeypatch, two_threads):
     assert blas_threads() == {2}
 
 
+def test_a_system_of_fmus_alone_is_left_alone(no_user_choice, two_threads, tmp_path):
+    sc = tmp_path / "fmus.toml"
+    sc.write_text('name = "fmus"\n[simulation]\nstop_time = 0.1\nbase_step = 0.02\n'
+                  '[components.plant]\nfmu = "wmr"\nstep = 0.02\n')
+    sim = Simulation(load_scenario(sc), plots=False)
+    assert blas_threads() == {2}
+    assert sim.run(progress=False).ok
+    assert blas_threads() == {2}
+
+
+def test_python_components_in_processes_of_their_own_leave_this_one_alone(
+        no_user_choice, two_threads):
+    sc = load_scenario("paper_case1", ["simulation.stop_time=0.4",
+                                       'components.controller.isolation="process"',
+                                       'components.reference.isolation="process"'])
+    assert not blas.needed(sc)
+    assert blas.needed(short_case1())
+
+
 def test_component_processes_get_one_thread():
     env = blas.child_environment({"PATH": "/bin"})
     assert all(env[name] == "1" for name in blas.ENV) and env["PATH"] == "/bin"
