@@ -87,6 +87,16 @@ def _channel(backend) -> dict[str, Any]:
     return out
 
 
+def _mean_wake(waits: list[dict[str, Any]], side: str) -> str:
+    """The mean wake-up after a sleep over runs' wait counts (``side``: ``""`` for the
+    parent, ``"child_"``), as text."""
+    slept = sum(w[f"{side}slept"] for w in waits)
+    if not slept:
+        return "none"
+    total = sum(w[f"{side}wake_us"] * w[f"{side}slept"] for w in waits)
+    return f"{total / slept:.0f} us on average"
+
+
 def time_open_loop(scenario: Path, mode: str) -> tuple[float, dict[str, Any]]:
     """Seconds of the run loop of ``scenario`` in ``mode`` (see :data:`MODES`), and how
     the plant exchanged."""
@@ -179,11 +189,16 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
         waits = [c["waits"] for c in channels[key] if "waits" in c]
         if waits:
             n_ = {k: sum(w[k] for w in waits) for k in waits[0]}
+            parent, child = _mean_wake(waits, ""), _mean_wake(waits, "child_")
             notes.append(
                 f"fast channel, {label}, over all runs: the parent saw {n_['spun']} answers "
                 f"while spinning ({n_['late']} of them late) and {n_['slept']} after a "
-                f"sleep; the child saw {n_['child_spun']} requests while spinning "
-                f"({n_['child_late']} late) and {n_['child_slept']} after a sleep")
+                f"sleep (its wake-ups: {parent}); the child saw {n_['child_spun']} "
+                f"requests while spinning ({n_['child_late']} late) and "
+                f"{n_['child_slept']} after a sleep (its wake-ups: {child}). A "
+                "wake-up is the time from the other side's post to the sleeper running "
+                "again: a property of the machine (tens of us when a CPU has to come out "
+                "of idle), and what each sleep adds to a step")
     notes.append("load average (1, 5, 15 min) before: "
                  + ", ".join(f"{x:.2f}" for x in load_before) + "; after: "
                  + ", ".join(f"{x:.2f}" for x in load_after)

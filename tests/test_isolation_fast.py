@@ -92,6 +92,22 @@ def test_the_fast_path_is_used(tmp_path):
     assert waits["late"] <= waits["spun"]
 
 
+def test_the_wake_ups_after_sleeps_are_timed(tmp_path, monkeypatch):
+    """With no spinning on either side every wait is a sleep, and each side reports how
+    long its wake-ups took (the bench's notes explain slow steps with them)."""
+    import orchestrator.fmi.host as host
+
+    monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
+    monkeypatch.setitem(host._SPIN, "child_s", 0.0)
+    sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
+    assert sim.run(progress=False).ok
+    waits = b.ipc_waits
+    assert waits["spun"] == waits["child_spun"] == 0
+    assert waits["slept"] >= 30 and waits["child_slept"] >= 30
+    # a wake-up takes at least a system call and at most what a whole step may take
+    assert 0.1 < waits["wake_us"] < 1e6 and 0.1 < waits["child_wake_us"] < 1e6
+
+
 @pytest.mark.parametrize("fmu", ["wmr", "wmr3"])
 @pytest.mark.parametrize("events", ["", EVENTS], ids=["plain", "events"])
 def test_isolated_results_are_bit_identical(tmp_path, fmu, events):

@@ -527,12 +527,13 @@ class ProcessBackend:
         return True
 
     @property
-    def ipc_waits(self) -> dict[str, int] | None:
+    def ipc_waits(self) -> dict[str, float] | None:
         """How the waits for the shared region ended (None without it): answers seen
         while spinning (``spun``; ``late``: of them, seen late by a spin the scheduler had
-        interrupted) and answers that needed a sleep (``slept``), for this side, and the
-        same for the child's waits for requests (``child_spun``, ...: as the child
-        reports them, for information only)."""
+        interrupted), answers that needed a sleep (``slept``) and their mean wake-up
+        (``wake_us``: from the child's answer to this side running again, us), for this
+        side, and the same for the child's waits for requests (``child_spun``, ...: as
+        the child reports them, for information only)."""
         if self._fast is not None:
             return self._fast.counts()
         return self._waits
@@ -571,8 +572,8 @@ class _Region:
     def counts(self) -> dict[str, int]:
         """This side's wait counts and the child's (see :attr:`ProcessBackend.ipc_waits`)."""
         out = self.spin.counts()
-        child = (ctypes.c_uint64 * 3).from_address(self.addr + p.COUNTS_OFFSET)
-        out.update(zip(("child_spun", "child_late", "child_slept"), map(int, child)))
+        child = p.wait_counts(*(ctypes.c_uint64 * 4).from_address(self.addr + p.COUNTS_OFFSET))
+        out.update({f"child_{k}": v for k, v in child.items()})
         return out
 
     def close(self) -> None:

@@ -108,8 +108,8 @@ typedef struct {
     uint32_t child_asleep;  /* the child sleeps on bell */
     uint32_t pad2;
     double answered;        /* CLOCK_MONOTONIC (s) when it was answered */
-    uint64_t counts[3];     /* the child's wait counts (spun, late, slept; for reports) */
-    char pad3[64 - 48];
+    uint64_t counts[4];     /* the child's wait counts (spun, late, slept, wake_ns; reports) */
+    char pad3[64 - 56];
 } wmr_ipc_head;
 
 /* Adaptive spinning, one per side, in the process's own memory. Spinning pays when the
@@ -136,6 +136,8 @@ typedef struct {
     uint64_t spun;     /* answers seen while spinning */
     uint64_t late;     /* of them, seen late (the spinner had been descheduled) */
     uint64_t slept;    /* answers that needed a sleep */
+    uint64_t wake_ns;  /* their wake-ups summed: from the other side's time stamp to the
+                        * moment this side ran again (ns); what a sleep costs here */
 } wmr_spin;
 
 /* Value types of the outputs a reply carries (each one exact in a double). */
@@ -241,6 +243,13 @@ void wmr_spin_ran_out(wmr_spin *s) {
         s->runouts = 0;
         spin_missed(s);
     }
+}
+
+/* A sleeper woke at `seen` to an answer stamped `stamp` (s; the stamp comes from the other
+ * process, so only a lag of 0 to 1 s is counted). */
+static void woke(wmr_spin *s, double stamp, double seen) {
+    double lag = seen - stamp;
+    if (lag >= 0.0 && lag < 1.0) s->wake_ns += (uint64_t)(lag * 1e9);
 }
 
 /* A spinner saw the other side's word at `seen`, stamped `stamp` (s). */
@@ -352,7 +361,10 @@ int wmr_ipc_wait(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, int spin, double w
         if (rc == WAIT_PENDING) e = futex_wait(&r->ack, seq - 1u, ns);
         STORE(&r->parent_asleep, 0u);
         rc = answered(r, seq);
-        if (rc != WAIT_PENDING) return rc;
+        if (rc != WAIT_PENDING) {
+            woke(sp, r->answered, now_s());
+            return rc;
+        }
         struct pollfd pfd = {reply_fd, POLLIN, 0};
         if (poll(&pfd, 1, 0) > 0 && (pfd.revents & (POLLHUP | POLLERR | POLLNVAL))) {
             rc = answered(r, seq);
@@ -521,6 +533,7 @@ static int handle(wmr_ipc_head *r, const double *in, double *out, wmr_child *c, 
     r->counts[0] = c->spin.spun;
     r->counts[1] = c->spin.late;
     r->counts[2] = c->spin.slept;
+    r->counts[3] = c->spin.wake_ns;
     wmr_ipc_ack(r, req, CODE_DONE);
     return 0;
 }
@@ -576,6 +589,7 @@ int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) 
         if (LOAD(&r->pipe) != c->consumed) return SERVE_PIPE;
         if (req != done) {
             c->spin.slept++;
+            woke(&c->spin, r->posted, now_s());
             int rc = handle(r, in, out, c, req);
             if (rc) return rc;
             done = req;

@@ -52,7 +52,7 @@ MASK = 0xFFFFFFFF
 #: Where the child's words start in the head (bytes): ``ack``, then ``code`` (uint32 each);
 #: the parent's words fill the cache line before them.
 ACK_OFFSET = 64
-#: Where the child reports its own wait counts (three uint64: spun, late, slept).
+#: Where the child reports its own wait counts (four uint64: spun, late, slept, wake_ns).
 COUNTS_OFFSET = ACK_OFFSET + 24
 
 _SOURCE = Path(__file__).with_name("host_loop.c")
@@ -103,12 +103,20 @@ class Spin(ctypes.Structure):
                 ("backoff", ctypes.c_uint32), ("backoff_max", ctypes.c_uint32),
                 ("runouts", ctypes.c_uint32), ("runouts_max", ctypes.c_uint32),
                 ("spun", ctypes.c_uint64),
-                ("late", ctypes.c_uint64), ("slept", ctypes.c_uint64)]
+                ("late", ctypes.c_uint64), ("slept", ctypes.c_uint64),
+                ("wake_ns", ctypes.c_uint64)]
 
-    def counts(self) -> dict[str, int]:
+    def counts(self) -> dict[str, float]:
         """Answers seen while spinning (``spun``; ``late``: of them, after having been
-        descheduled), and answers that needed a sleep (``slept``)."""
-        return {"spun": int(self.spun), "late": int(self.late), "slept": int(self.slept)}
+        descheduled), answers that needed a sleep (``slept``), and the mean time from
+        the other side's time stamp to a sleeper's wake-up (``wake_us``, us)."""
+        return wait_counts(self.spun, self.late, self.slept, self.wake_ns)
+
+
+def wait_counts(spun: int, late: int, slept: int, wake_ns: int) -> dict[str, float]:
+    """The wait counts of one side as :meth:`Spin.counts` gives them."""
+    return {"spun": int(spun), "late": int(late), "slept": int(slept),
+            "wake_us": round(wake_ns / slept / 1e3, 1) if slept else 0.0}
 
 
 def spin(spin_s: float, policy: dict) -> Spin:
