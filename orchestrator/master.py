@@ -78,13 +78,13 @@ names it, and the run counts as completed.
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from .cores import usable_cores
 from .errors import ComponentError, ScenarioError, StopRequested
 from .observers import Observer, picker
 from .system import System
@@ -156,7 +156,7 @@ class Master:
         self._pending: dict[int, list[_Entry]] = {}
         self._plans: list = []
         #: components in processes of their own whose steps may run at once
-        self._max_parallel = sc.workers or _usable_cores()
+        self._max_parallel = sc.workers or usable_cores()
         self._pending_batches: dict[int, list] = {}
         self._stepped: list[_Entry] = []
         self._gauss_seidel = sc.algorithm == "gauss-seidel"
@@ -334,7 +334,7 @@ class Master:
                 candidates.setdefault(e.ticks, []).append((e, part))
         if not candidates or stepper() is None:
             return
-        cores = _usable_cores()
+        cores = usable_cores()
         for ticks, pairs in candidates.items():
             n = len(pairs)
             workers = self.scenario.workers or (min(cores, n // 4) if n >= 8 else 1)
@@ -746,12 +746,6 @@ class Master:
         return np.asarray(getattr(comp, "step_times", []) or [], dtype=float)
 
 
-def _usable_cores() -> int:
-    """Cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def _event_time(ev: dict[str, Any]) -> float:

@@ -92,6 +92,20 @@ def test_the_fast_path_is_used(tmp_path):
     assert waits["late"] <= waits["spun"]
 
 
+@pytest.mark.parametrize("cores", [1, 2])
+def test_a_child_spins_long_only_with_a_core_to_spare(tmp_path, monkeypatch, cores):
+    """One isolated FMU and two cores: its child may spin through a controller's sample;
+    on one core (or with as many isolated FMUs as cores) it spins only briefly."""
+    import orchestrator.fmi.host as host
+
+    monkeypatch.setattr(host, "usable_cores", lambda: cores)
+    sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
+    assert sim.run(progress=False).ok
+    want = host._SPIN["child_long_s"] if cores == 2 else host._SPIN["child_s"]
+    assert b.child_spin_s == want and host._SPIN["child_long_s"] > host._SPIN["child_s"]
+    assert b not in host._LIVE  # freed with the run
+
+
 def test_the_wake_ups_after_sleeps_are_timed(tmp_path, monkeypatch):
     """With no spinning on either side every wait is a sleep, and each side reports how
     long its wake-ups took (the bench's notes explain slow steps with them)."""
@@ -99,11 +113,13 @@ def test_the_wake_ups_after_sleeps_are_timed(tmp_path, monkeypatch):
 
     monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
     monkeypatch.setitem(host._SPIN, "child_s", 0.0)
+    monkeypatch.setitem(host._SPIN, "child_long_s", 0.0)
     sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
     assert sim.run(progress=False).ok
     waits = b.ipc_waits
     assert waits["spun"] == waits["child_spun"] == 0
-    assert waits["slept"] >= 30 and waits["child_slept"] >= 30
+    # (an answer already there at the first look, as after a preemption, is no sleep)
+    assert waits["slept"] >= 1 and waits["child_slept"] >= 1
     # a wake-up takes at least a system call and at most what a whole step may take
     assert 0.1 < waits["wake_us"] < 1e6 and 0.1 < waits["child_wake_us"] < 1e6
 

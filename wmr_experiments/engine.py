@@ -258,11 +258,10 @@ def dask_available() -> bool:
 
 
 def default_workers() -> int:
-    """The CPUs this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
+    """The CPUs this process may use (one worker each)."""
+    from orchestrator.cores import usable_cores
+
+    return usable_cores()
 
 
 @contextlib.contextmanager

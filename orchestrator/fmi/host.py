@@ -43,11 +43,13 @@ import struct
 import sys
 import tempfile
 import time
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ..child import POLL, STOP, ChildProcess
+from ..cores import usable_cores
 from . import logs
 from . import protocol as p
 from .backend import ERROR, FmiError, IoGroup, StepOutcome
@@ -64,14 +66,26 @@ NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: parent spins for a step's answer and the child for the next request before sleeping
 #: (s; a small FMU's step, and the master's own work between two steps: in case 1 on a
 #: slow 2-core machine 80-100 us of reference, recording and bookkeeping per tick, so the
-#: child's budget is a few times that, while a controller's sample of a millisecond
-#: still ends in a sleep and eight isolated FMUs spinning do not crowd two cores), how
+#: child's budget is a few times that), the child's budget when every isolated FMU of the
+#: process can have a core of its own beside the master (see :func:`_child_spin_s`), how
 #: late a spinner may see an answer before it counts as having been descheduled (s),
 #: pause instructions before each turn yields the CPU, the longest run of waits
 #: without spinning after misses in a row, and how many spins in a row may run out
 #: before that counts as a miss.
-_SPIN = {"parent_s": 50e-6, "child_s": 300e-6, "late_s": 15e-6, "pauses": 64,
-         "backoff_max": 256, "runouts_max": 8}
+_SPIN = {"parent_s": 50e-6, "child_s": 300e-6, "child_long_s": 1e-3, "late_s": 15e-6,
+         "pauses": 64, "backoff_max": 256, "runouts_max": 8}
+#: The process backends of this process whose child runs (each may spin on a core).
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+def _child_spin_s() -> float:
+    """How long a child spins for its next request (s): ``child_long_s`` when this
+    process's isolated FMUs number fewer than its cores, so that each can spin on a core
+    of its own beside the master and the wait through a controller's sample (0.3-0.9 ms
+    in case 1) ends without a wake-up, which costs tens of microseconds on a virtual
+    machine; ``child_s`` otherwise, so that more children than spare cores do not crowd
+    the master."""
+    return _SPIN["child_long_s"] if len(_LIVE) < usable_cores() else _SPIN["child_s"]
 
 
 class HostDied(FmiError):
@@ -125,10 +139,13 @@ class ProcessBackend:
         self.ipc_note: str | None = None
         self._answered = 0  # requests of regions closed, and answers after a second wait
         self._fast: _Region | None = None
+        #: how long the child spins for its next request (s; set with the region)
+        self.child_spin_s = 0.0
         self._waits: dict[str, int] | None = None
         self._child = ChildProcess("orchestrator.fmi.host_child", "the FMU's process",
                                    HostDied)
         self._send, self._recv = self._child.send, self._child.recv
+        _LIVE.add(self)
         self._call("open", str(info.path), interface, str(folder), instance_name,
                    bool(logging_on), info.fmi_version, dict(structural or {}))
 
@@ -315,6 +332,7 @@ class ProcessBackend:
             self.ipc_note = f"no file for the shared region: {exc}"
             return False
         region = None
+        self.child_spin_s = _child_spin_s()
         try:
             try:
                 os.ftruncate(fd, size)
@@ -330,7 +348,8 @@ class ProcessBackend:
                              _Region.first_wait(self.timeout_s))
             answer = self._call("start_stepping", {
                 "region": path, "size": size, "in_offset": in_off, "out_offset": out_off,
-                "in_cap": p.IN_CAP, "library": str(lib_path), "spin": _SPIN})
+                "in_cap": p.IN_CAP, "library": str(lib_path),
+                "spin": dict(_SPIN, child_s=self.child_spin_s)})
         except OSError as exc:
             if region is not None:
                 region.close()
@@ -470,6 +489,7 @@ class ProcessBackend:
 
     def free(self) -> None:
         """Free the instance and end the child (killed if it does not end at once)."""
+        _LIVE.discard(self)
         if self._child.alive():
             try:
                 self._call("free")

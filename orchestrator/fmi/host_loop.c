@@ -206,11 +206,13 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* One spin iteration (the k-th): a pause instruction at first, then the CPU is yielded
- * at each turn, so that a spinner never keeps the other side (or anyone) from a CPU: on
- * a loaded machine the two processes may well share one. */
+/* One spin iteration (the k-th): a pause instruction, and at every `pauses`-th turn the
+ * CPU is yielded, so that a spinner never keeps the other side (or anyone) from a CPU
+ * for long: on a loaded machine the two processes may well share one. Not at every
+ * turn: a loop of system calls on one core slowed the master's controller on the
+ * other by a tenth and more (measured on a 2-core virtual machine). */
 static inline void relax(const wmr_spin *s, unsigned k) {
-    if (k > s->pauses) {
+    if (s->pauses == 0 || k % s->pauses == 0) {
         sched_yield();
         return;
     }
@@ -341,7 +343,7 @@ int wmr_ipc_wait(wmr_ipc_head *r, wmr_spin *sp, uint32_t seq, int spin, double w
             }
             if (budget <= 0) break;
             ++k;
-            if ((k > sp->pauses || (k & 15u) == 0) && now_s() >= spin_until) {
+            if ((k & 15u) == 0 && now_s() >= spin_until) {
                 wmr_spin_ran_out(sp);
                 break;
             }
@@ -563,7 +565,7 @@ int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) 
             }
             if (budget <= 0) break;
             ++k;
-            if ((k > c->spin.pauses || (k & 15u) == 0) && now_s() >= until) {
+            if ((k & 15u) == 0 && now_s() >= until) {
                 wmr_spin_ran_out(&c->spin);
                 break;
             }
