@@ -69,9 +69,9 @@ NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: child's budget is a few times that), the child's budget when every isolated FMU of the
 #: process can have a core of its own beside the master (see :func:`_child_spin_s`), how
 #: late a spinner may see an answer before it counts as having been descheduled (s),
-#: pause instructions before each turn yields the CPU, the longest run of waits
-#: without spinning after misses in a row, and how many spins in a row may run out
-#: before that counts as a miss.
+#: the spin turns per yield of the CPU (a pause instruction at the others), the longest
+#: run of waits without spinning after misses in a row, and how many spins in a row may
+#: run out before that counts as a miss.
 _SPIN = {"parent_s": 50e-6, "child_s": 300e-6, "child_long_s": 1e-3, "late_s": 15e-6,
          "pauses": 64, "backoff_max": 256, "runouts_max": 8}
 #: The process backends of this process whose child runs (each may spin on a core).

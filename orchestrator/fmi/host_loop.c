@@ -127,7 +127,7 @@ typedef struct {
     double spin_s;     /* longest spin (s) */
     double late_s;     /* an answer seen later than this after its time stamp (s) is late:
                         * a spinner on its CPU sees it within a microsecond */
-    uint32_t pauses;   /* spin iterations with a pause instruction before yielding the CPU */
+    uint32_t pauses;   /* spin turns per yield of the CPU (a pause instruction at the others) */
     uint32_t skip;     /* waits left without spinning */
     uint32_t backoff;  /* waits to skip after the next miss */
     uint32_t backoff_max;
