@@ -6,13 +6,22 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["usable_cores"]
+__all__ = ["ENV", "usable_cores"]
+
+#: Environment variable that caps the cores a process counts as its own: set by the
+#: study engine for its workers, which share the machine (a whole number >= 1; anything
+#: else is ignored).
+ENV = "WMR_COSIM_CORES"
 
 
 def usable_cores() -> int:
-    """Cores this process may run on (its affinity mask; the machine's count where the
-    platform has no affinity), at least 1."""
+    """Cores this process may run on: its affinity mask (the machine's count where the
+    platform has none), capped by :data:`ENV` when that is set; at least 1."""
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        n = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
+        n = os.cpu_count() or 1
+    share = os.environ.get(ENV, "")
+    if share.isdigit() and int(share) >= 1:
+        n = min(n, int(share))
+    return max(1, n)

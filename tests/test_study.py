@@ -361,6 +361,21 @@ def test_workers_run_with_one_blas_thread_and_glibc_own_malloc_trimming(client1)
         {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
 
 
+def _worker_cores() -> int:
+    from orchestrator.cores import usable_cores
+
+    return usable_cores()
+
+
+def test_each_worker_counts_its_share_of_the_cores(client):
+    """Two workers on this machine: each counts half the cores (at least one), so that
+    their masters' threads and isolated FMUs' spinning do not crowd each other."""
+    from orchestrator.cores import usable_cores
+
+    want = max(1, usable_cores() // 2)
+    assert list(client.run(_worker_cores).values()) == [want, want]
+
+
 @pytest.mark.parametrize("value", [0, -3, 1.5, 1e-300, float("inf"), "a \"quoted\"\nline\x7f",
                                    True, [1, "x", [2.5]], {"T": 0.1, "a b": [1, 2]}, {}])
 def test_toml_value_reads_back(value):

@@ -28,7 +28,9 @@ CPU by default, or the workers of an existing cluster (``scheduler="tcp://host:8
 Each run executes in the worker process itself (:func:`execute`), so the engine's
 per-process caches serve every run a worker gets: an FMU is extracted once per worker
 (``orchestrator.fmi.archive.extract``) and its shared library stays loaded. Dask's
-nanny gives each worker one BLAS/OpenMP thread; :data:`CLUSTER_CONFIG` also turns the
+nanny gives each worker one BLAS/OpenMP thread, and the engine its share of the cores
+(``WMR_COSIM_CORES``, :mod:`orchestrator.cores`: what its master's threads and its
+isolated FMUs' spinning may count on); :data:`CLUSTER_CONFIG` also turns the
 worker's own housekeeping down (its statistical profiler alone samples the running
 run's stack every 10 ms). An existing cluster takes these settings from its own
 configuration, e.g. ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0 dask scheduler``
@@ -306,8 +308,14 @@ def cluster(workers: int | None = None, scheduler: str | None = None,
     if n < 1:
         raise ScenarioError("--workers", str(workers), "expected a whole number >= 1")
     with dask.config.set(CLUSTER_CONFIG):
+        # Each worker counts only its share of the cores (orchestrator.cores), so that
+        # its master's threads and its isolated FMUs' spinning do not crowd the others.
+        from orchestrator import cores
+
+        share = max(1, cores.usable_cores() // n)
         lc = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                          dashboard_address=":0", silence_logs=logging.CRITICAL)
+                          dashboard_address=":0", silence_logs=logging.CRITICAL,
+                          env={cores.ENV: str(share)})
         try:
             client = Client(lc)
             try:
