@@ -23,7 +23,9 @@ import math
 
 import numpy as np
 
-__all__ = ["pose_step", "sinc", "wrap_angle"]
+__all__ = ["pose_step", "sinc", "wrap_angle", "wrap_angle_float"]
+
+_TWO_PI = 2.0 * math.pi
 
 # Below this |a| the series of sinc and its derivative are used: their truncation error
 # (a^6/5040, a^5/840) is far below double precision there, and they avoid 0/0.
@@ -114,3 +116,10 @@ def wrap_angle(a):
         (``float()`` of it is the wrapped angle).
     """
     return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
+
+
+def wrap_angle_float(a: float) -> float:
+    """:func:`wrap_angle` of one Python float (rad), the same bits: Python's float ``%``
+    is numpy's ``mod``, and for a handful of angles a ufunc call costs more than the
+    arithmetic."""
+    return math.pi - (math.pi - a) % _TWO_PI

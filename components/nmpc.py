@@ -52,6 +52,7 @@ import numpy as np
 
 from components import checks
 from components.base import StateFeedbackController
+from components.kinematics import wrap_angle_float
 from components.predictors import make_predictor
 from components.qp import QPSolver
 from components.references import (
@@ -230,9 +231,6 @@ def _inertial(r: Mapping[str, float], model: RobotParameters) -> tuple[float, fl
     u_r, u_l = feedforward_float(r, model)
     s_r, s_l = steady_state_voltages_float(model, r["v"], r["omega"])
     return u_r - s_r, u_l - s_l
-
-
-_TWO_PI = 2.0 * math.pi
 
 
 def _model_voltages(r: Mapping[str, float],
@@ -689,10 +687,7 @@ class NMPCController(StateFeedbackController):
 
     def _errors(self, traj: np.ndarray, ref_pose: np.ndarray) -> np.ndarray:
         e = traj[:, :self._nerr] - ref_pose
-        # wrap_angle's formula on Python floats, whose % is numpy's mod bit for bit: for
-        # a handful of angles three ufunc calls cost more than the arithmetic.
-        pi, turn = math.pi, _TWO_PI
-        e[:, 2] = [pi - (pi - a) % turn for a in e[:, 2].tolist()]
+        e[:, 2] = [wrap_angle_float(a) for a in e[:, 2].tolist()]
         return e.ravel()
 
     def _cost(self, e: np.ndarray, z: np.ndarray, uref: np.ndarray) -> float:

@@ -746,8 +746,6 @@ class Master:
         return np.asarray(getattr(comp, "step_times", []) or [], dtype=float)
 
 
-
-
 def _event_time(ev: dict[str, Any]) -> float:
     try:
         return float(ev.get("time", 0.0))

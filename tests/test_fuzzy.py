@@ -9,7 +9,7 @@ import pytest
 
 from components import fuzzy_rules
 from components.fuzzy_system import GaussianFuzzySystem
-from components.kinematics import pose_step, sinc, wrap_angle
+from components.kinematics import pose_step, sinc, wrap_angle, wrap_angle_float
 
 
 def random_system(rng, M=7, n=3):
@@ -173,3 +173,11 @@ def test_wrap_angle():
     np.testing.assert_allclose(wrap_angle(angles), [math.pi, math.pi, math.pi, 0.1, -0.1])
     # The interval is half-open: -pi maps to +pi, and a scalar gives a 0-d array.
     assert float(wrap_angle(-math.pi)) == math.pi and np.ndim(wrap_angle(0.5)) == 0
+
+
+def test_wrap_angle_float_gives_wrap_angles_bits():
+    rng = np.random.default_rng(3)
+    angles = [math.pi, -math.pi, 0.0, -0.0, 3 * math.pi, 1e-300, -1e-17, 7e5,
+              *rng.uniform(-50.0, 50.0, 200).tolist()]
+    got = [wrap_angle_float(a) for a in angles]
+    assert np.array_equal(np.array(got).view(np.int64), wrap_angle(angles).view(np.int64))
