@@ -310,12 +310,12 @@ def cluster(workers: int | None = None, scheduler: str | None = None,
     with dask.config.set(CLUSTER_CONFIG):
         # Each worker counts only its share of the cores (orchestrator.cores), so that
         # its master's threads and its isolated FMUs' spinning do not crowd the others.
-        from orchestrator import cores
+        from orchestrator.cores import ENV
 
-        share = max(1, cores.usable_cores() // n)
+        share = max(1, default_workers() // n)
         lc = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                           dashboard_address=":0", silence_logs=logging.CRITICAL,
-                          env={cores.ENV: str(share)})
+                          env={ENV: str(share)})
         try:
             client = Client(lc)
             try:
