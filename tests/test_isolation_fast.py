@@ -107,16 +107,22 @@ def test_a_child_spins_long_only_with_a_core_to_spare(tmp_path, monkeypatch, cor
 
 
 def test_the_wake_ups_after_sleeps_are_timed(tmp_path, monkeypatch):
-    """With no spinning on either side every wait is a sleep, and each side reports how
+    """With no spinning on either side, and a pause between the steps so that the child
+    is asleep when the next one comes, the waits are sleeps, and each side reports how
     long its wake-ups took (the bench's notes explain slow steps with them)."""
+    import time
+
     import orchestrator.fmi.host as host
 
     monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
     monkeypatch.setitem(host._SPIN, "child_s", 0.0)
     monkeypatch.setitem(host._SPIN, "child_long_s", 0.0)
     sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
-    assert sim.run(progress=False).ok
+    for _ in range(30):
+        sim.step()
+        time.sleep(0.002)
     waits = b.ipc_waits
+    assert sim.run(progress=False).ok
     assert waits["spun"] == waits["child_spun"] == 0
     # (an answer already there at the first look, as after a preemption, is no sleep)
     assert waits["slept"] >= 1 and waits["child_slept"] >= 1
