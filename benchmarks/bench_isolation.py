@@ -22,6 +22,11 @@ max over the repetitions) beside them. The notes give the load average and how t
 channel's waits ended (answers seen while spinning, seen late after a descheduled spin,
 or after a sleep): on a machine with fewer free cores than the two processes need,
 spinning stops paying and the channel sleeps, which costs a futex wake-up per step.
+Each repetition also records the share of the machine's CPU time stolen meanwhile
+(:func:`.common.steal_share`): on a virtual machine whose host is busy, a process woken
+on an idle virtual CPU waits for the host to run that CPU, and this wait, tens to
+hundreds of microseconds, falls on every sleep of the channel. The notes set each
+repetition's figures beside its stolen share, with the medians over the quiet ones.
 
 Run alone: ``python -m wmr_benchmarks.bench_isolation [--repeat N] [--quick]``.
 """
@@ -35,10 +40,12 @@ from pathlib import Path
 from typing import Any
 
 from .bench_master import scenario_text as master_scenario
-from .common import figure, main_for, median, scenario_path
+from .common import cpu_ticks, figure, main_for, median, scenario_path, steal_share
 
 TARGET_OVERHEAD_US = 15.0   # isolated (fast path) - in-process, per plant step
 TARGET_CASE1_RTF = 100.0    # paper case 1 with the plant isolated
+#: Below this share of stolen CPU time a repetition counts as taken on a quiet host.
+QUIET_STEAL = 0.05
 MODES = ("in_process", "fast", "pipe")
 _ENV = "WMR_COSIM_NO_FAST_IPC"
 
@@ -160,6 +167,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
     per_step: dict[str, list[float]] = {m: [] for m in MODES}
     rtf: dict[str, list[float]] = {"isolated": [], "in_process": []}
     channels: dict[str, list[dict[str, Any]]] = {m: [] for m in (*MODES, "case1")}
+    steal: list[float | None] = []  # share of CPU time stolen during each repetition
     try:
         scenarios = {m: work / f"{m}.toml" for m in MODES}
         for m, path in scenarios.items():
@@ -167,6 +175,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
         for m in MODES:  # warm-up: first loads, first compilation of host_loop.c
             time_open_loop(scenarios[m], m)
         for _ in range(max(1, repeat)):
+            ticks0 = cpu_ticks()
             for m in MODES:
                 wall, channel = time_open_loop(scenarios[m], m)
                 per_step[m].append(1e6 * wall / n)
@@ -176,6 +185,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
                 rtf["isolated" if isolated else "in_process"].append(sim_s / wall)
                 if isolated:
                     channels["case1"].append(channel)
+            steal.append(steal_share(ticks0, cpu_ticks()))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     load_after = os.getloadavg()
@@ -205,6 +215,7 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
                  + f"; cores usable: {len(os.sched_getaffinity(0))}")
     med = {m: median(v) for m, v in per_step.items()}
     overhead = [f - i for f, i in zip(per_step["fast"], per_step["in_process"])]
+    notes += _steal_notes(steal, overhead, rtf["isolated"])
     overhead_pipe = [q - i for q, i in zip(per_step["pipe"], per_step["in_process"])]
     figures = {
         "isolation_steps": figure(n, "steps"),
@@ -224,7 +235,36 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
         "isolation_case1_in_process_realtime_factor": figure(median(rtf["in_process"]), "x",
                                                              **_spread(rtf["in_process"])),
     }
-    return {"figures": figures, "per_step_us": per_step, "case1_rtf": rtf, "notes": notes}
+    if all(x is not None for x in steal):
+        figures["isolation_cpu_steal_percent"] = figure(100 * median(steal), "%",
+                                                        min=100 * min(steal),
+                                                        max=100 * max(steal))
+    return {"figures": figures, "per_step_us": per_step, "case1_rtf": rtf, "steal": steal,
+            "notes": notes}
+
+
+def _steal_notes(steal: list[float | None], overhead: list[float],
+                 rtf: list[float]) -> list[str]:
+    """Notes that set each repetition's overhead (us per step) and isolated case 1
+    real-time factor beside the share of CPU time stolen meanwhile (``steal``, 0..1 or
+    None where ``/proc/stat`` is missing), and the medians over the quiet ones."""
+    if any(x is None for x in steal):
+        return ["CPU time stolen: not known here (no /proc/stat)"]
+    each = "; ".join(f"{o:.1f} us, {r:.0f}x at {100 * x:.1f} %"
+                     for o, r, x in zip(overhead, rtf, steal))
+    quiet = [i for i, x in enumerate(steal) if x < QUIET_STEAL]
+    text = ("per repetition, the overhead per step and case 1 isolated, beside the share "
+            f"of CPU time the hypervisor stole meanwhile: {each}. ")
+    if quiet:
+        text += (f"Over the {len(quiet)} of {len(steal)} repetitions with under "
+                 f"{100 * QUIET_STEAL:.0f} % stolen: overhead "
+                 f"{median([overhead[i] for i in quiet]):.1f} us per step, case 1 isolated "
+                 f"{median([rtf[i] for i in quiet]):.0f}x (the targets' figures above are "
+                 "over every repetition)")
+    else:
+        text += (f"No repetition had under {100 * QUIET_STEAL:.0f} % stolen: the figures "
+                 "were all taken while the host ran other guests on this machine's CPUs")
+    return [text]
 
 
 def main(argv: list[str] | None = None) -> None:

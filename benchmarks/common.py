@@ -60,6 +60,39 @@ def time_per_call(fn: Callable[[], Any], number: int, repeat: int) -> list[float
     return out
 
 
+def cpu_ticks(stat: str = "/proc/stat") -> tuple[int, int] | None:
+    """``(stolen, total)`` CPU time of the whole machine so far, in clock ticks, from the
+    first line of ``stat`` (Linux's ``/proc/stat``); None where there is no such file or
+    line.
+
+    Stolen time is time a virtual machine's CPUs were ready to run while the host ran
+    something else (other guests, its own work): a load the benchmarks cannot see in
+    their own processes and cannot avoid.
+    """
+    try:
+        with open(stat) as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    # user nice system idle iowait irq softirq steal [guest guest_nice, counted in user]
+    try:
+        ticks = [int(x) for x in fields[1:9]]
+    except ValueError:
+        return None
+    return ticks[7], sum(ticks)
+
+
+def steal_share(before: tuple[int, int] | None,
+                after: tuple[int, int] | None) -> float | None:
+    """Fraction (0..1) of the machine's CPU time stolen between two :func:`cpu_ticks`
+    readings; None when either is missing or no tick passed."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return (after[0] - before[0]) / (after[1] - before[1])
+
+
 def cpu_model() -> str:
     """CPU model name from ``/proc/cpuinfo`` (or :func:`platform.processor`)."""
     try:

@@ -29,7 +29,7 @@ from . import (
     bench_qp,
     bench_study,
 )
-from .common import machine
+from .common import cpu_ticks, machine, steal_share
 
 __all__ = ["run_benchmarks", "markdown"]
 
@@ -86,7 +86,7 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False,
     start = time.perf_counter()
     try:
         for key in order:
-            t0 = time.perf_counter()
+            t0, ticks0 = time.perf_counter(), cpu_ticks()
             print(f"bench: {key} ...", file=sys.stderr, flush=True)
             try:
                 result[key] = modules[key].run(repeat=repeat, quick=quick)
@@ -96,6 +96,7 @@ def run_benchmarks(out_dir: str | Path, repeat: int = 5, quick: bool = False,
                                "notes": [f"{key}: the section failed ({type(exc).__name__}: "
                                          f"{exc}); its figures are missing"]}
             result[key]["elapsed_s"] = time.perf_counter() - t0
+            result[key]["cpu_steal"] = steal_share(ticks0, cpu_ticks())
             if kept:  # measured after, and apart from, the sections kept
                 result[key]["measured_again"] = time.strftime("%Y-%m-%d %H:%M UTC",
                                                               time.gmtime())
@@ -132,6 +133,15 @@ def _summarise(result: dict[str, Any], start: float, partial: bool) -> dict[str,
          "target": f["target"]["value"], "status": f["status"]}
         for key in done for name, f in result[key]["figures"].items() if "target" in f]
     result["notes"] = [n for key in done for n in result[key].get("notes", [])]
+    stolen = [f"{key} {100 * result[key]['cpu_steal']:.1f} %" for key in done
+              if result[key].get("cpu_steal") is not None]
+    if stolen:
+        result["notes"].append(
+            "CPU time stolen (time this virtual machine's CPUs were ready to run while "
+            "the host ran something else; /proc/stat), per section: " + ", ".join(stolen)
+            + ". Where it is more than a few per cent, every timing of that section is "
+            "slower, most of all the waits between processes: a process woken on an idle "
+            "virtual CPU waits for the host to run that CPU again")
     again = [f"{key} ({result[key]['measured_again']})" for key in done
              if "measured_again" in result[key]]
     if again:

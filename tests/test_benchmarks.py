@@ -117,7 +117,8 @@ def test_an_interrupted_benchmark_keeps_the_sections_measured(tmp_path, monkeypa
         run_benchmarks(tmp_path, repeat=1, quick=True)
     data = json.loads((tmp_path / "bench.json").read_text())
     assert data["partial"] is True and data["a"]["figures"]["good_s"]["value"] == 1.5
-    assert "b" not in data and data["notes"] == ["measured"]
+    assert "b" not in data and data["notes"][0] == "measured"
+    assert not any(n.startswith("b") or " b " in n for n in data["notes"])
     assert "good_s" in (tmp_path / "bench.md").read_text()
 
 
@@ -160,3 +161,59 @@ def test_sections_measured_again_keep_the_others(tmp_path, monkeypatch, capsys):
     calls.clear()
     assert main(["bench", "--out", str(tmp_path), "--sections", "a,nope"]) == 2
     assert "--sections" in capsys.readouterr().err and calls == []
+
+
+def test_stolen_cpu_time_is_read_and_shared_out(tmp_path):
+    """/proc/stat's first line gives (steal, total) ticks; the share between two readings
+    is their difference, and unknown where a reading is missing or no time passed."""
+    from wmr_benchmarks.common import cpu_ticks, steal_share
+
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  100 0 50 800 10 0 5 35 0 0\ncpu0 1 2 3\n")
+    assert cpu_ticks(str(stat)) == (35, 1000)
+    assert steal_share((35, 1000), (85, 1500)) == pytest.approx(0.1)
+    assert steal_share(None, (85, 1500)) is None
+    assert steal_share((35, 1000), (35, 1000)) is None
+    assert cpu_ticks(str(tmp_path / "missing")) is None
+    stat.write_text("intr 5 6\n")
+    assert cpu_ticks(str(stat)) is None
+    stat.write_text("cpu  1 2 x 4 5 6 7 8\n")
+    assert cpu_ticks(str(stat)) is None
+
+
+def test_each_section_reports_the_cpu_time_stolen_meanwhile(tmp_path, monkeypatch):
+    """The share stolen during each section is kept with it and named in the notes."""
+    import types
+
+    from wmr_benchmarks import run as bench_run
+    from wmr_benchmarks.common import figure
+
+    readings = iter([(0, 0), (10, 1000), (10, 1000), (310, 2000)])
+    monkeypatch.setattr(bench_run, "cpu_ticks", lambda: next(readings))
+
+    def good(repeat, quick):
+        return {"figures": {"good_s": figure(1.5, "s")}, "notes": []}
+
+    monkeypatch.setattr(bench_run, "SECTIONS", (("a", "A", types.SimpleNamespace(run=good)),
+                                                ("b", "B", types.SimpleNamespace(run=good))))
+    monkeypatch.setattr(bench_run, "RUN_ORDER", ("a", "b"))
+    result = run_benchmarks(tmp_path, repeat=1, quick=True)
+    assert result["a"]["cpu_steal"] == pytest.approx(0.01)
+    assert result["b"]["cpu_steal"] == pytest.approx(0.3)
+    note = next(n for n in result["notes"] if n.startswith("CPU time stolen"))
+    assert "a 1.0 %, b 30.0 %" in note
+    assert "a 1.0 %, b 30.0 %" in (tmp_path / "bench.md").read_text()
+
+
+def test_isolation_notes_set_each_repetition_beside_its_stolen_share():
+    """Overhead and case 1 per repetition beside the share stolen; the medians over the
+    quiet repetitions (under 5 %), or a plain statement that there were none."""
+    from wmr_benchmarks.bench_isolation import _steal_notes
+
+    (text,) = _steal_notes([0.01, 0.20, 0.03], [5.0, 150.0, 9.0], [120.0, 40.0, 110.0])
+    assert "5.0 us, 120x at 1.0 %; 150.0 us, 40x at 20.0 %; 9.0 us, 110x at 3.0 %" in text
+    assert "2 of 3 repetitions with under 5 % stolen: overhead 7.0 us" in text
+    assert "case 1 isolated 115x" in text
+    (text,) = _steal_notes([0.2], [150.0], [40.0])
+    assert "No repetition had under 5 % stolen" in text
+    assert _steal_notes([None], [1.0], [1.0]) == ["CPU time stolen: not known here (no /proc/stat)"]
