@@ -122,3 +122,82 @@ def test_two_instances_share_one_library_and_free_independently(wmr_fmu, tmp_pat
         b.free()
     finally:
         archive.release(ext)
+
+
+@pytest.mark.parametrize("fixture, cls_name, prefix", [
+    ("wmr_fmu", "FMU2Slave", "fmi2"), ("wmr_fmu", "FMU2Model", "fmi2"),
+    ("wmr3_fmu", "FMU3Slave", "fmi3"), ("wmr3_fmu", "FMU3Model", "fmi3")])
+def test_the_declaration_table_declares_what_fmpy_declares(fixture, cls_name, prefix,
+                                                           request, tmp_path):
+    """The loader the backends create (:func:`orchestrator.fmi.declare.fast_loader`)
+    declares the same functions as FMPy's own, each with the same argument names,
+    argument types and result type; so a new FMPy that declares them otherwise fails
+    here, not in a run."""
+    import fmpy.fmi2
+    import fmpy.fmi3
+    from fmpy import read_model_description
+
+    from orchestrator.fmi.declare import api_table, fast_loader
+
+    path = request.getfixturevalue(fixture)
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path)
+    md = read_model_description(str(tmp_path))
+    itf = md.coSimulation if cls_name.endswith("Slave") else md.modelExchange
+    cls = getattr(fmpy.fmi2 if prefix == "fmi2" else fmpy.fmi3, cls_name)
+    fast = fast_loader(cls)
+    assert fast is not cls and issubclass(fast, cls) and fast.__name__ == cls.__name__
+    assert api_table(cls) is not None
+    kw = dict(guid=md.guid, unzipDirectory=str(tmp_path),
+              modelIdentifier=itf.modelIdentifier, instanceName="a")
+    theirs, ours = cls(**kw), fast(**kw)
+    try:
+        assert sorted(ours._functions) == sorted(theirs._functions)
+        assert len(ours._functions) > 20
+        for name, f in theirs._functions.items():
+            g = ours._functions[name]
+            assert list(g.argnames) == list(f.argnames), name
+            assert tuple(g.argtypes) == tuple(f.argtypes), name
+            assert g.restype == f.restype, name
+            assert getattr(ours.dll, name) is g  # declared on the library, as FMPy does
+    finally:
+        ours.freeLibrary()
+        theirs.freeLibrary()
+
+
+def test_a_wrapper_the_table_cannot_read_leaves_the_class_to_fmpy():
+    """A string or missing annotation, ``*args`` or a decorated wrapper: the class keeps
+    FMPy's own declaration."""
+    import functools
+
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestrator.fmi.declare import api_table, fast_loader
+
+    def plain(self, component):
+        return 0
+
+    def star(self, *args):
+        return 0
+
+    def odd_class(name, fn, annotations):
+        fn.__annotations__ = annotations
+        return type(name, (FMU2Slave,), {"fmi2Extra": fn})
+
+    good = {"component": ctypes.c_void_p, "return": ctypes.c_int}
+    odd = [odd_class("FMU2Text", plain, {"component": "c_void_p", "return": ctypes.c_int}),
+           odd_class("FMU2Bare", plain, {"return": ctypes.c_int}),
+           odd_class("FMU2NoResult", plain, {"component": ctypes.c_void_p}),
+           odd_class("FMU2Star", star, {"args": ctypes.c_void_p, "return": ctypes.c_int}),
+           odd_class("FMU2Wrapped", functools.wraps(plain)(lambda self, component: 0), good)]
+    for cls in odd:
+        assert api_table(cls) is None, cls.__name__
+        assert fast_loader(cls) is cls, cls.__name__
+    assert api_table(object) is None
+    fine = odd_class("FMU2Fine", plain, dict(good))
+    rows = {r[0]: r for r in api_table(fine)}
+    assert rows["fmi2Extra"][1:] == (["component"], [ctypes.c_void_p], ctypes.c_int)
+    assert rows["fmi2GetVersion"][3] is ctypes.c_char_p  # bytes
+    assert rows["fmi2DoStep"][1] == ["c", "currentCommunicationPoint",
+                                     "communicationStepSize",
+                                     "noSetFMUStatePriorToCurrentPoint"]

@@ -9,7 +9,8 @@
   component adapter (instantiate, set/get by type, step, FMU states, terminate, free),
   and the outcome of a step.
 - :mod:`.fmi2`, :mod:`.fmi3` - in-process backends over FMPy's loaders, one per FMI
-  version.
+  version; :mod:`.declare` - the loaders' ctypes declarations of the FMI API, read
+  once per loader class.
 - :mod:`.logs` - routing of each instance's log messages to its own bounded log.
 
 The component adapter (:mod:`orchestrator.fmu_component`) turns a backend into a

@@ -33,6 +33,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from .declare import fast_loader
+
 __all__ = ["Backend", "FmiError", "IoGroup", "StepOutcome", "STATUS_NAMES", "bind_io",
            "keep_cwd"]
 
@@ -146,8 +148,9 @@ def load_library(cls: type, folder: str, identifier: str, token: str,
                  instance_name: str) -> tuple[Any, tuple[str, str, str]]:
     """FMPy's loader object (``cls``: ``FMU2Slave``, ``FMU3Model``, ...) for one instance.
 
-    The first instance of an extracted FMU loads its shared library and lets FMPy declare
-    the API's argument types; later instances of the same extraction get a copy of that
+    The first instance of an extracted FMU loads its shared library and declares the
+    API's argument types (FMPy's declaration, read once per class:
+    :func:`.declare.fast_loader`); later instances of the same extraction get a copy of that
     loader (the same library handle and declared functions, their own instance name and
     component), which makes the hundredth instance as cheap to create as a call to
     ``instantiate``. Pass the returned key to :func:`unload_library` when the instance is
@@ -163,8 +166,9 @@ def load_library(cls: type, folder: str, identifier: str, token: str,
         entry = _LOADERS.get(key)
         if entry is None:
             with keep_cwd():
-                template = cls(guid=token, unzipDirectory=str(folder),
-                               modelIdentifier=identifier, instanceName=instance_name)
+                template = fast_loader(cls)(guid=token, unzipDirectory=str(folder),
+                                            modelIdentifier=identifier,
+                                            instanceName=instance_name)
             entry = _LOADERS[key] = [template, 0]
         entry[1] += 1
         loader = copy.copy(entry[0])
