@@ -47,6 +47,22 @@ def test_cvode_stop_time_is_exposed():
     assert callable(sundials_cvode.CVodeSetStopTime)
 
 
+def _loader_class(fmu, cls_name: str, prefix: str, folder) -> tuple[type, dict]:
+    """FMPy's loader class ``cls_name`` and the keywords that load ``fmu`` extracted to
+    ``folder`` as instance "a"."""
+    import fmpy.fmi2
+    import fmpy.fmi3
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(folder)
+    md = read_model_description(str(folder))
+    itf = md.coSimulation if cls_name.endswith("Slave") else md.modelExchange
+    cls = getattr(fmpy.fmi2 if prefix == "fmi2" else fmpy.fmi3, cls_name)
+    return cls, dict(guid=md.guid, unzipDirectory=str(folder),
+                     modelIdentifier=itf.modelIdentifier, instanceName="a")
+
+
 @pytest.mark.parametrize("fixture, cls_name, prefix", [
     ("wmr_fmu", "FMU2Slave", "fmi2"), ("wmr_fmu", "FMU2Model", "fmi2"),
     ("wmr3_fmu", "FMU3Slave", "fmi3"), ("wmr3_fmu", "FMU3Model", "fmi3")])
@@ -54,18 +70,8 @@ def test_loader_declares_the_functions_we_call(fixture, cls_name, prefix, reques
     """A loader exposes ``dll`` (a ctypes library whose FMI functions carry FMPy's
     argument types), ``component`` and ``freeLibrary``; a shallow copy of it is a working
     second loader (how instances of one extraction share the library)."""
-    import fmpy.fmi2
-    import fmpy.fmi3
-    from fmpy import read_model_description
-
-    path = request.getfixturevalue(fixture)
-    with zipfile.ZipFile(path) as z:
-        z.extractall(tmp_path)
-    md = read_model_description(str(tmp_path))
-    itf = md.coSimulation if cls_name.endswith("Slave") else md.modelExchange
-    cls = getattr(fmpy.fmi2 if prefix == "fmi2" else fmpy.fmi3, cls_name)
-    loader = cls(guid=md.guid, unzipDirectory=str(tmp_path),
-                 modelIdentifier=itf.modelIdentifier, instanceName="a")
+    cls, kw = _loader_class(request.getfixturevalue(fixture), cls_name, prefix, tmp_path)
+    loader = cls(**kw)
     try:
         assert isinstance(loader.dll, ctypes.CDLL)
         assert loader.component is None
@@ -133,23 +139,12 @@ def test_the_declaration_table_declares_what_fmpy_declares(fixture, cls_name, pr
     declares the same functions as FMPy's own, each with the same argument names,
     argument types and result type; so a new FMPy that declares them otherwise fails
     here, not in a run."""
-    import fmpy.fmi2
-    import fmpy.fmi3
-    from fmpy import read_model_description
-
     from orchestrator.fmi.declare import api_table, fast_loader
 
-    path = request.getfixturevalue(fixture)
-    with zipfile.ZipFile(path) as z:
-        z.extractall(tmp_path)
-    md = read_model_description(str(tmp_path))
-    itf = md.coSimulation if cls_name.endswith("Slave") else md.modelExchange
-    cls = getattr(fmpy.fmi2 if prefix == "fmi2" else fmpy.fmi3, cls_name)
+    cls, kw = _loader_class(request.getfixturevalue(fixture), cls_name, prefix, tmp_path)
     fast = fast_loader(cls)
     assert fast is not cls and issubclass(fast, cls) and fast.__name__ == cls.__name__
     assert api_table(cls) is not None
-    kw = dict(guid=md.guid, unzipDirectory=str(tmp_path),
-              modelIdentifier=itf.modelIdentifier, instanceName="a")
     theirs, ours = cls(**kw), fast(**kw)
     try:
         assert sorted(ours._functions) == sorted(theirs._functions)
