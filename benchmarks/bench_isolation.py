@@ -205,7 +205,9 @@ def run(repeat: int = 5, quick: bool = False, n_steps: int | None = None) -> dic
                 f"while spinning ({n_['late']} of them late) and {n_['slept']} after a "
                 f"sleep (its wake-ups: {parent}); the child saw {n_['child_spun']} "
                 f"requests while spinning ({n_['child_late']} late) and "
-                f"{n_['child_slept']} after a sleep (its wake-ups: {child}). A "
+                f"{n_['child_slept']} after a sleep (its wake-ups: {child}); the two "
+                f"shared one CPU for {n_['together']} answers (moved to it "
+                f"{n_['moves']} times). A "
                 "wake-up is the time from the other side's post to the sleeper running "
                 "again: a property of the machine (tens of us when a CPU has to come out "
                 "of idle), and what each sleep adds to a step")
@@ -254,7 +256,7 @@ def _steal_notes(steal: list[float | None], overhead: list[float],
                      for o, r, x in zip(overhead, rtf, steal))
     quiet = [i for i, x in enumerate(steal) if x < QUIET_STEAL]
     text = ("per repetition, the overhead per step and case 1 isolated, beside the share "
-            f"of CPU time the hypervisor stole meanwhile: {each}. ")
+            f"of CPU time stolen meanwhile (the host ran something else): {each}. ")
     if quiet:
         text += (f"Over the {len(quiet)} of {len(steal)} repetitions with under "
                  f"{100 * QUIET_STEAL:.0f} % stolen: overhead "
@@ -263,7 +265,7 @@ def _steal_notes(steal: list[float | None], overhead: list[float],
                  "over every repetition)")
     else:
         text += (f"No repetition had under {100 * QUIET_STEAL:.0f} % stolen: the figures "
-                 "were all taken while the host ran other guests on this machine's CPUs")
+                 "were all taken while the host was slow to run this machine's CPUs")
     return [text]
 
 

@@ -349,3 +349,148 @@ def test_the_spinning_policy():
     lib.wmr_spin_result(ctypes.byref(s), 1.0, 1.0 + 1e-3)   # late: a miss at once
     assert (s.skip, s.backoff, s.late) == (1, 2, 1)
     assert s.spun == 2 * 10 + 2
+
+
+STAY, GO, BACK = 0, 1, 2  # host_loop.c's PLACE_STAY, PLACE_GO, PLACE_BACK
+
+
+def _drive_placement(lib, pl, sleepy, other_thread=0):
+    """Feed host_loop.c's placement policy one answer per item of ``sleepy`` (True: the
+    parent slept for it), playing the part of the system calls (a pinned pair is a
+    non-zero ``tid``, and going together sets ``left`` as place_after does); the
+    actions, and the counter of sleeps carried on ``pl``."""
+    acts = []
+    for s in sleepy:
+        pl._slept = getattr(pl, "_slept", 0) + int(s)
+        act = lib.wmr_place_next(ctypes.byref(pl), pl._slept, other_thread)
+        if act == GO:
+            pl.tid, pl.left = 1, (0 if pl.mode == protocol.PLACE_MODES["always"]
+                                  else pl.hold_now)
+        elif act == BACK:
+            pl.tid = 0
+        acts.append(act)
+    return acts
+
+
+def test_the_placement_policy():
+    """host_loop.c's placement, driven without timing anything: the two go to one CPU
+    only after two windows in a row in which the parent slept for more than a quarter of
+    the answers; after the hold they go apart for a window, and back for twice as long
+    if it still sleeps (up to the most), or the hold starts again from the first; a
+    request posted beside other FMUs' steps, or collected by another thread, keeps them
+    apart; "off" never moves them, "always" at the first answer."""
+    lib, _ = protocol.loop_library()
+    policy = {"place": "auto", "place_window": 4, "place_hold": 8, "place_hold_max": 32}
+    pl = protocol.place(12345, policy)
+    assert GO not in _drive_placement(lib, pl, [False] * 100)       # spinning pays
+    assert GO not in _drive_placement(lib, pl, [True] * 4 + [False] * 4 + [True] * 4)
+    acts = _drive_placement(lib, pl, [True] * 4)  # second slow window in a row
+    assert acts[-1] == GO and acts[:-1] == [STAY] * 3 and pl.tid == 1
+    acts = _drive_placement(lib, pl, [True] * 8)  # together: the hold, then apart
+    assert acts == [STAY] * 7 + [BACK] and pl.hold_now == 16 and pl.together == 8
+    acts = _drive_placement(lib, pl, [True] * 4)  # still slow: back, for 16 this time
+    assert acts == [STAY] * 3 + [GO] and pl.left == 16
+    assert _drive_placement(lib, pl, [False] * 16)[-1] == BACK and pl.hold_now == 32
+    assert _drive_placement(lib, pl, [True] * 4)[-1] == GO
+    assert _drive_placement(lib, pl, [False] * 32)[-1] == BACK and pl.hold_now == 32
+    assert _drive_placement(lib, pl, [False] * 4) == [STAY] * 4  # spinning pays again
+    assert pl.hold_now == 8 and pl.streak == 0
+    assert int(pl.moves) == 0  # counted by the system calls' side only
+
+    pl = protocol.place(12345, policy)
+    pl.shared = 1                                   # others step beside it
+    assert GO not in _drive_placement(lib, pl, [True] * 4)
+    pl.shared = 1
+    assert GO not in _drive_placement(lib, pl, [True] * 4)
+    assert _drive_placement(lib, pl, [True] * 8)[-1] == GO
+    pl.shared = 1
+    assert _drive_placement(lib, pl, [True]) == [BACK] and pl.streak == 0
+    _drive_placement(lib, pl, [True] * 8)
+    assert pl.tid == 1
+    assert _drive_placement(lib, pl, [True], other_thread=1) == [BACK]
+
+    off = protocol.place(12345, dict(policy, place="off"))
+    assert set(_drive_placement(lib, off, [True] * 50)) == {STAY}
+    always = protocol.place(12345, dict(policy, place="always"))
+    assert _drive_placement(lib, always, [False] * 50) == [GO] + [STAY] * 49
+
+
+def _two_cpus():
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("placement needs two usable CPUs")
+
+
+def test_placement_pins_both_to_one_cpu_and_gives_the_cpus_back(tmp_path, monkeypatch):
+    """Together, the parent's thread and the child run on one CPU (the same results to
+    the bit); the end of the run gives the thread its CPUs back."""
+    import orchestrator.fmi.host as host
+
+    _two_cpus()
+    before = os.sched_getaffinity(0)
+    runs = {}
+    for mode in ("always", "off"):
+        monkeypatch.setitem(host._SPIN, "place", mode)
+        sim, b = started(open_loop(tmp_path, "wmr", "process", name=mode), "p")
+        for _ in range(5):
+            sim.step()
+        mine, child = os.sched_getaffinity(0), os.sched_getaffinity(b.pid)
+        if mode == "always":
+            assert len(mine) == 1 and mine == child
+        else:
+            assert mine == before and len(child) > 1
+        res = sim.run(progress=False)
+        assert res.ok, res.error
+        assert os.sched_getaffinity(0) == before
+        waits = b.ipc_waits
+        assert waits["moves"] == (1 if mode == "always" else 0)
+        assert (waits["together"] >= 30) == (mode == "always")
+        runs[mode] = res
+    for name in ("plant.x", "plant.theta", "plant.omega"):
+        name = name.replace("plant", "p")
+        np.testing.assert_array_equal(runs["always"][name], runs["off"][name])
+
+
+def test_placement_gives_the_cpus_back_when_the_child_is_killed(tmp_path, test_fmu,
+                                                                 monkeypatch):
+    """A step that hangs while the two share a CPU: the child is killed after timeout_s
+    and the parent's thread gets its CPUs back."""
+    import orchestrator.fmi.host as host
+
+    _two_cpus()
+    before = os.sched_getaffinity(0)
+    monkeypatch.setitem(host._SPIN, "place", "always")
+    sim, b = started(faults(tmp_path, test_fmu("Faults2"), 4, extra="timeout_s = 0.5"), "f")
+    sim.step()
+    assert len(os.sched_getaffinity(0)) == 1
+    res = sim.run(progress=False)
+    assert not res.ok and "was killed" in res.error
+    assert os.sched_getaffinity(0) == before
+
+
+@pytest.mark.parametrize("beside", [False, True], ids=["alone", "beside"])
+def test_placement_keeps_apart_an_fmu_stepping_beside_others(tmp_path, monkeypatch, beside):
+    """With a parent that never spins (so that it sleeps for most answers), an isolated
+    FMU stepped alone goes to the master's CPU; stepped by the batch stepper together
+    with an in-process FMU it never does: the two steps would no longer overlap."""
+    import orchestrator.fmi.host as host
+
+    _two_cpus()
+    monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
+    monkeypatch.setitem(host._SPIN, "place_window", 4)
+    monkeypatch.setitem(host._SPIN, "place_hold", 8)
+    path = tmp_path / "two.toml"
+    text = ('name = "two"\n[simulation]\nstop_time = 1.0\nbase_step = 0.02\nworkers = 1\n'
+            '[components.a]\nfmu = "wmr"\nstep = 0.02\nisolation = "process"\n'
+            'parameters = { u_r = 6.0, u_l = 5.0 }\n')
+    if beside:
+        text += ('[components.b]\nfmu = "wmr"\nstep = 0.02\nisolation = "none"\n'
+                 'parameters = { u_r = 4.0, u_l = 5.0 }\n')
+    path.write_text(text)
+    sim, b = started(path, "a")
+    assert [len(batch["components"]) for batch in sim.master.batches] == [2 if beside else 1]
+    assert sim.run(progress=False).ok
+    waits = b.ipc_waits
+    if beside:
+        assert waits["moves"] == 0 and waits["together"] == 0
+    else:
+        assert waits["moves"] >= 1 and waits["together"] >= 8

@@ -72,8 +72,15 @@ NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: the spin turns per yield of the CPU (a pause instruction at the others), the longest
 #: run of waits without spinning after misses in a row, and how many spins in a row may
 #: run out before that counts as a miss.
+#: Then where the two run (``host_loop.c``'s ``wmr_place``): ``place`` ``"auto"`` pins
+#: the parent's thread and the child to one CPU, without spinning, when the parent slept
+#: for more than a quarter of the answers in each of two windows of ``place_window`` in
+#: a row, and lets them apart again for a window after ``place_hold`` answers, a hold
+#: that doubles up to ``place_hold_max`` while the trial windows still sleep (requests);
+#: ``"off"`` never, ``"always"`` from the first answer on.
 _SPIN = {"parent_s": 50e-6, "child_s": 300e-6, "child_long_s": 1e-3, "late_s": 15e-6,
-         "pauses": 64, "backoff_max": 256, "runouts_max": 8}
+         "pauses": 64, "backoff_max": 256, "runouts_max": 8,
+         "place": "auto", "place_window": 256, "place_hold": 2048, "place_hold_max": 65536}
 #: The process backends of this process whose child runs (each may spin on a core).
 _LIVE: weakref.WeakSet = weakref.WeakSet()
 
@@ -345,24 +352,24 @@ class ProcessBackend:
             # The parent's end of the reply pipe: the C wait sees it hang up when the
             # child is gone (ChildProcess reads replies from it; it is only polled here).
             region = _Region(lib, addr, size, in_off, out_off, n_out, self._child._r,
-                             _Region.first_wait(self.timeout_s))
+                             _Region.first_wait(self.timeout_s), self._child.pid)
             answer = self._call("start_stepping", {
                 "region": path, "size": size, "in_offset": in_off, "out_offset": out_off,
                 "in_cap": p.IN_CAP, "library": str(lib_path),
                 "spin": dict(_SPIN, child_s=self.child_spin_s)})
         except OSError as exc:
             if region is not None:
-                region.close()
+                region.close(True)
             self.ipc_note = f"setting up the shared region failed: {exc}"
             return False
         except BaseException:
             if region is not None:
-                region.close()
+                region.close(True)
             raise
         finally:
             os.unlink(path)  # both processes have it mapped (or gave up)
         if not (isinstance(answer, dict) and answer.get("fast")):
-            region.close()
+            region.close(True)
             self.ipc_note = str(answer.get("why") if isinstance(answer, dict) else answer)
             return False
         self._fast = region
@@ -503,7 +510,7 @@ class ProcessBackend:
 
     def _close_region(self, fast: _Region) -> None:
         self._answered += int(fast.link.done)
-        fast.close()
+        fast.close(self._child.alive())
 
     @property
     def fast_requests(self) -> int:
@@ -570,7 +577,7 @@ class _Region:
     copies are the child's to spoil)."""
 
     def __init__(self, lib, addr: int, size: int, in_off: int, out_off: int,
-                 n_out: int, reply_fd: int, wait_s: float) -> None:
+                 n_out: int, reply_fd: int, wait_s: float, child: int) -> None:
         self.lib, self.addr, self.size = lib, addr, size
         self.request, self.wait = lib.wmr_ipc_request, lib.wmr_ipc_wait
         self.inputs = (ctypes.c_double * p.IN_CAP).from_address(addr + in_off)
@@ -578,8 +585,11 @@ class _Region:
         self.n_out = n_out
         self.spin = p.spin(_SPIN["parent_s"], _SPIN)
         self.spin_addr = ctypes.addressof(self.spin)
+        policy = _SPIN if usable_cores() > 1 else dict(_SPIN, place="off")
+        self.place = p.place(child, policy)
         self.link = p.Link(r=addr, sp=self.spin_addr, outputs=addr + out_off, n_out=n_out,
-                           wait_s=wait_s, reply_fd=reply_fd)
+                           wait_s=wait_s, reply_fd=reply_fd,
+                           place=ctypes.addressof(self.place))
         self.link_addr = ctypes.addressof(self.link)
         self.pipes = 0
 
@@ -594,9 +604,14 @@ class _Region:
         out = self.spin.counts()
         child = p.wait_counts(*(ctypes.c_uint64 * 4).from_address(self.addr + p.COUNTS_OFFSET))
         out.update({f"child_{k}": v for k, v in child.items()})
+        out.update({"together": int(self.place.together), "moves": int(self.place.moves)})
         return out
 
-    def close(self) -> None:
+    def close(self, child_alive: bool) -> None:
+        """Give the parent's thread (and the child, when ``child_alive``) their CPUs
+        back and unmap the region."""
+        self.lib.wmr_place_apart(ctypes.byref(self.place), self.addr or None,
+                                 int(child_alive))
         if self.addr:
             self.link.r = None  # a batch job still holding the link finds it closed
             self.lib.wmr_ipc_unmap(self.addr, self.size)

@@ -18,7 +18,8 @@
  * Spinning adapts (wmr_spin): it yields the CPU after a few pauses, and a side whose spins
  * stop paying (they run out, or see the answer late because the scheduler took the
  * spinner off its CPU, as on a machine with more work than cores) sleeps at once for a
- * while.
+ * while. Where the two run adapts as well (wmr_place): while the parent keeps sleeping
+ * all the same, its thread and the child share one CPU and neither spins.
  *
  * Anything but a plain success (a status above Warning, a Discard, FMI 3's terminate or
  * early return, a failed set or get) is left to Python in the child, which answers on the
@@ -52,6 +53,8 @@
 /* Operations of a request. */
 #define OP_STEP 1
 #define OP_READ 2
+/* Or'ed into a posted operation by the batch stepper when other FMUs step meanwhile. */
+#define OP_SHARED 0x100
 /* Reply codes in the region. */
 #define CODE_DONE 1 /* plain success, outputs in the slot */
 #define CODE_PIPE 2 /* the reply (an outcome or an error) is on the pipe */
@@ -98,7 +101,7 @@ typedef struct {
     uint32_t op;
     int32_t in_key;         /* input binding whose values are in the slot (0: none) */
     uint32_t n_in;
-    uint32_t pad0;
+    uint32_t together;      /* 1 while the two share one CPU (wmr_place): no spinning */
     double t, h;
     double posted;          /* CLOCK_MONOTONIC (s) when the request was posted */
     char pad1[64 - 56];
@@ -393,9 +396,162 @@ typedef struct {
     uint64_t done;          /* requests answered in the region by wmr_ipc_collect */
     int reply_fd;           /* the parent's end of the reply pipe (see wmr_ipc_wait) */
     int pad;
+    struct wmr_place *place; /* where the two processes run (NULL: left to the system) */
 } wmr_ipc_link;
 
 size_t wmr_ipc_link_size(void) { return sizeof(wmr_ipc_link); }
+
+/* -- placement: one CPU for both while the channel sleeps anyway ------------------------ *
+ * When spinning pays, the two ends run on CPUs of their own and a request costs about a
+ * microsecond. When it does not (the parent sleeps for a good part of the answers: the
+ * machine is loaded, or a virtual machine's host is slow to run a woken virtual CPU),
+ * each request costs two wake-ups of a sleeping process on another CPU, which on a
+ * virtual machine can take 50-200 us each. Then the parent's thread and the child are
+ * pinned to the CPU the parent runs on, and neither spins: a wake-up is a switch between
+ * two processes on one CPU (5-15 us measured on the same machine). "For a good part":
+ * more than a quarter of the answers of two windows of `window` requests in a row. After
+ * `hold_now` requests together they go apart again for one window, the parent's spin
+ * policy starting afresh: if it still sleeps they go back together for twice as long (up
+ * to `hold_max`), else the hold is `hold` again. Never while other FMUs step beside this
+ * one (OP_SHARED: their steps would no longer overlap), and for one channel of the
+ * process at a time. */
+#define PLACE_OFF 0
+#define PLACE_AUTO 1
+#define PLACE_ALWAYS 2 /* together from the first request on (tests) */
+
+typedef struct wmr_place {
+    int32_t child;     /* the child's process id */
+    int32_t tid;       /* the parent's thread pinned with it (0: apart) */
+    int32_t cpu;       /* their CPU while together (-1: apart) */
+    uint32_t mode;     /* PLACE_OFF, PLACE_AUTO or PLACE_ALWAYS */
+    uint32_t window;   /* requests apart before judging */
+    uint32_t hold;     /* requests together before trying apart again, at first */
+    uint32_t hold_max; /* ... at most */
+    uint32_t hold_now; /* ... now */
+    uint32_t left;     /* requests left in the current phase */
+    uint32_t shared;   /* a request of this phase was posted beside other FMUs' steps */
+    uint32_t streak;   /* windows in a row in which the parent slept for a good part */
+    uint32_t pad;
+    uint64_t slept0;   /* the parent's sleeps when the window began */
+    uint64_t moves;    /* times the two went to one CPU */
+    uint64_t together; /* requests answered while together */
+    uint64_t self_mask[16];  /* the affinities before (cpu_set_t, 1024 CPUs) */
+    uint64_t child_mask[16];
+} wmr_place;
+
+_Static_assert(sizeof(cpu_set_t) == 16 * sizeof(uint64_t), "cpu_set_t is 1024 bits");
+
+size_t wmr_place_size(void) { return sizeof(wmr_place); }
+
+/* The placement whose two processes share a CPU now (at most one per process). */
+static wmr_place *together_now = NULL;
+
+/* The calling thread's id (a system call the first time only). */
+static pid_t this_thread(void) {
+    static __thread pid_t tid = 0;
+    if (tid == 0) tid = (pid_t)syscall(SYS_gettid);
+    return tid;
+}
+
+/* Pin the calling thread and the child to the CPU the thread runs on; 1 when done. */
+static int go_together(wmr_place *p, wmr_ipc_head *r) {
+    wmr_place *none = NULL;
+    if (!__atomic_compare_exchange_n(&together_now, &none, p, false, __ATOMIC_SEQ_CST,
+                                     __ATOMIC_SEQ_CST))
+        return 0;
+    pid_t tid = this_thread();
+    int cpu = sched_getcpu();
+    cpu_set_t self, child, one;
+    if (cpu < 0 || sched_getaffinity(tid, sizeof self, &self) != 0 ||
+        sched_getaffinity(p->child, sizeof child, &child) != 0 || !CPU_ISSET(cpu, &child))
+        goto fail;
+    CPU_ZERO(&one);
+    CPU_SET(cpu, &one);
+    if (sched_setaffinity(p->child, sizeof one, &one) != 0) goto fail;
+    if (sched_setaffinity(tid, sizeof one, &one) != 0) {
+        sched_setaffinity(p->child, sizeof child, &child);
+        goto fail;
+    }
+    memcpy(p->self_mask, &self, sizeof self);
+    memcpy(p->child_mask, &child, sizeof child);
+    p->tid = tid;
+    p->cpu = cpu;
+    p->moves++;
+    STORE(&r->together, 1u);
+    return 1;
+fail:
+    STORE(&together_now, NULL);
+    return 0;
+}
+
+/* Give both their affinities back (the child's only when `child_alive`: a reaped
+ * child's process id may belong to someone else by now); `r` (or NULL) hears of it. */
+void wmr_place_apart(wmr_place *p, wmr_ipc_head *r, int child_alive) {
+    if (p == NULL || p->tid == 0) return;
+    if (r != NULL) STORE(&r->together, 0u);
+    if (child_alive) sched_setaffinity(p->child, sizeof(cpu_set_t), (cpu_set_t *)p->child_mask);
+    sched_setaffinity(p->tid, sizeof(cpu_set_t), (cpu_set_t *)p->self_mask);
+    p->tid = 0;
+    p->cpu = -1;
+    STORE(&together_now, NULL);
+}
+
+/* What wmr_place_next says to do. */
+#define PLACE_STAY 0
+#define PLACE_GO 1   /* go to one CPU (then `left` = `hold_now`, as place_after sets it) */
+#define PLACE_BACK 2 /* go apart */
+
+/* The placement policy without its system calls, after an answer: `slept`, the
+ * parent's sleeps so far; `other_thread`, the answer was collected by another thread
+ * than the pinned one. (Exported so that the tests can drive it.) */
+int wmr_place_next(wmr_place *p, uint64_t slept, int other_thread) {
+    if (p->mode == PLACE_OFF) return PLACE_STAY;
+    if (p->tid != 0) {
+        p->together++;
+        /* apart when others step beside it, when another thread steps it now (the
+         * pinned one may be busy elsewhere), or when the hold is over */
+        if (!p->shared && !other_thread &&
+            (p->mode != PLACE_AUTO || (p->left != 0 && --p->left != 0)))
+            return PLACE_STAY;
+        p->left = p->window;
+        p->slept0 = slept;
+        p->streak = p->shared ? 0u : 1u; /* then one more slow window sends them back */
+        p->hold_now = p->hold_now < p->hold_max / 2u ? 2u * p->hold_now : p->hold_max;
+        p->shared = 0;
+        return PLACE_BACK;
+    }
+    if (p->left > 1) {
+        p->left--;
+        return PLACE_STAY;
+    }
+    if (!p->shared && 4u * (slept - p->slept0) > p->window) {
+        p->streak++;
+    } else {
+        p->streak = 0;
+        p->hold_now = p->hold;
+    }
+    int go = !p->shared && (p->mode == PLACE_ALWAYS || p->streak >= 2u);
+    p->shared = 0;
+    p->slept0 = slept;
+    p->left = p->window;
+    return go ? PLACE_GO : PLACE_STAY;
+}
+
+/* After each answer: move the two together or apart when the policy says so. */
+static void place_after(wmr_ipc_link *l) {
+    wmr_place *p = l->place;
+    if (p == NULL || p->mode == PLACE_OFF || l->r == NULL) return;
+    wmr_spin *sp = l->sp;
+    int act = wmr_place_next(p, sp->slept, p->tid != 0 && p->tid != this_thread());
+    if (act == PLACE_BACK) {
+        wmr_place_apart(p, l->r, 1);
+        sp->skip = 0; /* spinning gets a fresh chance */
+        sp->backoff = 1u;
+        sp->runouts = 0;
+    } else if (act == PLACE_GO && go_together(p, l->r)) {
+        p->left = p->mode == PLACE_ALWAYS ? 0u : p->hold_now;
+    }
+}
 
 /* Post the next request: operation `op`, `t`, `h`, and the input binding waiting in the
  * slot, which is then no longer waiting. Nothing happens on a link whose region is gone
@@ -403,6 +559,10 @@ size_t wmr_ipc_link_size(void) { return sizeof(wmr_ipc_link); }
 void wmr_ipc_post(wmr_ipc_link *l, uint32_t op, double t, double h) {
     wmr_ipc_head *r = l->r;
     if (r == NULL) return;
+    if (op & OP_SHARED) {
+        op &= ~(uint32_t)OP_SHARED;
+        if (l->place != NULL) l->place->shared = 1;
+    }
     l->seq++;
     r->op = op;
     r->t = t;
@@ -421,11 +581,13 @@ void wmr_ipc_post(wmr_ipc_link *l, uint32_t op, double t, double h) {
  * all); when it is done, copy up to `n` outputs into `out` (if not NULL). */
 int wmr_ipc_collect(wmr_ipc_link *l, double *out, size_t n) {
     if (l->r == NULL) return WAIT_DEAD;
-    int rc = wmr_ipc_wait(l->r, l->sp, l->seq, 1, l->wait_s, l->reply_fd);
+    int apart = l->place == NULL || l->place->tid == 0;
+    int rc = wmr_ipc_wait(l->r, l->sp, l->seq, apart, l->wait_s, l->reply_fd);
     if (rc == WAIT_DONE) {
         l->done++;
         if (out != NULL)
             memcpy(out, l->outputs, sizeof(double) * (n < l->n_out ? n : l->n_out));
+        place_after(l);
     }
     return rc;
 }
@@ -546,7 +708,7 @@ static int handle(wmr_ipc_head *r, const double *in, double *out, wmr_child *c, 
 int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) {
     uint32_t done = LOAD(&r->ack);
     for (;;) {
-        double budget = spin_budget(&c->spin);
+        double budget = LOAD(&r->together) ? 0.0 : spin_budget(&c->spin);
         double until = now_s() + budget;
         unsigned k = 0;
         for (;;) {
@@ -558,7 +720,7 @@ int wmr_ipc_serve(wmr_ipc_head *r, const double *in, double *out, wmr_child *c) 
                 int rc = handle(r, in, out, c, req);
                 if (rc) return rc;
                 done = req;
-                budget = spin_budget(&c->spin);
+                budget = LOAD(&r->together) ? 0.0 : spin_budget(&c->spin);
                 until = now_s() + budget;
                 k = 0;
                 continue;

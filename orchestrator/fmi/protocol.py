@@ -137,7 +137,40 @@ class Link(ctypes.Structure):
                 ("n_out", ctypes.c_uint32), ("seq", ctypes.c_uint32),
                 ("in_key", ctypes.c_int32), ("n_in", ctypes.c_uint32),
                 ("wait_s", ctypes.c_double), ("posted", ctypes.c_double),
-                ("done", ctypes.c_uint64), ("reply_fd", ctypes.c_int), ("pad", ctypes.c_int)]
+                ("done", ctypes.c_uint64), ("reply_fd", ctypes.c_int), ("pad", ctypes.c_int),
+                ("place", ctypes.c_void_p)]
+
+
+#: Modes of :class:`Place` (``host_loop.c``'s ``PLACE_*``).
+PLACE_MODES = {"off": 0, "auto": 1, "always": 2}
+#: Or'ed into a step posted by the batch stepper beside other FMUs' steps.
+OP_SHARED = 0x100
+
+
+class Place(ctypes.Structure):
+    """The C struct ``wmr_place``: whether the parent's thread and the child share one
+    CPU now (``tid`` non-zero, on ``cpu``), when to judge again, and the counts."""
+
+    _fields_ = [("child", ctypes.c_int32), ("tid", ctypes.c_int32), ("cpu", ctypes.c_int32),
+                ("mode", ctypes.c_uint32), ("window", ctypes.c_uint32),
+                ("hold", ctypes.c_uint32), ("hold_max", ctypes.c_uint32),
+                ("hold_now", ctypes.c_uint32), ("left", ctypes.c_uint32),
+                ("shared", ctypes.c_uint32), ("streak", ctypes.c_uint32),
+                ("pad", ctypes.c_uint32), ("slept0", ctypes.c_uint64),
+                ("moves", ctypes.c_uint64), ("together", ctypes.c_uint64),
+                ("self_mask", ctypes.c_uint64 * 16), ("child_mask", ctypes.c_uint64 * 16)]
+
+
+def place(child: int, policy: dict) -> Place:
+    """A :class:`Place` for the child with process id ``child``, with the ``place``
+    mode (``"auto"``, ``"always"``, ``"off"``), ``place_window``, ``place_hold`` and
+    ``place_hold_max`` (requests) of ``policy``."""
+    window = max(1, int(policy["place_window"]))
+    hold = max(1, int(policy["place_hold"]))
+    return Place(child=int(child), cpu=-1, mode=PLACE_MODES[policy["place"]],
+                 window=window, hold=hold, hold_now=hold,
+                 hold_max=max(hold, int(policy["place_hold_max"])),
+                 left=1 if policy["place"] == "always" else window)
 
 
 class ChildLoop(ctypes.Structure):
@@ -202,7 +235,7 @@ def loop_library(path: str | None = None) -> tuple[ctypes.CDLL, Path]:
         lib.wmr_ipc_unmap.restype = ctypes.c_int
         for name in ("wmr_ipc_head_size", "wmr_ipc_child_size", "wmr_ipc_input_size",
                      "wmr_ipc_spin_size", "wmr_ipc_ack_offset", "wmr_ipc_output_size",
-                     "wmr_ipc_link_size"):
+                     "wmr_ipc_link_size", "wmr_place_size"):
             getattr(lib, name).restype = ctypes.c_size_t
         lib.wmr_ipc_notify.argtypes = [vp, u32]
         lib.wmr_ipc_notify.restype = None
@@ -222,11 +255,16 @@ def loop_library(path: str | None = None) -> tuple[ctypes.CDLL, Path]:
         lib.wmr_ipc_ack.restype = None
         lib.wmr_ipc_serve.argtypes = [vp, vp, vp, ctypes.POINTER(ChildLoop)]
         lib.wmr_ipc_serve.restype = ctypes.c_int
+        lib.wmr_place_apart.argtypes = [ctypes.POINTER(Place), vp, ctypes.c_int]
+        lib.wmr_place_apart.restype = None
+        lib.wmr_place_next.argtypes = [ctypes.POINTER(Place), ctypes.c_uint64, ctypes.c_int]
+        lib.wmr_place_next.restype = ctypes.c_int
         if lib.wmr_ipc_child_size() != ctypes.sizeof(ChildLoop) or \
                 lib.wmr_ipc_input_size() != ctypes.sizeof(InputBinding) or \
                 lib.wmr_ipc_output_size() != ctypes.sizeof(OutputGroup) or \
                 lib.wmr_ipc_spin_size() != ctypes.sizeof(Spin) or \
                 lib.wmr_ipc_link_size() != ctypes.sizeof(Link) or \
+                lib.wmr_place_size() != ctypes.sizeof(Place) or \
                 lib.wmr_ipc_ack_offset() != ACK_OFFSET:
             raise RuntimeError("host_loop.c's layout differs from ctypes'")
         _LIBS[key] = (lib, lib_path)

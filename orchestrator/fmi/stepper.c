@@ -50,6 +50,7 @@ typedef struct {
 #define WARNING 1
 #define REMOTE 0
 #define OP_STEP 1   /* host_loop.c's request to step */
+#define OP_SHARED 0x100 /* host_loop.c: others step meanwhile (keep the processes apart) */
 #define WAIT_DONE 1 /* host_loop.c's plain answer in the region */
 
 static void check_outputs(wmr_job *j) {
@@ -101,8 +102,9 @@ static void step_one(wmr_job *j, double t, double h) {
  * Warning, a flag, or a non-finite output), which Python then looks at one by one. */
 int wmr_step_jobs(wmr_job *jobs, int n, double t, double h) {
     int odd = 0;
+    unsigned op = n > 1 ? OP_STEP | OP_SHARED : OP_STEP;
     for (int i = 0; i < n; i++)
-        if (jobs[i].fmi == REMOTE) ((post_fn)jobs[i].do_step)(jobs[i].comp, OP_STEP, t, h);
+        if (jobs[i].fmi == REMOTE) ((post_fn)jobs[i].do_step)(jobs[i].comp, op, t, h);
     for (int i = 0; i < n; i++) {
         if (jobs[i].fmi == REMOTE) continue;
         step_one(&jobs[i], t, h);
