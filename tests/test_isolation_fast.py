@@ -494,3 +494,22 @@ def test_placement_keeps_apart_an_fmu_stepping_beside_others(tmp_path, monkeypat
         assert waits["moves"] == 0 and waits["together"] == 0
     else:
         assert waits["moves"] >= 1 and waits["together"] >= 8
+
+
+def test_placement_turned_off_or_refused_by_the_environment(tmp_path, monkeypatch):
+    """``WMR_COSIM_PLACE=off`` keeps the two apart; another value is refused before
+    the run starts, naming the variable and what it takes."""
+    import orchestrator.fmi.host as host
+
+    _two_cpus()
+    monkeypatch.setitem(host._SPIN, "place", "always")
+    monkeypatch.setenv(host.PLACE_ENV, "off")
+    sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
+    assert sim.run(progress=False).ok
+    assert b.ipc_waits["moves"] == 0
+    monkeypatch.setenv(host.PLACE_ENV, "sometimes")
+    sim = Simulation.from_file(open_loop(tmp_path, "wmr", "process", name="bad"),
+                               plots=False)
+    with pytest.raises(Exception, match="WMR_COSIM_PLACE = 'sometimes': expected 'auto' "
+                                        "or 'off'"):
+        sim.initialize()

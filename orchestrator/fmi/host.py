@@ -62,6 +62,8 @@ __all__ = ["HostDied", "ProcessBackend", "STOP"]
 _CALL_TIMEOUT_MIN = 60.0
 #: Set (to anything but ``0``) to keep the steps on the pipe.
 NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
+#: Set to ``off`` (or ``auto``, the default) to choose the placement of ``_SPIN["place"]``.
+PLACE_ENV = "WMR_COSIM_PLACE"
 #: The adaptive spinning of the two ends (``host_loop.c``'s ``wmr_spin``): how long the
 #: parent spins for a step's answer and the child for the next request before sleeping
 #: (s; a small FMU's step, and the master's own work between two steps: in case 1 on a
@@ -93,6 +95,22 @@ def _child_spin_s() -> float:
     machine; ``child_s`` otherwise, so that more children than spare cores do not crowd
     the master."""
     return _SPIN["child_long_s"] if len(_LIVE) < usable_cores() else _SPIN["child_s"]
+
+
+def _place_mode() -> str:
+    """The placement mode: :data:`PLACE_ENV` when set, else ``_SPIN["place"]``.
+
+    Raises
+    ------
+    ValueError
+        When :data:`PLACE_ENV` is set to anything but ``auto`` or ``off``.
+    """
+    value = os.environ.get(PLACE_ENV)
+    if value is None:
+        return _SPIN["place"]
+    if value.strip().lower() not in ("auto", "off"):
+        raise ValueError(f"{PLACE_ENV} = {value!r}: expected 'auto' or 'off'")
+    return value.strip().lower()
 
 
 class HostDied(FmiError):
@@ -321,6 +339,7 @@ class ProcessBackend:
         if not sys.platform.startswith("linux"):
             self.ipc_note = "the shared-memory channel needs Linux"
             return False
+        place = _place_mode() if usable_cores() > 1 else "off"
         types = p.OUT_TYPES.get(self.fmi_version, {})
         if self._step_io is not None and any(t not in types for t in self._step_groups):
             self.ipc_note = "an output has a type a double cannot hold exactly"
@@ -352,7 +371,7 @@ class ProcessBackend:
             # The parent's end of the reply pipe: the C wait sees it hang up when the
             # child is gone (ChildProcess reads replies from it; it is only polled here).
             region = _Region(lib, addr, size, in_off, out_off, n_out, self._child._r,
-                             _Region.first_wait(self.timeout_s), self._child.pid)
+                             _Region.first_wait(self.timeout_s), self._child.pid, place)
             answer = self._call("start_stepping", {
                 "region": path, "size": size, "in_offset": in_off, "out_offset": out_off,
                 "in_cap": p.IN_CAP, "library": str(lib_path),
@@ -577,7 +596,7 @@ class _Region:
     copies are the child's to spoil)."""
 
     def __init__(self, lib, addr: int, size: int, in_off: int, out_off: int,
-                 n_out: int, reply_fd: int, wait_s: float, child: int) -> None:
+                 n_out: int, reply_fd: int, wait_s: float, child: int, place: str) -> None:
         self.lib, self.addr, self.size = lib, addr, size
         self.request, self.wait = lib.wmr_ipc_request, lib.wmr_ipc_wait
         self.inputs = (ctypes.c_double * p.IN_CAP).from_address(addr + in_off)
@@ -585,8 +604,7 @@ class _Region:
         self.n_out = n_out
         self.spin = p.spin(_SPIN["parent_s"], _SPIN)
         self.spin_addr = ctypes.addressof(self.spin)
-        policy = _SPIN if usable_cores() > 1 else dict(_SPIN, place="off")
-        self.place = p.place(child, policy)
+        self.place = p.place(child, dict(_SPIN, place=place))
         self.link = p.Link(r=addr, sp=self.spin_addr, outputs=addr + out_off, n_out=n_out,
                            wait_s=wait_s, reply_fd=reply_fd,
                            place=ctypes.addressof(self.place))
