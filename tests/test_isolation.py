@@ -357,15 +357,21 @@ def test_concurrent_use_of_one_simulation_is_refused(tmp_path, test_fmu):
     sim.initialize()
     errors = []
 
+    calls = [lambda: sim.run_until(500.0), sim.step, sim.close, sim.results, sim.discard]
+
     def other():
-        try:
-            sim.run_until(500.0)
-        except RuntimeError as exc:
-            errors.append(str(exc))
+        for call in calls:
+            try:
+                call()
+            except RuntimeError as exc:
+                errors.append(str(exc))
 
     th = threading.Thread(target=other)
     with sim._exclusive():  # this thread is inside the simulation
         th.start()
         th.join()
-    assert errors and "another thread" in errors[0]
+        sim.step()  # the thread inside may go on
+    # closing (or taking the results) under a run in another thread would free the
+    # FMUs the run is stepping
+    assert len(errors) == len(calls) and all("another thread" in e for e in errors)
     sim.close()
