@@ -92,6 +92,14 @@ from .system import System
 __all__ = ["Master"]
 
 
+def _what(exc: BaseException) -> str:
+    """What a component raised, as the run's error gives it."""
+    if isinstance(exc, SystemExit):
+        return (f"SystemExit({exc.code!r}) raised inside the component: a component cannot "
+                "end the program; the run ends here")
+    return f"{type(exc).__name__}: {exc}"
+
+
 class Master:
     """Steps a :class:`~orchestrator.system.System`.
 
@@ -309,9 +317,9 @@ class Master:
             current = None
         except (ComponentError, ScenarioError):
             raise
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # a component's sys.exit() ends its run only
             name = current.name if current is not None else "master"
-            raise ComponentError(name, t0, f"initialisation failed: {exc}") from exc
+            raise ComponentError(name, t0, f"initialisation failed: {_what(exc)}") from exc
         self._prepare_batches()
         for o in self.observers:
             o.start(self.system.signals, self.system.kinds, t0)
@@ -540,9 +548,9 @@ class Master:
             raise
         except ComponentError:
             raise
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # a component's sys.exit() ends its run only
             name = current.name if current is not None else "master"
-            raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+            raise ComponentError(name, t, _what(exc)) from exc
 
     def _controlled_step(self, entries: list[_Entry], t0: float, h: float, depth: int,
                          first: bool = False) -> None:

@@ -104,7 +104,7 @@ class System:
         for comp in self.components.values():
             try:
                 comp.terminate()
-            except Exception:  # terminate must not hide the error that stopped the run
+            except (Exception, SystemExit):  # nor hide the error that stopped the run
                 pass
 
 

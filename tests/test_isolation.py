@@ -126,21 +126,43 @@ def test_sigterm_during_a_stuck_fmu_step(tmp_path, test_fmu, isolation):
     assert m["completed"] is False
 
 
-def test_sigterm_during_a_stuck_python_component(tmp_path):
+def probe_before_plant(tmp_path, probe: str, params: str, stop: float) -> Path:
+    """A scenario whose ``probe_components`` class ``probe`` (with ``params``, TOML) feeds
+    ``u_r`` of a Python plant, 0.1 s steps."""
     p = tmp_path / "s.toml"
-    p.write_text('''name = "stuck"
+    p.write_text(f'''name = "probe"
 connections = [["probe.u_r", "plant.u_r"]]
 [simulation]
-stop_time = 10.0
+stop_time = {stop}
 base_step = 0.1
 [components.probe]
-type = "probe_components:Stuck"
+type = "probe_components:{probe}"
 step = 0.1
-parameters = { at = 0.5 }
+parameters = {{ {params} }}
 [components.plant]
 type = "components.plants:PythonRobotPlant"
 step = 0.1
 ''')
+    return p
+
+
+@pytest.mark.parametrize("code", [0, 2])
+def test_a_python_component_calling_sys_exit_ends_its_run_only(tmp_path, code):
+    """``sys.exit()`` inside an in-process component's step is that component's failure:
+    exit 1 with its name, the exit and the time, the rows before it, and metrics.json
+    saying the run did not complete (not a silent exit with the placeholder)."""
+    p = probe_before_plant(tmp_path, "Exits", f"at = 0.5, code = {code}", stop=2.0)
+    out = tmp_path / "out"
+    code_, _, err = finished(command(p, out))
+    assert code_ == 1, err
+    assert "component 'probe' failed at t = 0.5 s" in err and f"SystemExit({code})" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "SystemExit" in m["error"]
+    assert len((out / "signals.csv").read_text().splitlines()) == 1 + 5  # t = 0 .. 0.4
+
+
+def test_sigterm_during_a_stuck_python_component(tmp_path):
+    p = probe_before_plant(tmp_path, "Stuck", "at = 0.5", stop=10.0)
     out = tmp_path / "out"
     proc = command(p, out)
     try:

@@ -226,3 +226,20 @@ class Dies:
 
     def terminate(self):
         pass
+
+
+class Exits(Stuck):
+    """A sampled source of ``u_r`` that raises ``SystemExit(code)`` once ``t >= at`` (s),
+    as a component calling ``sys.exit()`` would."""
+
+    def __init__(self, at: float = 0.5, code: int = 0):
+        super().__init__(at)
+        self.code, self.t = code, 0.0
+
+    def do_step(self, t, h):
+        if t >= self.at - 1e-12:
+            raise SystemExit(self.code)
+        self.t = t + h
+
+    def get_outputs(self):
+        return {"u_r": self.t}
