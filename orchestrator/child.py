@@ -2,9 +2,10 @@
 
 Used by the two process hosts: an FMU in a process of its own
 (:mod:`orchestrator.fmi.host`) and a Python component in a process of its own
-(:mod:`orchestrator.python_host`). The child is ``python -m MODULE READ_FD WRITE_FD``,
-started in a session of its own (so that killing it kills what it started), with this
-package importable from where the parent found it. The wire format is
+(:mod:`orchestrator.python_host`). The child is ``python -m MODULE READ_FD WRITE_FD
+PARENT_PID``, started in a session of its own (so that killing it kills what it
+started), with this package importable from where the parent found it; it ends itself
+when its parent is gone (:func:`watch_parent`). The wire format is
 :mod:`orchestrator.fmi.protocol`.
 
 Waiting for a reply gives up when the child dies (the error names the signal or the exit
@@ -27,12 +28,35 @@ from pathlib import Path
 
 from .fmi.protocol import HEAD
 
-__all__ = ["ChildProcess", "POLL", "STOP", "how_it_ended"]
+__all__ = ["ChildProcess", "POLL", "STOP", "how_it_ended", "watch_parent"]
 
 #: Set (by the run's signal handler) to make waiting calls give up.
 STOP = threading.Event()
 #: Seconds between checks of :data:`STOP` while waiting for a child.
 POLL = 0.1
+#: Seconds between a child's checks that its parent lives.
+PARENT_POLL = 0.25
+#: A child's exit status when it ends because its parent is gone.
+EXIT_ORPHANED = 70
+
+
+def watch_parent(parent: int, period: float = PARENT_POLL) -> None:
+    """In a child: end this process (status :data:`EXIT_ORPHANED`) within ``period`` s
+    once ``parent`` (a process id) is no longer its parent.
+
+    A child runs in a session of its own, so a signal to its parent's process group does
+    not reach it, and a parent killed by SIGKILL cannot stop it. Without this, a child
+    stuck in an FMU's step or a component's would outlive the run and keep its files and
+    the caller's pipes open. The check runs on a thread of its own, which keeps running
+    while the main thread is inside native code (ctypes lets go of the interpreter).
+    """
+    def check() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(EXIT_ORPHANED)
+            time.sleep(period)
+
+    threading.Thread(target=check, name="wmr-cosim-parent-watch", daemon=True).start()
 
 
 def how_it_ended(code: int | None) -> str:
@@ -74,7 +98,7 @@ class ChildProcess:
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", module, str(r_req), str(w_rep)],
+                [sys.executable, "-m", module, str(r_req), str(w_rep), str(os.getpid())],
                 pass_fds=(r_req, w_rep), env=env, stdin=subprocess.DEVNULL,
                 start_new_session=True)
         finally:

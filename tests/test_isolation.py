@@ -397,3 +397,54 @@ def test_concurrent_use_of_one_simulation_is_refused(tmp_path, test_fmu):
     # FMUs the run is stepping
     assert len(errors) == len(calls) and all("another thread" in e for e in errors)
     sim.close()
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (a reaped-late orphan)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("isolated", ["fmu", "python"])
+def test_a_child_ends_when_its_parent_is_killed(tmp_path, test_fmu, isolated):
+    """The parent killed by SIGKILL while its child is stuck in a step (an FMU's native
+    doStep, or a Python component's loop): the child, in a session of its own, ends
+    itself within a second instead of outliving the run."""
+    if isolated == "fmu":
+        path, name = faults(tmp_path, test_fmu("Faults2"), 4, "process"), "f"
+    else:
+        path = probe_before_plant(tmp_path, "Stuck", "at = 0.5", stop=10.0)
+        text = path.read_text().replace('type = "probe_components:Stuck"',
+                                        'type = "probe_components:Stuck"\n'
+                                        'isolation = "process"')
+        path.write_text(text)
+        name = "probe"
+    script = (
+        "import sys\n"
+        "from orchestrator import Simulation\n"
+        f"sim = Simulation.from_file({str(path)!r}, plots=False)\n"
+        "sim.initialize()\n"
+        f"comp = sim.system.components[{name!r}]\n"
+        "host = getattr(comp, '_backend', None) or comp\n"
+        "print(host.pid, flush=True)\n"
+        "sim.run(progress=False)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                            text=True, env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                                sys.path)))
+    try:
+        pid = int(proc.stdout.readline())
+        time.sleep(1.5)  # the step at 0.5 s is stuck by now
+        assert _running(pid)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and _running(pid):
+            time.sleep(0.05)
+        assert not _running(pid), "the child outlived its parent"
+    finally:
+        if proc.poll() is None:
+            proc.kill()

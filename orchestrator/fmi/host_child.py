@@ -476,4 +476,7 @@ def serve(rfd: int, wfd: int) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover - run as the host process
+    from ..child import watch_parent
+
+    watch_parent(int(sys.argv[3]))
     serve(int(sys.argv[1]), int(sys.argv[2]))
