@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from .fmi.protocol import HEAD
+from .fmi.protocol import HEAD, MAX_PAYLOAD, REPLIES
 
 __all__ = ["ChildProcess", "POLL", "STOP", "how_it_ended", "watch_parent"]
 
@@ -130,6 +130,13 @@ class ChildProcess:
         while True:
             if len(buf) >= HEAD.size:
                 n, code = HEAD.unpack_from(buf)
+                if code not in REPLIES or n > MAX_PAYLOAD:
+                    self.kill()
+                    raise self._error(
+                        f"{self.label} wrote into its reply pipe what is not a reply "
+                        f"(code {code!r}, length {n}) during {what}: native code in it "
+                        f"writes into file descriptors it does not own; {self.label} was "
+                        "killed")
                 end = HEAD.size + n
                 if len(buf) >= end:
                     self._buf = buf[end:]

@@ -786,7 +786,15 @@ class FMUComponent:
     # -- end -------------------------------------------------------------------------
     def terminate(self) -> None:
         """Terminate (when the instance is in a state that allows it), free the instance
-        and release the extracted files. Safe to call twice and after any failure."""
+        and release the extracted files. Safe to call twice and after any failure.
+
+        Raises
+        ------
+        ComponentError
+            When the FMU's terminate failed (raised after everything is freed; the
+            master reports it for a run that had not failed before).
+        """
+        failed = None
         if self.group is not None:
             self.group.free()
         b, self._backend = self._backend, None
@@ -796,8 +804,10 @@ class FMUComponent:
                     b.free_state(self._saved)
                 self._saved = None
             if self._phase == "step":
-                with contextlib.suppress(Exception):
+                try:
                     b.terminate()
+                except Exception as exc:
+                    failed = exc
             with contextlib.suppress(Exception):
                 b.free()
             self._step = _terminated
@@ -810,6 +820,9 @@ class FMUComponent:
             key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
             if _Once.live.get(key) == self.name:
                 del _Once.live[key]
+        if failed is not None:
+            raise ComponentError(self.name, self.time, f"terminate failed: "
+                                 f"{type(failed).__name__}: {failed}") from failed
 
     def _log_tail(self, n: int = 5) -> str:
         """The FMU's last ``n`` log messages, for a failure during set-up."""

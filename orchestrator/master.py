@@ -715,7 +715,11 @@ class Master:
                 o.close()
             except Exception:  # closing one observer must not keep the others open
                 pass
-        self.system.terminate()
+        t = self.last_recorded if self.last_recorded is not None else self.time
+        for name, error in self.system.terminate():
+            if self.error is None:  # after a failure, terminating may fail as well
+                self.events.append({"time": t, "component": name,
+                                    "kind": "terminate_failed", "message": error})
 
     # -- reading -------------------------------------------------------------------
     def get(self, signal: str) -> Any:

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ScenarioError
+from .errors import ComponentError, ScenarioError
 from .fmu_component import FMUComponent, resolve_fmu
 from .python_component import load_python_component
 from .scenario import BUILTIN_FMU_NAMES, Scenario
@@ -99,13 +99,23 @@ class System:
         """Names of the recorded signals: the columns of ``signals.csv`` after ``time``."""
         return [self.signals[i] for i in self.recorded]
 
-    def terminate(self) -> None:
-        """Terminate every component, ignoring failures of the ones already broken."""
-        for comp in self.components.values():
+    def terminate(self) -> list[tuple[str, str]]:
+        """Terminate every component; a failure does not keep the others from it.
+
+        Returns
+        -------
+        list of (str, str)
+            The components whose terminate failed, with what they raised (the caller
+            reports them; they must not hide the error that stopped a run).
+        """
+        failed = []
+        for name, comp in self.components.items():
             try:
                 comp.terminate()
-            except (Exception, SystemExit):  # nor hide the error that stopped the run
-                pass
+            except (Exception, SystemExit) as exc:
+                failed.append((name, str(exc) if isinstance(exc, ComponentError)
+                               else f"{type(exc).__name__}: {exc}"))
+        return failed
 
 
 def build_system(scenario: Scenario, allow_modules=()) -> System:

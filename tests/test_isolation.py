@@ -448,3 +448,28 @@ def test_a_child_ends_when_its_parent_is_killed(tmp_path, test_fmu, isolated):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["shared-memory", "pipe"])
+def test_an_fmu_writing_into_the_reply_pipe_is_caught(tmp_path, test_fmu, monkeypatch,
+                                                      fast):
+    """An FMU (in its own process) that writes bytes into file descriptors it does not
+    own, the reply pipe among them: read as a reply, they end the child with a message
+    saying so, at once, instead of a wait for a message that never comes. With steps on
+    the pipe that is the step's failure; with steps through the shared region the bytes
+    are found by the terminate at the end, which the run's events report."""
+    if not fast:
+        monkeypatch.setenv("WMR_COSIM_NO_FAST_IPC", "1")
+    sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 7, "process"),
+                               plots=False)
+    start = time.monotonic()
+    res = sim.run(progress=False)
+    assert time.monotonic() - start < 30
+    what = "wrote into its reply pipe what is not a reply"
+    if fast:
+        assert res.ok, res.error
+        (ev,) = [e for e in res.metrics["events"] if e["kind"] == "terminate_failed"]
+        assert ev["component"] == "f" and what in ev["message"]
+    else:
+        assert not res.ok and what in res.error and "was killed" in res.error
+        assert res.metrics["end_time"] == pytest.approx(0.5)

@@ -33,6 +33,11 @@ from pathlib import Path
 CALL, WRITE, STEP, READ = b"C", b"W", b"S", b"R"
 OK, ERR, STEPPED, OUTCOME = b"o", b"e", b"s", b"u"
 HEAD = struct.Struct("<Ic")
+#: The codes a reply may carry, and the longest payload one may have (bytes): anything
+#: else in the reply pipe is not ours (native code writing into descriptors it does
+#: not own) and ends the child.
+REPLIES = frozenset((OK, ERR, STEPPED, OUTCOME))
+MAX_PAYLOAD = 1 << 30
 
 # -- the shared-memory channel (the same numbers as host_loop.c) -----------------------
 #: Operations of a request.

@@ -5,7 +5,8 @@
  *   y = time. The first doStep that starts at t >= fault_time does what `mode` says:
  *     0 nothing   1 segmentation fault (write through NULL)   2 abort()   3 exit(0)
  *     4 hang forever (a sleep loop)   5 return fmi2Error / fmi3Error with a logged reason
- *     6 exit(3)
+ *     6 exit(3)   7 write bytes that are no importer's message into every file
+ *     descriptor from 3 to 63 (then carry on)
  *
  * A library constructor appends one line to the file named by WMR_TEST_CONSTRUCTOR_MARKER
  * (when set) as soon as the shared library is loaded, before any FMI function is called: it
@@ -62,9 +63,10 @@ static KitStatus check_set(KitInstance *inst, const KitVar *var, size_t element,
 {
     (void)element;
     int32_t mode = *(const int32_t *)value;
-    if (var->vr == VR_MODE && (mode < 0 || mode > 6)) {
-        kit_error(inst, "%s: mode must be 0..6 (0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, "
-                  "5 error, 6 exit(3)), got %d", kit_identifier, (int)mode);
+    if (var->vr == VR_MODE && (mode < 0 || mode > 7)) {
+        kit_error(inst, "%s: mode must be 0..7 (0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, "
+                  "5 error, 6 exit(3), 7 write into others' descriptors), got %d",
+                  kit_identifier, (int)mode);
         return KIT_ERROR;
     }
     return KIT_OK;
@@ -100,6 +102,14 @@ static KitStatus do_step(KitInstance *inst, double t, double h, KitStepResult *r
         return KIT_ERROR;
     case 6:
         exit(3);
+    case 7: {
+        static const char junk[] = "\xff\xff\xff\x7fZ not a message of anyone's";
+        for (int fd = 3; fd < 64; fd++) {
+            ssize_t ignored = write(fd, junk, sizeof junk - 1);
+            (void)ignored;
+        }
+        break;
+    }
     }
     return KIT_OK;
 }
