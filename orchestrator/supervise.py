@@ -29,11 +29,14 @@ import io
 import json
 import mmap
 import os
+import shutil
 import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from .fmi import archive
 
 __all__ = ["GRACE_S", "Beacon", "run_supervised"]
 
@@ -138,9 +141,15 @@ def run_supervised(args) -> int:
         try:
             code = _worker(args, beacon, wfd)
         finally:
+            with contextlib.suppress(BaseException):  # os._exit skips atexit
+                archive.cleanup()
             os._exit(code)
     os.close(wfd)
-    return _supervise(pid, rfd, beacon, args)
+    try:
+        return _supervise(pid, rfd, beacon, args)
+    finally:  # a worker that was killed left its extracted FMUs behind
+        for root in archive.cache_roots(pid):
+            shutil.rmtree(root, ignore_errors=True)
 
 
 def _supervise(pid: int, rfd: int, beacon: Beacon, args) -> int:

@@ -312,6 +312,43 @@ def test_an_fmu_that_expands_too_far_is_refused(tmp_path, test_fmu, capsys):
     assert "expands to 64" in err and "fmu_extract_mb" in err
 
 
+def test_an_fmu_of_too_many_members_is_refused(tmp_path, test_fmu, capsys, monkeypatch):
+    """A small archive of many empty files (an inode bomb) is refused before anything is
+    extracted; the message gives the count, the limit and how to raise it."""
+    many = tmp_path / "many.fmu"
+    with zipfile.ZipFile(test_fmu("Loop2")) as src, zipfile.ZipFile(many, "w") as dst:
+        for item in src.infolist():
+            dst.writestr(item, src.read(item))
+        for k in range(300):
+            dst.writestr(f"resources/empty{k}", b"")
+    monkeypatch.setenv("WMR_COSIM_MAX_FMU_MEMBERS", "200")
+    p = tmp_path / "s.toml"
+    p.write_text(f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n'
+                 f'[components.l]\nfmu = "{many}"\nstep = 0.1\n')
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "members, more than the limit of 200" in err and "WMR_COSIM_MAX_FMU_MEMBERS" in err
+    monkeypatch.setenv("WMR_COSIM_MAX_FMU_MEMBERS", "many")
+    assert main(["run", str(p), "--out", str(tmp_path / "o2")]) == 2
+    assert "expected a whole number of members > 0" in capsys.readouterr().err
+    monkeypatch.delenv("WMR_COSIM_MAX_FMU_MEMBERS")
+    assert main(["run", str(p), "--out", str(tmp_path / "o3"), "--no-plots"]) == 0
+
+
+@pytest.mark.parametrize("mode", [0, 3], ids=["completed", "exit-in-fmu"])
+def test_a_run_leaves_no_extracted_fmu_behind(tmp_path, test_fmu, mode):
+    """The command's extracted FMUs are gone when it ends: after a run that completed,
+    and after one whose worker was ended by exit(0) inside the FMU (the supervisor
+    removes what the worker left)."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = command(faults(tmp_path, test_fmu("Faults2"), mode, "none"), tmp_path / "out",
+                   env=dict(os.environ, TMPDIR=str(tmp)))
+    code, _, err = finished(proc)
+    assert code == (0 if mode == 0 else 1), err
+    assert not list(tmp.glob("wmr-cosim-fmus-*")), sorted(tmp.iterdir())
+
+
 def test_a_run_too_large_to_write_is_refused(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text(BASE.format(type="components.sources:Schedule",

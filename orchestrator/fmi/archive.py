@@ -7,10 +7,15 @@ backslashes), and the members' total uncompressed size must stay under a limit
 (:data:`DEFAULT_EXTRACT_LIMIT_MB`, overridable by the environment variable
 ``WMR_COSIM_MAX_FMU_MB`` or the scenario's ``[limits] fmu_extract_mb``), so that a small
 archive that expands to gigabytes (a "zip bomb") is refused instead of filling the disk.
+Its number of members is bounded the same way (:data:`MAX_MEMBERS`, overridable by
+``WMR_COSIM_MAX_FMU_MEMBERS``): a small archive of many empty files would otherwise
+fill the file system's inodes and take minutes to unpack.
 
 :func:`extract` unpacks each file once per process and hands the same folder to every
 instance (the folders live until the process ends; the least recently used ones beyond
-:data:`CACHE_SIZE` are removed when no instance uses them).
+:data:`CACHE_SIZE` are removed when no instance uses them). They live in one folder per
+process, named after its id (:func:`cache_roots`), which :func:`cleanup` removes at exit
+and which another process can remove after this one was killed.
 """
 
 from __future__ import annotations
@@ -25,15 +30,22 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-__all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "Extraction", "check_archive",
-           "extract", "extract_limit_bytes", "release"]
+__all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "Extraction", "MAX_MEMBERS",
+           "cache_roots", "check_archive", "cleanup", "extract", "extract_limit_bytes",
+           "release"]
 
 #: Largest total uncompressed size of an FMU's members (MB) unless overridden.
 DEFAULT_EXTRACT_LIMIT_MB = 1024.0
 #: Environment variable that overrides :data:`DEFAULT_EXTRACT_LIMIT_MB` (MB).
 LIMIT_ENV = "WMR_COSIM_MAX_FMU_MB"
+#: Most members an FMU archive may have unless overridden.
+MAX_MEMBERS = 50_000
+#: Environment variable that overrides :data:`MAX_MEMBERS`.
+MEMBERS_ENV = "WMR_COSIM_MAX_FMU_MEMBERS"
 #: Extracted FMUs kept for reuse while unused.
 CACHE_SIZE = 32
+#: The start of the name of each process's folder of extractions (then ``PID-``).
+ROOT_PREFIX = "wmr-cosim-fmus-"
 
 
 class ArchiveError(ValueError):
@@ -61,6 +73,27 @@ def extract_limit_bytes(limit_mb: float | None = None) -> int:
             if not limit_mb > 0:
                 raise ArchiveError(f"{LIMIT_ENV}={raw!r} must be > 0 (MB)")
     return int(limit_mb * 1024 * 1024)
+
+
+def max_members() -> int:
+    """The most members an archive may have: :data:`MEMBERS_ENV`, else
+    :data:`MAX_MEMBERS`.
+
+    Raises
+    ------
+    ArchiveError
+        When the environment variable is not a positive whole number.
+    """
+    raw = os.environ.get(MEMBERS_ENV)
+    if raw is None:
+        return MAX_MEMBERS
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise ArchiveError(f"{MEMBERS_ENV}={raw!r}: expected a whole number of members > 0")
+    return value
 
 
 def _unsafe(name: str) -> str | None:
@@ -107,6 +140,11 @@ def check_archive(path: Path, limit_bytes: int | None = None) -> list[str]:
     except (zipfile.BadZipFile, OSError) as exc:
         raise ArchiveError(f"{where!r}: cannot read the zip archive ({exc})") from None
     names = [i.filename for i in infos]
+    most = max_members()
+    if len(names) > most:
+        raise ArchiveError(f"{where!r} has {len(names)} members, more than the limit of "
+                           f"{most}; raise it with the environment variable {MEMBERS_ENV} "
+                           "if you trust this FMU")
     if "modelDescription.xml" not in names:
         raise ArchiveError(f"{where!r} is not an FMU (no modelDescription.xml at the top "
                            "level of the archive)")
@@ -141,9 +179,24 @@ _root: Path | None = None
 def _cache_root() -> Path:
     global _root
     if _root is None:
-        _root = Path(tempfile.mkdtemp(prefix="wmr-cosim-fmus-"))
-        atexit.register(shutil.rmtree, _root, True)
+        _root = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}-"))
+        atexit.register(cleanup)
     return _root
+
+
+def cleanup() -> None:
+    """Remove this process's extractions (at exit, and before an ``os._exit``)."""
+    global _root
+    with _lock:
+        root, _root = _root, None
+        _cache.clear()
+    if root is not None:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def cache_roots(pid: int) -> list[Path]:
+    """The folders of extractions of process ``pid`` (to remove once it was killed)."""
+    return sorted(Path(tempfile.gettempdir()).glob(f"{ROOT_PREFIX}{int(pid)}-*"))
 
 
 def extract(path: Path, limit_bytes: int | None = None) -> Extraction:
