@@ -296,17 +296,31 @@ def test_a_stale_lock_is_taken_over(tmp_path, test_fmu):
 
 
 # -- 7. resource bounds ---------------------------------------------------------------
-def test_an_fmu_that_expands_too_far_is_refused(tmp_path, test_fmu, capsys):
-    bomb = tmp_path / "bomb.fmu"
+def _loop2_with(path: Path, test_fmu, extra: dict[str, bytes]) -> Path:
+    """The Loop2 test FMU copied to ``path`` (deflated) with the members ``extra``."""
     with zipfile.ZipFile(test_fmu("Loop2")) as src, \
-            zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as dst:
+            zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             dst.writestr(item, src.read(item))
-        dst.writestr("resources/zeros.bin", bytes(64 * 2**20))  # 64 MB of zeros, ~64 KB
-    assert bomb.stat().st_size < 2**20
+        for name, data in extra.items():
+            dst.writestr(name, data)
+    return path
+
+
+def _one_fmu(tmp_path, fmu: Path, more: str = "") -> Path:
+    """A 0.2 s scenario of the one FMU ``fmu`` (component ``l``), with the TOML ``more``."""
     p = tmp_path / "s.toml"
-    p.write_text(f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n[limits]\n'
-                 f'fmu_extract_mb = 16\n[components.l]\nfmu = "{bomb}"\nstep = 0.1\n')
+    p.write_text(f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n{more}'
+                 f'[components.l]\nfmu = "{fmu}"\nstep = 0.1\n')
+    return p
+
+
+def test_an_fmu_that_expands_too_far_is_refused(tmp_path, test_fmu, capsys):
+    # 64 MB of zeros, about 64 KB compressed
+    bomb = _loop2_with(tmp_path / "bomb.fmu", test_fmu, {"resources/zeros.bin": bytes(
+        64 * 2**20)})
+    assert bomb.stat().st_size < 2**20
+    p = _one_fmu(tmp_path, bomb, "[limits]\nfmu_extract_mb = 16\n")
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "expands to 64" in err and "fmu_extract_mb" in err
@@ -315,16 +329,10 @@ def test_an_fmu_that_expands_too_far_is_refused(tmp_path, test_fmu, capsys):
 def test_an_fmu_of_too_many_members_is_refused(tmp_path, test_fmu, capsys, monkeypatch):
     """A small archive of many empty files (an inode bomb) is refused before anything is
     extracted; the message gives the count, the limit and how to raise it."""
-    many = tmp_path / "many.fmu"
-    with zipfile.ZipFile(test_fmu("Loop2")) as src, zipfile.ZipFile(many, "w") as dst:
-        for item in src.infolist():
-            dst.writestr(item, src.read(item))
-        for k in range(300):
-            dst.writestr(f"resources/empty{k}", b"")
+    many = _loop2_with(tmp_path / "many.fmu", test_fmu,
+                       {f"resources/empty{k}": b"" for k in range(300)})
     monkeypatch.setenv("WMR_COSIM_MAX_FMU_MEMBERS", "200")
-    p = tmp_path / "s.toml"
-    p.write_text(f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n'
-                 f'[components.l]\nfmu = "{many}"\nstep = 0.1\n')
+    p = _one_fmu(tmp_path, many)
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "members, more than the limit of 200" in err and "WMR_COSIM_MAX_FMU_MEMBERS" in err
