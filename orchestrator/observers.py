@@ -109,7 +109,9 @@ class CsvWriter:
         names = [signals[i] for i in self._idx]
         kinds_sel = [kinds[i] for i in self._idx]
         try:
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            # never through a symbolic link planted where the file goes
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+                               | getattr(os, "O_NOFOLLOW", 0), 0o666)
         except OSError as exc:
             raise OSError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") \
                 from None

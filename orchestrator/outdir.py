@@ -131,6 +131,10 @@ def prepare_out_dir(out: Path) -> bool:
     if not out.is_dir():
         raise ScenarioError(str(out), "", "is not a folder; expected an output folder")
     for name in ("signals.csv", "metrics.json"):
+        if (out / name).is_symlink():
+            raise ScenarioError(str(out / name), "", "is a symbolic link; the run writes a "
+                                "file of this name and never through a link: remove it or "
+                                "choose another --out")
         if (out / name).is_dir():
             raise ScenarioError(str(out / name), "", "is a folder; the run writes a file of "
                                 "this name: remove it or choose another --out")
@@ -142,6 +146,20 @@ def prepare_out_dir(out: Path) -> bool:
         raise ScenarioError(str(out), "", "the output folder is not writable "
                             f"({exc.strerror or exc})") from None
     return not existed
+
+
+def _umask() -> int:
+    """This process's umask: from /proc where Linux gives it (reading it otherwise means
+    setting it for a moment, which other threads could see)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -158,6 +176,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())  # as a plain open would (mkstemp gives 0600)
         os.replace(tmp, path)
     except OSError as exc:
         try:

@@ -310,10 +310,12 @@ def _rewrite_md(src, dst, edit):
     return dst
 
 
-def test_model_identifier_with_a_path_is_refused(tmp_path, test_fmu, capsys):
+@pytest.mark.parametrize("ident", ["../../../usr/lib/libc", "Loop2&#10;"],
+                         ids=["path", "trailing-newline"])
+def test_model_identifier_with_a_path_is_refused(tmp_path, test_fmu, capsys, ident):
     f = _rewrite_md(test_fmu("Loop2"), tmp_path / "evil.fmu",
                     lambda x: x.replace('modelIdentifier="Loop2"',
-                                        'modelIdentifier="../../../usr/lib/libc"'))
+                                        f'modelIdentifier="{ident}"'))
     body = f'[components.e]\nfmu = "{f}"\nstep = 0.1\n'
     assert main(["run", scenario(tmp_path, body), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err

@@ -408,14 +408,56 @@ def test_a_byte_order_mark_is_accepted(tmp_path):
     assert main(["run", str(p), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
 
 
-def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys):
+def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys,
+                                                     monkeypatch):
+    import errno
+
+    import orchestrator.observers as observers
+
+    class FullDisk:  # every write to signals.csv: No space left on device
+        def __getattr__(self, name):
+            return getattr(os, name)
+
+        @staticmethod
+        def write(fd, data):
+            if os.readlink(f"/proc/self/fd/{fd}").endswith("signals.csv"):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return os.write(fd, data)
+
+    monkeypatch.setattr(observers, "os", FullDisk())
     out = tmp_path / "out"
-    out.mkdir()
-    os.symlink("/dev/full", out / "signals.csv")  # every write: No space left on device
     code = main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")), "--out",
                  str(out), "--no-plots"])
     err = capsys.readouterr().err
     assert code == 1 and "signals.csv" in err and "No space left" in err, err
+
+
+def test_result_files_are_never_written_through_a_link(tmp_path, test_fmu, capsys):
+    """A symbolic link planted as signals.csv or metrics.json is refused (exit 2, before
+    anything runs): the file it points to stays as it was."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("mine\n")
+    for name in ("signals.csv", "metrics.json"):
+        out = tmp_path / f"out-{name}"
+        out.mkdir()
+        os.symlink(victim, out / name)
+        code = main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")),
+                     "--out", str(out), "--no-plots"])
+        err = capsys.readouterr().err
+        assert code == 2 and name in err and "symbolic link" in err, err
+        assert victim.read_text() == "mine\n"
+
+
+def test_the_result_files_get_the_same_permissions(tmp_path, test_fmu):
+    """metrics.json (written atomically through a temporary file) is as readable as
+    signals.csv: what the umask leaves of rw-rw-rw-, not the temporary file's 0600."""
+    out = tmp_path / "out"
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")), "--out",
+                 str(out), "--no-plots"]) == 0
+    mask = os.umask(0o022)
+    os.umask(mask)
+    for name in ("signals.csv", "metrics.json"):
+        assert (out / name).stat().st_mode & 0o777 == 0o666 & ~mask, name
 
 
 # -- 9. one thread at a time ----------------------------------------------------------

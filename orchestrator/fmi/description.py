@@ -359,7 +359,7 @@ def _read_fmu(path: Path, limit_bytes: int | None) -> FmuInfo:
         if itf is None:
             continue
         ident = itf.modelIdentifier or ""
-        if not _C_IDENTIFIER.match(ident):
+        if not _C_IDENTIFIER.fullmatch(ident):
             # The identifier names the shared library: a path in it would load a library
             # from anywhere on the host.
             raise FmuFileError(f"{path.name}: modelIdentifier {ident!r} is not a C "
