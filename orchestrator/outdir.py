@@ -3,8 +3,8 @@
 - :func:`default_out_dir` keeps a run inside ``results/``: a scenario ``name`` such as
   ``../../x`` or ``/abs/path`` becomes one safe folder name.
 - :class:`OutputLock` makes a folder one run's: a second run on a folder in use is
-  refused (exit 2) while the first runs; the lock file holds the owner's process id, so
-  a lock left by a killed run is recognised as stale and taken over.
+  refused (exit 2) while the first runs; the lock is held by the system for the owner's
+  process, so a lock left by a killed run is simply taken.
 - :func:`write_json_atomic` replaces a file in one step (write a temporary file, then
   rename), so a reader never sees half a ``metrics.json``.
 - :func:`check_output_size` estimates what a run will write and keep before it starts,
@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import re
@@ -48,58 +49,75 @@ def default_out_dir(scenario_name: str) -> Path:
     return Path("results") / safe_name(scenario_name)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 class OutputLock:
-    """Exclusive use of an output folder by one run (see the module docstring)."""
+    """Exclusive use of an output folder by one run (see the module docstring).
+
+    The lock is an advisory ``flock`` on the file :data:`LOCK_NAME` of the folder, which
+    also holds the owner's process id (for the message a second run gets). The system
+    lets go of it when its process ends however it ends, so a lock file left by a killed
+    run is simply taken: no process id is trusted (one may belong to another process by
+    now), and two runs cannot both take over the same stale lock.
+    """
 
     def __init__(self, folder: Path) -> None:
         self.folder = Path(folder)
         self.path = self.folder / LOCK_NAME
         self.held = False
+        self._fd: int | None = None
 
     def acquire(self) -> None:
         """Take the lock, or raise ScenarioError naming the run that holds it."""
-        for _ in range(3):
+        for _ in range(5):
+            if self.path.is_symlink() or (self.path.exists() and not self.path.is_file()):
+                raise ScenarioError(str(self.path), "", "is not a plain file; a run keeps "
+                                    "its lock in a file of this name: remove it or choose "
+                                    "another --out")
             try:
-                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            except FileExistsError:
-                try:
-                    pid = int(self.path.read_text().split()[0])
-                except (OSError, ValueError, IndexError):
-                    pid = -1
-                if pid > 0 and pid != os.getpid() and _alive(pid):
-                    raise ScenarioError(str(self.folder), "", f"the output folder is in use "
-                                        f"by another run (process {pid}); wait for it or "
-                                        "choose another --out") from None
-                # A lock of a run that is gone (killed, crashed): stale, take it over.
-                try:
-                    self.path.unlink()
-                except FileNotFoundError:
-                    pass
-                continue
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0),
+                             0o644)
             except OSError as exc:
                 raise ScenarioError(str(self.folder), "", "cannot be used as the output "
                                     f"folder ({exc.strerror or exc}); expected a writable "
                                     "folder") from None
-            with os.fdopen(fd, "w") as f:
-                f.write(f"{os.getpid()}\n")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                owner = os.pread(fd, 32, 0).decode(errors="replace").split()
+                os.close(fd)
+                who = f" (process {owner[0]})" if owner and owner[0].isdigit() else ""
+                raise ScenarioError(str(self.folder), "", f"the output folder is in use "
+                                    f"by another run{who}; wait for it or choose another "
+                                    "--out") from None
+            except OSError as exc:
+                os.close(fd)
+                raise ScenarioError(str(self.folder), "", "cannot lock the output folder "
+                                    f"({exc.strerror or exc}); expected a local folder") \
+                    from None
+            # The file may have been released and removed between the open and the
+            # lock; then the lock is on a file no one else will look at: try again.
+            try:
+                here = os.stat(self.path, follow_symlinks=False)
+                mine = os.fstat(fd)
+                same = (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino)
+            except OSError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            self._fd = fd
             self.held = True
+            self._record(os.getpid())
             return
         raise ScenarioError(str(self.folder), "", "could not take the output folder's lock")
+
+    def _record(self, pid: int) -> None:
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{pid}\n".encode(), 0)
 
     def handover(self, pid: int) -> None:
         """Record ``pid`` (a worker process) as the owner of a held lock."""
         if self.held:
-            self.path.write_text(f"{pid}\n")
+            self._record(pid)
 
     def release(self) -> None:
         """Give the folder back (safe to call twice)."""
@@ -109,6 +127,9 @@ class OutputLock:
                 self.path.unlink()
             except OSError:
                 pass
+            fd, self._fd = self._fd, None
+            if fd is not None:
+                os.close(fd)
 
 
 def prepare_out_dir(out: Path) -> bool:

@@ -382,9 +382,36 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     except RecursionError:
         raise ScenarioError(source, "", "nests tables or arrays too deeply to be read; "
                             "expected a scenario a few levels deep") from None
+    depth = _nesting(data)
+    if depth > MAX_NESTING:  # dotted table headers nest without recursion in the parser
+        raise ScenarioError(source, "", f"nests tables or arrays more than {MAX_NESTING} "
+                            "levels deep; expected a scenario a few levels deep")
     data = apply_overrides(data, overrides or [])
     data.setdefault("name", path.stem)
     return parse_scenario(data, source)
+
+
+#: Deepest nesting of tables and arrays a scenario file may have (the shipped need 6).
+MAX_NESTING = 32
+
+
+def _nesting(data: Any) -> int:
+    """How many tables and arrays deep ``data`` nests (counted without recursion, and
+    only up to one more than :data:`MAX_NESTING`)."""
+    deepest, todo = 0, [(data, 1)]
+    while todo:
+        node, depth = todo.pop()
+        if isinstance(node, dict):
+            children = node.values()
+        elif isinstance(node, list):
+            children = node
+        else:
+            continue
+        deepest = max(deepest, depth)
+        if depth > MAX_NESTING:
+            return depth
+        todo.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:

@@ -293,6 +293,45 @@ def test_a_stale_lock_is_taken_over(tmp_path, test_fmu):
     assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")),
                  "--out", str(out), "--no-plots"]) == 0
     assert not (out / ".wmr-cosim.lock").exists()
+    # a lock file naming a live process that does not hold the lock (a reused pid)
+    (out / ".wmr-cosim.lock").write_text(f"{os.getppid()}\n")
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")),
+                 "--out", str(out), "--no-plots"]) == 0
+
+
+def test_a_lock_path_that_is_a_folder_is_bad_input(tmp_path, test_fmu, capsys):
+    out = tmp_path / "out"
+    (out / ".wmr-cosim.lock").mkdir(parents=True)
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")),
+                 "--out", str(out), "--no-plots"]) == 2
+    assert ".wmr-cosim.lock" in capsys.readouterr().err
+
+
+def test_only_one_of_many_racing_runs_takes_a_stale_lock(tmp_path):
+    """Eight processes at once on a folder whose lock file a killed run left: one takes
+    it, the seven others are refused while it holds it."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".wmr-cosim.lock").write_text("999999999\n")
+    go = tmp_path / "go"
+    script = (
+        "import os, sys, time\n"
+        "from orchestrator.errors import ScenarioError\n"
+        "from orchestrator.outdir import OutputLock\n"
+        f"while not os.path.exists({str(go)!r}): time.sleep(0.001)\n"
+        f"lock = OutputLock({str(out)!r})\n"
+        "try:\n"
+        "    lock.acquire()\n"
+        "except ScenarioError:\n"
+        "    print('refused'); sys.exit(0)\n"
+        "print('took', flush=True); time.sleep(2.0); lock.release()\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                              text=True, env=env) for _ in range(8)]
+    time.sleep(1.0)  # all started and waiting
+    go.write_text("")
+    said = sorted(p.communicate(timeout=60)[0].strip() for p in procs)
+    assert said == ["refused"] * 7 + ["took"], said
 
 
 # -- 7. resource bounds ---------------------------------------------------------------
@@ -379,7 +418,8 @@ def test_a_run_too_large_to_write_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize("text, key", [
     (BASE.replace("stop_time = 0.2", "stop_time = " + "9" * 400), "simulation.stop_time"),
     ("a = " + "[" * 1000 + "]" * 1000 + "\n", "nests"),
-])
+    ("[" + ".".join(["a"] * 1000) + "]\nb = 1\n", "more than 32 levels deep"),
+], ids=["400-digit number", "1000 nested arrays", "1000 dotted keys"])
 def test_absurd_values_are_bad_input(tmp_path, capsys, text, key):
     p = tmp_path / "s.toml"
     p.write_text(text.format(type="components.sources:Schedule",
