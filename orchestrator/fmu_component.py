@@ -792,7 +792,8 @@ class FMUComponent:
         ------
         ComponentError
             When the FMU's terminate failed (raised after everything is freed; the
-            master reports it for a run that had not failed before).
+            master reports it for a run that had not failed before). A stop request
+            (``KeyboardInterrupt``) during it is raised as it is, also after that.
         """
         failed = None
         if self.group is not None:
@@ -806,7 +807,7 @@ class FMUComponent:
             if self._phase == "step":
                 try:
                     b.terminate()
-                except Exception as exc:
+                except BaseException as exc:  # a stop request too: free it all first
                     failed = exc
             with contextlib.suppress(Exception):
                 b.free()
@@ -820,9 +821,11 @@ class FMUComponent:
             key = (str(self.path.resolve()), self.info.model_identifier(self.interface))
             if _Once.live.get(key) == self.name:
                 del _Once.live[key]
-        if failed is not None:
+        if isinstance(failed, Exception):
             raise ComponentError(self.name, self.time, f"terminate failed: "
                                  f"{type(failed).__name__}: {failed}") from failed
+        if failed is not None:
+            raise failed
 
     def _log_tail(self, n: int = 5) -> str:
         """The FMU's last ``n`` log messages, for a failure during set-up."""

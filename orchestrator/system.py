@@ -112,7 +112,9 @@ class System:
         for name, comp in self.components.items():
             try:
                 comp.terminate()
-            except (Exception, SystemExit) as exc:
+            except (Exception, SystemExit, KeyboardInterrupt) as exc:
+                # a stop request during one terminate: on with the others, then the
+                # results (the run's stop is its error already)
                 failed.append((name, str(exc) if isinstance(exc, ComponentError)
                                else f"{type(exc).__name__}: {exc}"))
         return failed

@@ -161,6 +161,20 @@ def test_a_python_component_calling_sys_exit_ends_its_run_only(tmp_path, code):
     assert len((out / "signals.csv").read_text().splitlines()) == 1 + 5  # t = 0 .. 0.4
 
 
+def test_a_stop_that_reaches_the_terminate_keeps_the_results(tmp_path, test_fmu):
+    """An isolated FMU that sends SIGTERM to the run's process: the run stops at the next
+    tick and its terminate is cut short too, and still the results are written (exit
+    130; the rows, metrics.json with the interruption, no lock left). Before, the stop
+    raised out of the terminate and left the placeholder metrics.json and the lock."""
+    out = tmp_path / "out"
+    code, _, err = finished(command(faults(tmp_path, test_fmu("Faults2"), 8, "process"), out))
+    assert code == 130, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "interrupted" in m["error"]
+    assert m["end_time"] == pytest.approx(0.5)
+    assert not (out / ".wmr-cosim.lock").exists()
+
+
 def test_sigterm_during_a_stuck_python_component(tmp_path):
     p = probe_before_plant(tmp_path, "Stuck", "at = 0.5", stop=10.0)
     out = tmp_path / "out"

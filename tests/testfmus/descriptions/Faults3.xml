@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- Faults3: the first fmi3DoStep that starts at t >= fault_time does what mode says (0 none,
-     1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors); the library constructor
+     1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent); the library constructor
      appends a line to $WMR_TEST_CONSTRUCTOR_MARKER when loaded. Run it in a child process. -->
 <fmiModelDescription
   fmiVersion="3.0"
@@ -29,7 +29,7 @@
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous" description="Simulation time"/>
     <Float64 name="y" valueReference="1" causality="output" variability="continuous" description="The time"/>
-    <Int32 name="mode" valueReference="2" causality="parameter" variability="fixed" start="0" min="0" max="7" description="0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors"/>
+    <Int32 name="mode" valueReference="2" causality="parameter" variability="fixed" start="0" min="0" max="8" description="0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent"/>
     <Float64 name="fault_time" valueReference="3" causality="parameter" variability="fixed" start="0.5" description="The first doStep starting at or after this time does the fault"/>
   </ModelVariables>
 

@@ -6,7 +6,8 @@
  *     0 nothing   1 segmentation fault (write through NULL)   2 abort()   3 exit(0)
  *     4 hang forever (a sleep loop)   5 return fmi2Error / fmi3Error with a logged reason
  *     6 exit(3)   7 write bytes that are no importer's message into every file
- *     descriptor from 3 to 63 (then carry on)
+ *     descriptor from 3 to 63 (then carry on)   8 send SIGTERM to the parent process
+ *     (then carry on)
  *
  * A library constructor appends one line to the file named by WMR_TEST_CONSTRUCTOR_MARKER
  * (when set) as soon as the shared library is loaded, before any FMI function is called: it
@@ -14,6 +15,7 @@
  */
 #define _POSIX_C_SOURCE 200809L
 
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <unistd.h>
@@ -63,10 +65,10 @@ static KitStatus check_set(KitInstance *inst, const KitVar *var, size_t element,
 {
     (void)element;
     int32_t mode = *(const int32_t *)value;
-    if (var->vr == VR_MODE && (mode < 0 || mode > 7)) {
-        kit_error(inst, "%s: mode must be 0..7 (0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, "
-                  "5 error, 6 exit(3), 7 write into others' descriptors), got %d",
-                  kit_identifier, (int)mode);
+    if (var->vr == VR_MODE && (mode < 0 || mode > 8)) {
+        kit_error(inst, "%s: mode must be 0..8 (0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, "
+                  "5 error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the "
+                  "parent), got %d", kit_identifier, (int)mode);
         return KIT_ERROR;
     }
     return KIT_OK;
@@ -110,6 +112,9 @@ static KitStatus do_step(KitInstance *inst, double t, double h, KitStepResult *r
         }
         break;
     }
+    case 8:
+        kill(getppid(), SIGTERM);
+        break;
     }
     return KIT_OK;
 }
