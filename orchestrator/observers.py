@@ -24,6 +24,7 @@ Results are read from these objects, never from the files they wrote.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import operator
@@ -102,6 +103,7 @@ class CsvWriter:
         self._idx: list[int] = []
         self._format = None
         self.n_rows = 0
+        self._size = 0
 
     def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
         """Create the file and write the header."""
@@ -129,13 +131,20 @@ class CsvWriter:
 
     def _write(self, text: str) -> None:
         data = text.encode("utf-8")
+        whole, size = self._size, len(data)
         try:
             while data:
                 n = os.write(self._fd, data)
                 data = data[n:]
         except OSError as exc:  # a full disk, a removed mount: say which file
+            # Keep whole rows only: cut what the failed write left of its row (which
+            # also gives its bytes back to a full disk, for metrics.json).
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, whole)
+                os.lseek(self._fd, whole, os.SEEK_SET)
             raise OSError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") \
                 from None
+        self._size = whole + size  # bytes of whole rows in the file
 
     def record(self, n: int, t: float, values: Sequence[Any]) -> None:
         """Write the row now (one ``write`` system call)."""

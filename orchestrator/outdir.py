@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -106,7 +107,13 @@ class OutputLock:
                 continue
             self._fd = fd
             self.held = True
-            self._record(os.getpid())
+            try:
+                self._record(os.getpid())
+            except OSError as exc:  # a full disk
+                self.release()
+                raise ScenarioError(str(self.path), "", f"cannot be written "
+                                    f"({exc.strerror or exc}); expected an output folder "
+                                    "with room for the results") from None
             return
         raise ScenarioError(str(self.folder), "", "could not take the output folder's lock")
 
@@ -183,8 +190,16 @@ def _umask() -> int:
     return mask
 
 
-def write_json_atomic(path: Path, data: Any) -> None:
+def write_json_atomic(path: Path, data: Any, reserve: int = 0) -> None:
     """Write ``data`` as JSON to ``path``, replacing it in one step.
+
+    Parameters
+    ----------
+    path : Path
+    data : JSON-able
+    reserve : int
+        Pad the file with blanks to this many bytes (JSON allows them), so that a later
+        write of up to that size can overwrite it in place when the disk is full.
 
     Raises
     ------
@@ -193,6 +208,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
     """
     path = Path(path)
     text = json.dumps(data, indent=2) + "\n"
+    text += " " * max(0, reserve - len(text.encode("utf-8")))
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -204,7 +220,29 @@ def write_json_atomic(path: Path, data: Any) -> None:
             os.unlink(tmp)
         except (OSError, UnboundLocalError):
             pass
+        if exc.errno == errno.ENOSPC and _overwrite(path, text):
+            return
         raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _overwrite(path: Path, text: str) -> bool:
+    """On a full disk: write ``text`` over the file ``path`` in place, padded with
+    blanks to its length, when it fits in the blocks the file has (see ``reserve``)."""
+    data = text.encode("utf-8")
+    try:
+        fd = os.open(path, os.O_WRONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return False
+    try:
+        size = os.fstat(fd).st_size
+        if len(data) > size:
+            return False
+        os.pwrite(fd, data + b" " * (size - len(data)), 0)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
 
 
 def check_output_size(scenario, n_csv_columns: int, n_memory_columns: int | None) -> None:

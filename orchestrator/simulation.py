@@ -42,6 +42,10 @@ from .system import build_system
 
 __all__ = ["Results", "Simulation", "run_scenario"]
 
+#: Bytes the placeholder metrics.json holds from the start (blanks after the JSON), so
+#: that the final one can be written over it in place when the run filled the disk.
+METRICS_RESERVE = 64 * 1024
+
 
 @dataclass
 class Results:
@@ -138,9 +142,14 @@ class Simulation:
             self.observers = self._observers(keep)
             self.master = Master(self.system, list(self.observers.values()))
             if self.out_dir is not None:
-                write_json_atomic(self.out_dir / "metrics.json", {
-                    "scenario": scenario.name, "completed": False, "error": None,
-                    "note": "the run has not ended yet"})
+                try:
+                    write_json_atomic(self.out_dir / "metrics.json", {
+                        "scenario": scenario.name, "completed": False, "error": None,
+                        "note": "the run has not ended yet"}, reserve=METRICS_RESERVE)
+                except OSError as exc:  # nothing ran yet: the folder is bad input
+                    raise ScenarioError(str(self.out_dir / "metrics.json"), "",
+                                        f"cannot be written ({exc}); expected an output "
+                                        "folder with room for the results") from None
         except BaseException:
             self.system.terminate()
             if self._lock is not None:
@@ -355,7 +364,14 @@ class Simulation:
         out = self.out_dir
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "signals.csv"]
-        write_json_atomic(out / "metrics.json", res.metrics)
+        try:
+            write_json_atomic(out / "metrics.json", res.metrics)
+        except OSError as exc:
+            if res.error is None:
+                raise
+            # A full disk fails the CSV first, then metrics.json: say both, run's first.
+            raise OSError(exc.errno, f"{exc.strerror}; before that the run failed: "
+                          f"{res.error}") from None
         files.append(out / "metrics.json")
         if res.plot_data is not None:
             from .plots import plot_run

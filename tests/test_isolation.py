@@ -468,14 +468,20 @@ def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys,
 
     import orchestrator.observers as observers
 
-    class FullDisk:  # every write to signals.csv: No space left on device
+    room = {"left": 60}
+
+    class FullDisk:  # signals.csv gets 60 bytes, the last row in part: then ENOSPC
         def __getattr__(self, name):
             return getattr(os, name)
 
         @staticmethod
         def write(fd, data):
             if os.readlink(f"/proc/self/fd/{fd}").endswith("signals.csv"):
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                if room["left"] <= 0:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                n = os.write(fd, data[:room["left"]])
+                room["left"] -= n
+                return n
             return os.write(fd, data)
 
     monkeypatch.setattr(observers, "os", FullDisk())
@@ -483,7 +489,55 @@ def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys,
     code = main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")), "--out",
                  str(out), "--no-plots"])
     err = capsys.readouterr().err
-    assert code == 1 and "signals.csv" in err and "No space left" in err, err
+    assert code == 1 and "signals.csv" in err and "No space left" in err and "t = " in err, err
+    text = (out / "signals.csv").read_text()
+    lines = text.splitlines()
+    assert text.endswith("\n") and len(lines) >= 2  # whole rows only: the part was cut
+    assert len({line.count(",") for line in lines}) == 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "signals.csv" in m["error"]
+
+
+def test_a_disk_full_before_the_run_is_bad_input(tmp_path, test_fmu, capsys, monkeypatch):
+    """No room for even the lock: exit 2 (nothing ran), naming the file; no lock left."""
+    import errno
+
+    def full(*args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "pwrite", full)
+    out = tmp_path / "out"
+    assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none")), "--out",
+                 str(out), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert ".wmr-cosim.lock" in err and "No space left" in err
+    assert not (out / ".wmr-cosim.lock").exists()
+
+
+def test_metrics_json_is_written_in_its_reserved_room_on_a_full_disk(tmp_path,
+                                                                      monkeypatch):
+    """The placeholder metrics.json holds blanks after its JSON: when no new file can be
+    made (a full disk), the final JSON is written over it in place, still valid."""
+    import errno
+
+    from orchestrator import outdir
+
+    path = tmp_path / "metrics.json"
+    outdir.write_json_atomic(path, {"completed": False}, reserve=4096)
+    assert path.stat().st_size == 4096 and json.loads(path.read_text()) == {
+        "completed": False}
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(outdir.tempfile, "mkstemp", full)
+    final = {"completed": False, "error": "the disk is full", "rows": list(range(100))}
+    outdir.write_json_atomic(path, final)
+    assert json.loads(path.read_text()) == final and path.stat().st_size == 4096
+    too_big = {"rows": list(range(2000))}  # more than the room: the error, named
+    with pytest.raises(OSError, match="metrics.json: No space left"):
+        outdir.write_json_atomic(path, too_big)
+    assert json.loads(path.read_text()) == final
 
 
 def test_result_files_are_never_written_through_a_link(tmp_path, test_fmu, capsys):
