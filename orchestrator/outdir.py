@@ -139,6 +139,11 @@ class OutputLock:
                 os.close(fd)
 
 
+#: Folders whose files are devices or kernel interfaces: never an output folder.
+_SYSTEM_FOLDERS = (Path("/dev"), Path("/proc"), Path("/sys"))
+_SHM = Path("/dev/shm")
+
+
 def prepare_out_dir(out: Path) -> bool:
     """Create the output folder if needed and check its result files can be written;
     True when the folder was created here.
@@ -150,6 +155,14 @@ def prepare_out_dir(out: Path) -> bool:
         folder: found before anything ran.
     """
     out = Path(out)
+    real = out.resolve()
+    system = next((top for top in _SYSTEM_FOLDERS if real == top or top in real.parents),
+                  None)
+    if system == Path("/dev") and (real == _SHM or _SHM in real.parents):
+        system = None  # /dev/shm is a plain memory file system
+    if system is not None:
+        raise ScenarioError(str(out), "", f"is in {system}, the system's folder of device "
+                            "or kernel files; expected a folder for results")
     existed = out.is_dir()
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -457,6 +457,22 @@ def _parse_value(raw: str) -> Any:
     return parsed["v"] if list(parsed) == ["v"] else raw
 
 
+def _check_integers(source: str, key: str, value: Any) -> None:
+    """Refuse an integer in ``value`` (a parameter, or a table or list of them) that no
+    FMI type or numpy array holds (beyond 64 bits), naming its key."""
+    todo = [(key, value)]
+    while todo:
+        where, node = todo.pop()
+        if isinstance(node, dict):
+            todo.extend((dotted(where, k), v) for k, v in node.items())
+        elif isinstance(node, list):
+            todo.extend((f"{where}[{i}]", v) for i, v in enumerate(node))
+        elif isinstance(node, int) and not isinstance(node, bool) and \
+                not -2**63 <= node < 2**64:
+            raise ScenarioError(source, where, f"expected a number that fits in 64 bits, got "
+                                f"an integer of {len(str(abs(node)))} digits")
+
+
 def _number(source: str, key: str, value: Any, *, positive: bool = False,
             nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -804,6 +820,7 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
         raise ScenarioError(source, f"{prefix}.step", f"{step} s is not an integer multiple "
                             f"of simulation.base_step ({base} s)")
     params = _table(source, f"{prefix}.parameters", raw.get("parameters", {}))
+    _check_integers(source, f"{prefix}.parameters", params)
     mapping = _table(source, f"{prefix}.map", raw.get("map", {}))
     for k, v in mapping.items():
         if not isinstance(v, str) or not v:

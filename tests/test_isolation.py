@@ -443,12 +443,33 @@ def test_absurd_values_are_bad_input(tmp_path, capsys, text, key):
     assert key in err and "Error" not in err.split(":")[0]
 
 
+def test_a_huge_integer_parameter_is_named(tmp_path, capsys):
+    """A parameter no FMI type or array holds (400 digits), by --set or in a list:
+    exit 2 naming that parameter, not its table."""
+    big = "9" * 400
+    p = tmp_path / "s.toml"
+    p.write_text(BASE.format(type="components.sources:Schedule",
+                             params="{ times = [0.0], u = [1.0] }"))
+    assert main(["run", str(p), "--out", str(tmp_path / "o"), "--set",
+                 f"components.x.parameters.u=[1.0, {big}]"]) == 2
+    err = capsys.readouterr().err
+    assert "components.x.parameters.u[1]" in err and "400 digits" in err, err
+
+
 def test_bad_output_folders_are_bad_input(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text(BASE.format(type="components.sources:Schedule",
                              params="{ times = [0.0], u = [1.0] }"))
-    assert main(["run", str(p), "--out", "/proc"]) == 2
-    assert "/proc" in capsys.readouterr().err
+    for system in ("/proc", "/dev", "/sys/kernel", "/dev/shm/../null"):
+        assert main(["run", str(p), "--out", system]) == 2
+        assert "the system's folder" in capsys.readouterr().err
+    if Path("/dev/shm").is_dir() and os.access("/dev/shm", os.W_OK):  # a memory disk: fine
+        import tempfile
+
+        from orchestrator.outdir import prepare_out_dir
+
+        with tempfile.TemporaryDirectory(dir="/dev/shm") as shm:
+            assert prepare_out_dir(Path(shm) / "r") is True
     out = tmp_path / "o"
     (out / "signals.csv").mkdir(parents=True)
     assert main(["run", str(p), "--out", str(out)]) == 2
