@@ -196,6 +196,8 @@ class FMUComponent:
         self.description = info.md
         self.variables = info.variables
         self.events: list[dict[str, Any]] = []
+        #: Why the FMU's terminate failed, when it did (see :meth:`terminate`).
+        self.terminate_error: str | None = None
         self.retries = int(retries)
         self._can_state = bool(info.flag(self.interface, "canGetAndSetFMUstate"))
         self._variable_step = bool(info.flag(self.interface,
@@ -788,12 +790,9 @@ class FMUComponent:
         """Terminate (when the instance is in a state that allows it), free the instance
         and release the extracted files. Safe to call twice and after any failure.
 
-        Raises
-        ------
-        ComponentError
-            When the FMU's terminate failed (raised after everything is freed; the
-            master reports it for a run that had not failed before). A stop request
-            (``KeyboardInterrupt``) during it is raised as it is, also after that.
+        A failed FMU terminate does not raise: :attr:`terminate_error` says why (the
+        master reports it for a run that had not failed before). A stop request
+        (``KeyboardInterrupt``) during it is raised, after everything is freed.
         """
         failed = None
         if self.group is not None:
@@ -822,9 +821,8 @@ class FMUComponent:
             if _Once.live.get(key) == self.name:
                 del _Once.live[key]
         if isinstance(failed, Exception):
-            raise ComponentError(self.name, self.time, f"terminate failed: "
-                                 f"{type(failed).__name__}: {failed}") from failed
-        if failed is not None:
+            self.terminate_error = f"terminate failed: {type(failed).__name__}: {failed}"
+        elif failed is not None:
             raise failed
 
     def _log_tail(self, n: int = 5) -> str:

@@ -105,13 +105,17 @@ class System:
         Returns
         -------
         list of (str, str)
-            The components whose terminate failed, with what they raised (the caller
-            reports them; they must not hide the error that stopped a run).
+            The components whose terminate failed, with what they raised or their
+            ``terminate_error`` (the caller reports them; they must not hide the error
+            that stopped a run).
         """
         failed = []
         for name, comp in self.components.items():
             try:
                 comp.terminate()
+                error = getattr(comp, "terminate_error", None)
+                if error:
+                    failed.append((name, str(error)))
             except (Exception, SystemExit, KeyboardInterrupt) as exc:
                 # a stop request during one terminate: on with the others, then the
                 # results (the run's stop is its error already)
