@@ -362,8 +362,10 @@ class FMUComponent:
             self._backend.enter_initialization()
             self._phase = "initialization"
         except FmiError as exc:
-            raise ComponentError(self.name, t0, f"{self.info.name}: " + self._explain(
-                "initialisation", exc) + self._log_tail()) from None
+            err = ComponentError(self.name, t0, f"{self.info.name}: " + self._explain(
+                "initialisation", exc) + self._log_tail())
+            err.crashed = bool(getattr(exc, "crashed", False))  # not bad input: a crash
+            raise err from None
         self.time = t0
         self._bind_outputs()
         self._step = self._first_step

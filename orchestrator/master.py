@@ -271,6 +271,11 @@ class Master:
         if self.error is not None:
             raise RuntimeError(f"the run stopped at t = {self.time:.6g} s: {self.error}")
 
+    def record_failure(self, exc: BaseException) -> None:
+        """Record ``exc`` as what stopped the run (a crash during initialisation: the
+        run has failed, and its results say so)."""
+        self._failed(exc)
+
     def _failed(self, exc: BaseException) -> None:
         """Remember what stopped the run, once, as ``self.error`` and an event."""
         if self.error is not None:
@@ -291,9 +296,12 @@ class Master:
         self._check_open()
         t0 = self.time_of(0)
         current = None
+        beacon = self.beacon  # a supervisor names the component a crash happened in
         try:
             for e in self._entries:
                 current = e
+                if beacon is not None:
+                    beacon.mark(0, e.index)
                 e.comp.initialize(t0, e.step)
                 self._publish(e, t0)
             # Continuous components get their connected inputs while still initialising,
@@ -308,6 +316,8 @@ class Master:
                 current = e
                 exit_init = getattr(e.comp, "exit_initialization", None)
                 if callable(exit_init):
+                    if beacon is not None:
+                        beacon.mark(0, e.index)
                     exit_init()
             # Read only once everyone has left initialisation (a model-exchange group
             # starts, with its initial event iteration, when its last member leaves).
@@ -320,6 +330,8 @@ class Master:
         except (Exception, SystemExit) as exc:  # a component's sys.exit() ends its run only
             name = current.name if current is not None else "master"
             raise ComponentError(name, t0, f"initialisation failed: {_what(exc)}") from exc
+        if beacon is not None:
+            beacon.clear()
         self._prepare_batches()
         for o in self.observers:
             o.start(self.system.signals, self.system.kinds, t0)

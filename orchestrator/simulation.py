@@ -398,24 +398,30 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
     """Load, run and write one scenario; the function behind ``wmr-cosim run``.
 
     ``out_dir`` defaults to ``results/<scenario name>`` (the name made safe as a folder
-    name). ``on_ready(sim)``, if given, is called once the simulation is initialised,
-    before the first step (the supervisor's hook).
+    name). ``on_ready(sim)``, if given, is called once the simulation is built, before
+    its initialisation (the supervisor's hook: initialisation runs the FMUs' code).
 
     Raises
     ------
     ScenarioError
         For bad input, found before the run: the scenario, the output folder, and a
         component that cannot be initialised with the scenario's parameters (an FMU
-        refusing ``m_c = -1`` in initialisation mode, say). Failures after the first
-        step do not raise: the run stops, and its results so far are written.
+        refusing ``m_c = -1`` in initialisation mode, say). A crash of an FMU's process
+        during initialisation and failures after it do not raise: the run stops, and its
+        results so far are written.
     """
     scenario = load_scenario(path, overrides)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario.name)
     sim = Simulation(scenario, out, keep_in_memory=keep_in_memory, plots=plots,
                      allow_modules=allow_modules)
+    if on_ready is not None:
+        on_ready(sim)
     try:
         sim.initialize()
     except ComponentError as exc:
+        if getattr(exc, "crashed", False):  # native code died: not bad input, a failed run
+            sim.master.record_failure(exc)
+            return sim.results()
         sim.discard()
         spec = scenario.components.get(exc.component)
         key = f"components.{exc.component}" if spec is not None else ""
@@ -423,8 +429,6 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
             key += ".parameters"
         raise ScenarioError(scenario.source, key, f"component {exc.component!r} could not be "
                             f"initialised: {exc.message}") from None
-    if on_ready is not None:
-        on_ready(sim)
     return sim.run(progress, progress_stream)
 
 

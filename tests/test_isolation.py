@@ -175,6 +175,22 @@ def test_a_stop_that_reaches_the_terminate_keeps_the_results(tmp_path, test_fmu)
     assert not (out / ".wmr-cosim.lock").exists()
 
 
+@pytest.mark.parametrize("isolation", ["process", "none"])
+def test_a_crash_in_instantiate_is_a_failed_run(tmp_path, test_fmu, isolation):
+    """A segmentation fault inside fmi2Instantiate, isolated or not: exit 1 (a crash, not
+    bad input), naming the component, the signal and t = 0, and metrics.json saying the
+    run did not complete and why."""
+    out = tmp_path / "out"
+    proc = command(faults(tmp_path, test_fmu("Faults2"), 0, isolation), out,
+                   env=dict(os.environ, WMR_TEST_CRASH_IN_INSTANTIATE="1"))
+    code, _, err = finished(proc)
+    assert code == 1, err
+    assert "component 'f'" in err and "SIGSEGV" in err and "t = 0 s" in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "SIGSEGV" in m["error"]
+    assert not (out / ".wmr-cosim.lock").exists()
+
+
 def test_sigterm_during_a_stuck_python_component(tmp_path):
     p = probe_before_plant(tmp_path, "Stuck", "at = 0.5", stop=10.0)
     out = tmp_path / "out"

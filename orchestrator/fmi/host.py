@@ -116,6 +116,9 @@ def _place_mode() -> str:
 class HostDied(FmiError):
     """The FMU's process ended (or was killed) during a call; the message says how."""
 
+    #: Native code ended the process: a crash, not a refusal of the call.
+    crashed = True
+
     def __init__(self, message: str) -> None:
         super().__init__("the FMU's process", ERROR, message)
         self.args = (message,)

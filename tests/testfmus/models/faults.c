@@ -9,6 +9,9 @@
  *     descriptor from 3 to 63 (then carry on)   8 send SIGTERM to the parent process
  *     (then carry on)
  *
+ * With WMR_TEST_CRASH_IN_INSTANTIATE set (non-empty), instantiate crashes (segmentation
+ * fault) instead.
+ *
  * A library constructor appends one line to the file named by WMR_TEST_CONSTRUCTOR_MARKER
  * (when set) as soon as the shared library is loaded, before any FMI function is called: it
  * shows when (and in which process) native code was loaded.
@@ -51,6 +54,12 @@ static const KitVar vars[] = {
 
 static void start_values(KitInstance *inst)
 {
+    /* called by instantiate: WMR_TEST_CRASH_IN_INSTANTIATE set makes it crash there */
+    const char *crash = getenv("WMR_TEST_CRASH_IN_INSTANTIATE");
+    if (crash != NULL && *crash != '\0') {
+        volatile int *volatile p = NULL;
+        *p = 42;
+    }
     Model *m = KIT_DATA(inst, Model);
     m->mode = 0;
     m->fault_time = 0.5;
