@@ -74,6 +74,7 @@ import json
 import math
 import re
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -395,22 +396,28 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 MAX_NESTING = 32
 
 
-def _nesting(data: Any) -> int:
-    """How many tables and arrays deep ``data`` nests (counted without recursion, and
-    only up to one more than :data:`MAX_NESTING`)."""
-    deepest, todo = 0, [(data, 1)]
+def _walk(value: Any, key: str = "") -> Iterator[tuple[str, Any, int]]:
+    """Every node of a TOML value, without recursion: ``(key, node, depth)``, the key as
+    messages write it (``a.b[2]``) and the depth in tables and arrays (the top is 1)."""
+    todo = [(key, value, 1)]
     while todo:
-        node, depth = todo.pop()
+        where, node, depth = todo.pop()
+        yield where, node, depth
         if isinstance(node, dict):
-            children = node.values()
+            todo.extend((dotted(where, k), v, depth + 1) for k, v in node.items())
         elif isinstance(node, list):
-            children = node
-        else:
-            continue
-        deepest = max(deepest, depth)
-        if depth > MAX_NESTING:
-            return depth
-        todo.extend((child, depth + 1) for child in children)
+            todo.extend((f"{where}[{i}]", v, depth + 1) for i, v in enumerate(node))
+
+
+def _nesting(data: Any) -> int:
+    """How many tables and arrays deep ``data`` nests (counted only up to one more than
+    :data:`MAX_NESTING`)."""
+    deepest = 0
+    for _, node, depth in _walk(data):
+        if isinstance(node, (dict, list)):
+            deepest = max(deepest, depth)
+            if depth > MAX_NESTING:
+                break
     return deepest
 
 
@@ -460,14 +467,8 @@ def _parse_value(raw: str) -> Any:
 def _check_integers(source: str, key: str, value: Any) -> None:
     """Refuse an integer in ``value`` (a parameter, or a table or list of them) that no
     FMI type or numpy array holds (beyond 64 bits), naming its key."""
-    todo = [(key, value)]
-    while todo:
-        where, node = todo.pop()
-        if isinstance(node, dict):
-            todo.extend((dotted(where, k), v) for k, v in node.items())
-        elif isinstance(node, list):
-            todo.extend((f"{where}[{i}]", v) for i, v in enumerate(node))
-        elif isinstance(node, int) and not isinstance(node, bool) and \
+    for where, node, _ in _walk(value, key):
+        if isinstance(node, int) and not isinstance(node, bool) and \
                 not -2**63 <= node < 2**64:
             raise ScenarioError(source, where, f"expected a number that fits in 64 bits, got "
                                 f"an integer of {len(str(abs(node)))} digits")

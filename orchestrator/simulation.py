@@ -285,63 +285,66 @@ class Simulation:
 
         Raises ``RuntimeError`` while another thread steps or runs this simulation."""
         with self._exclusive():
-            if self._results is not None:
-                return self._results
-            m = self.master
+            if self._results is None:
+                self._results = self._final_results()
+            return self._results
+
+    def _final_results(self) -> Results:
+        """Close the run, compute its metrics and write its files (once: see results)."""
+        m = self.master
+        try:
+            m.close()  # results are final: close the CSV, terminate the components
+        finally:
+            self._release_blas()
+            if self._lock is not None and self.out_dir is None:
+                self._lock.release()
+        sc = self.scenario
+        memory = self.observers.get("memory")
+        if memory is not None:
+            time, signals = memory.arrays()
+        else:
+            time, signals = np.zeros(0), {}
+        events = m.all_events()
+        roles = sc.metrics
+        metrics: dict[str, Any] = {}
+        try:
+            metrics.update(self.observers["metrics"].result())
+        except Exception as exc:  # the results on disk matter more than a statistic
+            metrics["metrics_error"] = f"{type(exc).__name__}: {exc}"
+        metrics["settle_time"] = sc.settle_time
+        metrics["wall_time_s"] = m.wall_time
+        start = sc.start_time
+        end = m.last_recorded if m.last_recorded is not None else start
+        metrics["simulated_time_s"] = end - start
+        metrics["real_time_factor"] = (end - start) / m.wall_time if m.wall_time > 0 else None
+        st = m.step_times(roles["controller"])
+        metrics["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size else None
+        metrics["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) \
+            if st.size else None
+        metrics["events"] = events
+        metrics["scenario"] = sc.name
+        metrics["stop_time"] = sc.stop_time
+        metrics["end_time"] = end
+        metrics["completed"] = m.error is None and m.finished
+        metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
+        metrics["rejected_steps"] = m.rejected_steps
+        metrics["batch_stepping"] = m.batches
+        metrics["algebraic_loops"] = [
+            {"signals": lp.signals, "handled": sc.loops.mode} for lp in self.system.loops]
+        stop = m.stop_request
+        metrics["stop_request"] = None if stop is None else {
+            "component": stop.component, "time": stop.time, "message": stop.message}
+        metrics = jsonable(metrics)
+        buffer = self.observers.get("plots")
+        res = Results(time=time, signals=signals, metrics=metrics,
+                      error=metrics["error"], out_dir=self.out_dir,
+                      plot_data=buffer.arrays() if buffer is not None else None)
+        if self.out_dir is not None:
             try:
-                m.close()  # results are final: close the CSV, terminate the components
+                res.files = self._write(res)
             finally:
-                self._release_blas()
-                if self._lock is not None and self.out_dir is None:
-                    self._lock.release()
-            sc = self.scenario
-            memory = self.observers.get("memory")
-            if memory is not None:
-                time, signals = memory.arrays()
-            else:
-                time, signals = np.zeros(0), {}
-            events = m.all_events()
-            roles = sc.metrics
-            metrics: dict[str, Any] = {}
-            try:
-                metrics.update(self.observers["metrics"].result())
-            except Exception as exc:  # the results on disk matter more than a statistic
-                metrics["metrics_error"] = f"{type(exc).__name__}: {exc}"
-            metrics["settle_time"] = sc.settle_time
-            metrics["wall_time_s"] = m.wall_time
-            start = sc.start_time
-            end = m.last_recorded if m.last_recorded is not None else start
-            metrics["simulated_time_s"] = end - start
-            metrics["real_time_factor"] = (end - start) / m.wall_time if m.wall_time > 0 else None
-            st = m.step_times(roles["controller"])
-            metrics["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size else None
-            metrics["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) \
-                if st.size else None
-            metrics["events"] = events
-            metrics["scenario"] = sc.name
-            metrics["stop_time"] = sc.stop_time
-            metrics["end_time"] = end
-            metrics["completed"] = m.error is None and m.finished
-            metrics["error"] = _describe(m.error, m.time) if m.error is not None else None
-            metrics["rejected_steps"] = m.rejected_steps
-            metrics["batch_stepping"] = m.batches
-            metrics["algebraic_loops"] = [
-                {"signals": lp.signals, "handled": sc.loops.mode} for lp in self.system.loops]
-            stop = m.stop_request
-            metrics["stop_request"] = None if stop is None else {
-                "component": stop.component, "time": stop.time, "message": stop.message}
-            metrics = jsonable(metrics)
-            buffer = self.observers.get("plots")
-            res = Results(time=time, signals=signals, metrics=metrics,
-                          error=metrics["error"], out_dir=self.out_dir,
-                          plot_data=buffer.arrays() if buffer is not None else None)
-            if self.out_dir is not None:
-                try:
-                    res.files = self._write(res)
-                finally:
-                    self._lock.release()
-            self._results = res
-            return res
+                self._lock.release()
+        return res
 
     def discard(self) -> None:
         """Give up before running: terminate the components and remove ``signals.csv``

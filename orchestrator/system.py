@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ComponentError, ScenarioError
+from .errors import ScenarioError
 from .fmu_component import FMUComponent, resolve_fmu
 from .python_component import load_python_component
 from .scenario import BUILTIN_FMU_NAMES, Scenario
@@ -119,8 +119,7 @@ class System:
             except (Exception, SystemExit, KeyboardInterrupt) as exc:
                 # a stop request during one terminate: on with the others, then the
                 # results (the run's stop is its error already)
-                failed.append((name, str(exc) if isinstance(exc, ComponentError)
-                               else f"{type(exc).__name__}: {exc}"))
+                failed.append((name, f"{type(exc).__name__}: {exc}"))
         return failed
 
 

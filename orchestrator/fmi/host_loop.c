@@ -422,7 +422,6 @@ size_t wmr_ipc_link_size(void) { return sizeof(wmr_ipc_link); }
 typedef struct wmr_place {
     int32_t child;     /* the child's process id */
     int32_t tid;       /* the parent's thread pinned with it (0: apart) */
-    int32_t cpu;       /* their CPU while together (-1: apart) */
     uint32_t mode;     /* PLACE_OFF, PLACE_AUTO or PLACE_ALWAYS */
     uint32_t window;   /* requests apart before judging */
     uint32_t hold;     /* requests together before trying apart again, at first */
@@ -431,7 +430,6 @@ typedef struct wmr_place {
     uint32_t left;     /* requests left in the current phase */
     uint32_t shared;   /* a request of this phase was posted beside other FMUs' steps */
     uint32_t streak;   /* windows in a row in which the parent slept for a good part */
-    uint32_t pad;
     uint64_t slept0;   /* the parent's sleeps when the window began */
     uint64_t moves;    /* times the two went to one CPU */
     uint64_t together; /* requests answered while together */
@@ -475,7 +473,6 @@ static int go_together(wmr_place *p, wmr_ipc_head *r) {
     memcpy(p->self_mask, &self, sizeof self);
     memcpy(p->child_mask, &child, sizeof child);
     p->tid = tid;
-    p->cpu = cpu;
     p->moves++;
     STORE(&r->together, 1u);
     return 1;
@@ -492,7 +489,6 @@ void wmr_place_apart(wmr_place *p, wmr_ipc_head *r, int child_alive) {
     if (child_alive) sched_setaffinity(p->child, sizeof(cpu_set_t), (cpu_set_t *)p->child_mask);
     sched_setaffinity(p->tid, sizeof(cpu_set_t), (cpu_set_t *)p->self_mask);
     p->tid = 0;
-    p->cpu = -1;
     STORE(&together_now, NULL);
 }
 

@@ -148,20 +148,18 @@ class Link(ctypes.Structure):
 
 #: Modes of :class:`Place` (``host_loop.c``'s ``PLACE_*``).
 PLACE_MODES = {"off": 0, "auto": 1, "always": 2}
-#: Or'ed into a step posted by the batch stepper beside other FMUs' steps.
-OP_SHARED = 0x100
 
 
 class Place(ctypes.Structure):
     """The C struct ``wmr_place``: whether the parent's thread and the child share one
-    CPU now (``tid`` non-zero, on ``cpu``), when to judge again, and the counts."""
+    CPU now (``tid`` non-zero), when to judge again, and the counts."""
 
-    _fields_ = [("child", ctypes.c_int32), ("tid", ctypes.c_int32), ("cpu", ctypes.c_int32),
+    _fields_ = [("child", ctypes.c_int32), ("tid", ctypes.c_int32),
                 ("mode", ctypes.c_uint32), ("window", ctypes.c_uint32),
                 ("hold", ctypes.c_uint32), ("hold_max", ctypes.c_uint32),
                 ("hold_now", ctypes.c_uint32), ("left", ctypes.c_uint32),
                 ("shared", ctypes.c_uint32), ("streak", ctypes.c_uint32),
-                ("pad", ctypes.c_uint32), ("slept0", ctypes.c_uint64),
+                ("slept0", ctypes.c_uint64),
                 ("moves", ctypes.c_uint64), ("together", ctypes.c_uint64),
                 ("self_mask", ctypes.c_uint64 * 16), ("child_mask", ctypes.c_uint64 * 16)]
 
@@ -172,7 +170,7 @@ def place(child: int, policy: dict) -> Place:
     ``place_hold_max`` (requests) of ``policy``."""
     window = max(1, int(policy["place_window"]))
     hold = max(1, int(policy["place_hold"]))
-    return Place(child=int(child), cpu=-1, mode=PLACE_MODES[policy["place"]],
+    return Place(child=int(child), mode=PLACE_MODES[policy["place"]],
                  window=window, hold=hold, hold_now=hold,
                  hold_max=max(hold, int(policy["place_hold_max"])),
                  left=1 if policy["place"] == "always" else window)
