@@ -22,7 +22,7 @@ import threading
 from importlib import metadata
 from pathlib import Path
 
-from .errors import MissingExtra, ScenarioError
+from .errors import MissingExtra, ScenarioError, one_line
 
 __all__ = ["COMMAND_GROUP", "main", "one_line"]
 
@@ -126,12 +126,6 @@ def _on_sigterm(handler):
     return signal.signal(signal.SIGTERM, handler)
 
 
-def one_line(exc: object) -> str:
-    """A message on one line: the lines of a multi-line message joined by spaces."""
-    parts = [p.strip() for p in str(exc).splitlines()]
-    return " ".join(p for p in parts if p)
-
-
 def _build_fmus(args: argparse.Namespace) -> int:
     from fmus.build import build_all
 
@@ -151,7 +145,7 @@ def _validate(args: argparse.Namespace) -> int:
 def _run_supervised(args: argparse.Namespace) -> int:
     from .supervise import run_supervised
 
-    return run_supervised(args)
+    return run_supervised(args, run_command)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 
+def one_line(exc: object) -> str:
+    """A message on one line: the lines of a multi-line message joined by spaces."""
+    parts = [p.strip() for p in str(exc).splitlines()]
+    return " ".join(p for p in parts if p)
+
+
 class ScenarioError(ValueError):
     """A scenario (or a ``--set`` override) that cannot run.
 

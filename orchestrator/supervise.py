@@ -86,10 +86,13 @@ def _how(status: int) -> str:
     return f"exited with status {os.WEXITSTATUS(status)}"
 
 
-def _worker(args, beacon: Beacon, wfd: int) -> int:
-    """Run the scenario (in the forked worker) and report to the supervisor."""
-    from . import cli
-    from .errors import ScenarioError
+def _worker(args, run_command, beacon: Beacon, wfd: int) -> int:
+    """Run the scenario (in the forked worker) and report to the supervisor.
+
+    ``run_command(args, on_ready=..., progress_stream=...)`` is the command's own body
+    (the CLI passes it in, so that this module does not import the CLI).
+    """
+    from .errors import ScenarioError, one_line
 
     out, err = io.StringIO(), io.StringIO()
     real_err = sys.stderr
@@ -110,23 +113,26 @@ def _worker(args, beacon: Beacon, wfd: int) -> int:
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
-                code = cli.run_command(args, on_ready=started, progress_stream=real_err)
+                code = run_command(args, on_ready=started, progress_stream=real_err)
             except ScenarioError as exc:
-                print(f"error: {cli.one_line(exc)}", file=sys.stderr)
+                print(f"error: {one_line(exc)}", file=sys.stderr)
                 code = 2
             except KeyboardInterrupt:
                 print("interrupted", file=sys.stderr)
                 code = 130
             except Exception as exc:
-                print(f"error: {type(exc).__name__}: {cli.one_line(exc)}", file=sys.stderr)
+                print(f"error: {type(exc).__name__}: {one_line(exc)}", file=sys.stderr)
                 code = 1
     finally:
         send({"done": {"code": code, "stdout": out.getvalue(), "stderr": err.getvalue()}})
     return code
 
 
-def run_supervised(args) -> int:
-    """``wmr-cosim run`` with a supervisor (see the module docstring); the exit status."""
+def run_supervised(args, run_command) -> int:
+    """``wmr-cosim run`` with a supervisor (see the module docstring); the exit status.
+
+    ``run_command`` runs the command in the worker (``orchestrator.cli.run_command``).
+    """
     from .scenario import load_scenario
 
     load_scenario(args.scenario, args.overrides)  # bad input: exit 2 before any fork
@@ -139,7 +145,7 @@ def run_supervised(args) -> int:
         os.close(rfd)
         code = 1
         try:
-            code = _worker(args, beacon, wfd)
+            code = _worker(args, run_command, beacon, wfd)
         finally:
             with contextlib.suppress(BaseException):  # os._exit skips atexit
                 archive.cleanup()
@@ -213,7 +219,7 @@ def _supervise(pid: int, rfd: int, beacon: Beacon, args) -> int:
 def _recover(started: dict | None, beacon: Beacon, status: int, interrupted: bool,
              args) -> int:
     """The worker died without reporting: write what can be known, return 1 or 130."""
-    from .cli import one_line
+    from .errors import one_line
 
     how = _how(status) if not interrupted else "was stopped (it did not end within " \
         f"{GRACE_S:g} s of the signal, so it was killed)"
