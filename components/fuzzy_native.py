@@ -11,7 +11,7 @@ systems in their voltage inputs, and one step of the gradient law of both. The n
 ``tests/test_fuzzy_native.py`` pins the two together.
 
 The library is compiled on first use with the project's C compiler
-(:func:`fmus.compiler.compile_library`, cached by the source's hash). Without a
+(:func:`orchestrator.toolchain.compile_library`, cached by the source's hash). Without a
 compiler, or for systems this code does not serve (other than three inputs, more than
 :func:`max_rules` rules, bounds of other shapes), the predictor stays on numpy:
 :func:`load` says why.
@@ -73,7 +73,7 @@ def max_rules() -> int:
 
 
 def _build() -> ctypes.CDLL:
-    from fmus.compiler import compile_library
+    from orchestrator.toolchain import compile_library
 
     lib = ctypes.CDLL(str(compile_library(_SOURCE)))
     lib.wmr_fz_system_size.restype = ctypes.c_size_t

@@ -17,8 +17,10 @@ FMI 3 glue in
 ``x86_64-linux``, where FMI 2 uses ``linux64``). Both are built by one function,
 :func:`_build_c_fmu`, from a :class:`_CFmu` that says what differs.
 
-Other FMUs register a builder in :data:`BUILDERS`; ``unicycle`` is written in Python by
-``fmus.unicycle.build`` and imported only when it is built.
+Each FMU is a :class:`Builtin` registered under the entry-point group
+``wmr_cosim.fmus`` (``wmr``, ``wmr3``, ``unicycle``), which the engine builds into this
+user's cache on first use; ``unicycle`` is written in Python by ``fmus.unicycle.build``
+and imported only when it is built.
 """
 
 from __future__ import annotations
@@ -33,12 +35,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmus import generate
-from fmus.compiler import NoCompiler, find_compiler
 from fmus.plant_table import TABLE_PATH
-from fmus.platform import binary_folder
+from orchestrator.errors import MissingExtra
+from orchestrator.fmi.builtins import builtin_fmu
+from orchestrator.fmi.platform import binary_folder
+from orchestrator.toolchain import NoCompiler, find_compiler
 
-__all__ = ["BUILDERS", "BuildError", "MissingBuilder", "build_all", "build_fmu", "build_wmr",
-           "build_wmr3", "ensure_fmu", "wmr3_sources", "wmr_sources"]
+__all__ = ["BUILDERS", "UNICYCLE", "WMR", "WMR3", "BuildError", "Builtin", "MissingBuilder",
+           "build_all", "build_fmu", "build_wmr", "build_wmr3", "ensure_fmu", "wmr3_sources",
+           "wmr_sources"]
 
 #: Folder of the C sources of ``WMR``; next to this file both in the repository and in an
 #: installed package (the sources are package data).
@@ -109,13 +114,8 @@ class BuildError(RuntimeError):
     """An FMU could not be built (missing compiler, compile error, missing builder)."""
 
 
-class MissingBuilder(BuildError):
+class MissingBuilder(BuildError, MissingExtra):
     """An optional builder's tool is not installed (the message says how to get it)."""
-
-
-def default_out_dir() -> Path:
-    """The default output folder, ``build/fmus`` below the current working directory."""
-    return Path.cwd() / "build" / "fmus"
 
 
 def wmr_sources() -> list[Path]:
@@ -143,7 +143,8 @@ def _fmi_include_dir(version: int = 2) -> Path:
 
 
 def _find_compiler() -> str:
-    """The C compiler (:func:`fmus.compiler.find_compiler`), a :class:`BuildError` if none."""
+    """The C compiler (:func:`orchestrator.toolchain.find_compiler`); a :class:`BuildError`
+    if there is none."""
     try:
         return find_compiler()
     except NoCompiler as exc:
@@ -256,9 +257,7 @@ def _build_unicycle(out_dir: Path) -> Path:
     try:
         import pythonfmu  # noqa: F401  (only to tell a missing tool from a failing build)
     except ImportError:
-        raise MissingBuilder("Unicycle.fmu is built with PythonFMU, which is not installed; "
-                             "get it with: pip install 'wmr-cosim[interop]' (or pip install "
-                             "pythonfmu)") from None
+        raise MissingBuilder("the built-in FMU 'unicycle'", "PythonFMU", "interop") from None
     from fmus.unicycle.build import build
 
     try:
@@ -267,20 +266,40 @@ def _build_unicycle(out_dir: Path) -> Path:
         raise BuildError(f"building Unicycle.fmu failed: {exc}") from exc
 
 
-#: Builders by FMU name: each takes the output folder and returns the written ``.fmu``.
-BUILDERS: dict[str, Callable[[Path], Path]] = {
-    "wmr": build_wmr,
-    "wmr3": build_wmr3,
-    "unicycle": _build_unicycle,
-}
+@dataclass(frozen=True)
+class Builtin:
+    """A named FMU as the engine's registry sees it (entry-point group ``wmr_cosim.fmus``).
 
-def _sources(name: str) -> list[Path]:
-    if name == "wmr":
-        return wmr_sources()
-    if name == "wmr3":
-        return wmr3_sources()
+    The engine builds it into this user's cache and keys the build by the hash of
+    :meth:`inputs` (:mod:`orchestrator.fmi.builtins`).
+    """
+
+    name: str  #: the scenario's ``fmu = "NAME"``
+    sources: Callable[[], list[Path]]  #: the files the FMU is made from
+    builder: Callable[[Path], Path]  #: build into a folder, return the ``.fmu``
+
+    def inputs(self) -> list[Path]:
+        """Every file the build depends on: the FMU's sources and this build code."""
+        return [*self.sources(), Path(__file__).resolve()]
+
+    def build(self, out_dir: Path) -> Path:
+        """Build the FMU into ``out_dir``; return the written file."""
+        return self.builder(Path(out_dir))
+
+
+def _package_files(name: str) -> list[Path]:
     folder = Path(__file__).resolve().parent / name
-    return [p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
+    return sorted(p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts)
+
+
+WMR = Builtin("wmr", wmr_sources, build_wmr)
+WMR3 = Builtin("wmr3", wmr3_sources, build_wmr3)
+UNICYCLE = Builtin("unicycle", lambda: _package_files("unicycle"), _build_unicycle)
+
+#: The FMUs of this package by name (registered in pyproject.toml under
+#: ``wmr_cosim.fmus``); each builder takes the output folder and returns the ``.fmu``.
+BUILDERS: dict[str, Callable[[Path], Path]] = {b.name: b.builder for b in (WMR, WMR3, UNICYCLE)}
+_BUILTINS = {b.name: b for b in (WMR, WMR3, UNICYCLE)}
 
 
 def build_fmu(name: str, out_dir: Path | None = None) -> Path:
@@ -291,7 +310,7 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
     name : str
         A key of :data:`BUILDERS` (``"wmr"``, ``"wmr3"``, ``"unicycle"``), case-insensitive.
     out_dir : Path, optional
-        Output folder; default ``build/fmus`` below the current working directory.
+        Output folder; default: this user's cache (:func:`orchestrator.fmi.builtins.builtin_fmu`).
 
     Returns
     -------
@@ -306,11 +325,13 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
     key = name.lower()
     if key not in BUILDERS:
         raise BuildError(f"unknown FMU {name!r}; known FMUs: {', '.join(sorted(BUILDERS))}")
-    return BUILDERS[key](Path(out_dir) if out_dir is not None else default_out_dir())
+    if out_dir is None:
+        return builtin_fmu(key)
+    return BUILDERS[key](Path(out_dir))
 
 
 def build_all(out_dir: Path | None = None) -> list[Path]:
-    """Build every registered FMU (``WMR.fmu``, ``WMR3.fmu``, ``Unicycle.fmu``).
+    """Build every FMU of this package (``WMR.fmu``, ``WMR3.fmu``, ``Unicycle.fmu``).
 
     A failure is raised, except that of an optional builder whose tool is not installed
     (:class:`MissingBuilder`): that FMU is skipped with one line on stderr saying how to
@@ -319,14 +340,13 @@ def build_all(out_dir: Path | None = None) -> list[Path]:
     Parameters
     ----------
     out_dir : Path, optional
-        Output folder; default ``build/fmus`` below the current working directory.
+        Output folder; default: this user's cache, where runs load them from.
 
     Returns
     -------
     list of Path
         The written ``.fmu`` files.
     """
-    out_dir = Path(out_dir) if out_dir is not None else default_out_dir()
     built = []
     for name in BUILDERS:
         try:
@@ -337,14 +357,16 @@ def build_all(out_dir: Path | None = None) -> list[Path]:
 
 
 def ensure_fmu(name: str, out_dir: Path | None = None) -> Path:
-    """Return the path of a built FMU, rebuilding it only when a source is newer.
+    """Return the path of a built FMU, building it when needed.
 
     Parameters
     ----------
     name : str
         A key of :data:`BUILDERS`.
     out_dir : Path, optional
-        Output folder; default ``build/fmus`` below the current working directory.
+        A folder of the caller's: the FMU there is rebuilt only when a source is newer.
+        Default: this user's cache, checked by content hash
+        (:func:`orchestrator.fmi.builtins.builtin_fmu`).
 
     Returns
     -------
@@ -352,16 +374,17 @@ def ensure_fmu(name: str, out_dir: Path | None = None) -> Path:
         The up-to-date ``.fmu`` file.
     """
     key = name.lower()
-    out_dir = Path(out_dir) if out_dir is not None else default_out_dir()
     if key not in BUILDERS:
         raise BuildError(f"unknown FMU {name!r}; known FMUs: {', '.join(sorted(BUILDERS))}")
+    if out_dir is None:
+        return builtin_fmu(key)
+    out_dir = Path(out_dir)
     # Builders name their file after the model (WMR.fmu, Unicycle.fmu): match the stem.
     existing = sorted(p for p in out_dir.glob("*.fmu") if p.stem.lower() == key)
     if existing:
         target = existing[0]
         built = target.stat().st_mtime
-        sources = _sources(key) + [Path(__file__).resolve()]
-        if all(s.stat().st_mtime <= built for s in sources if s.exists()):
+        if all(s.stat().st_mtime <= built for s in _BUILTINS[key].inputs() if s.exists()):
             return target
     return build_fmu(key, out_dir)
 

@@ -31,9 +31,11 @@ COMMAND_GROUP = "wmr_cosim.commands"
 
 
 def _register_build(sub) -> None:
-    b = sub.add_parser("build-fmus", help="build every FMU in fmus/")
-    b.add_argument("--out", type=Path, default=Path("build/fmus"),
-                   help="output folder (default: build/fmus)")
+    b = sub.add_parser("build-fmus", help="build every named FMU (fmu = \"NAME\") into this "
+                       "user's cache")
+    b.add_argument("--out", type=Path, default=None,
+                   help="also copy the built FMUs into this folder (runs load named FMUs "
+                        "from the cache only)")
     b.set_defaults(handler=_build_fmus)
 
 
@@ -127,10 +129,28 @@ def _on_sigterm(handler):
 
 
 def _build_fmus(args: argparse.Namespace) -> int:
-    from fmus.build import build_all
+    """Build every registered named FMU into the cache (and copy it to ``--out``)."""
+    import shutil
 
-    for path in build_all(args.out):
+    from .fmi.builtins import builtin_fmu, names
+    from .userfiles import file_mode
+
+    missing: list[MissingExtra] = []
+    for name in names():
+        try:
+            path = builtin_fmu(name)
+        except MissingExtra as exc:  # build the others, then refuse naming the extra
+            missing.append(exc)
+            continue
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            copy = args.out / path.name
+            shutil.copyfile(path, copy)
+            os.chmod(copy, file_mode())
+            path = copy
         print(path)
+    if missing:
+        raise missing[0]
     return 0
 
 

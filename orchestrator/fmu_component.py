@@ -27,6 +27,7 @@ from typing import Any
 from .errors import ComponentError, ScenarioError, StopRequested
 from .fmi import archive
 from .fmi.backend import FmiError, IoGroup, StepOutcome
+from .fmi.builtins import resolve_fmu
 from .fmi.description import (
     FmuFileError,
     FmuInfo,
@@ -35,40 +36,11 @@ from .fmi.description import (
     element_names,
     read_fmu,
 )
-from .scenario import BUILTIN_FMU_NAMES as BUILTIN_FMUS
 
-__all__ = ["BUILTIN_FMUS", "FMUComponent", "resolve_fmu"]
+__all__ = ["FMUComponent", "resolve_fmu"]
 
 #: Kinds a connection or a record list can use.
 EXCHANGED = ("real", "integer", "boolean", "string")
-
-
-def resolve_fmu(target: str, base_dir: Path) -> Path:
-    """Path of the FMU a scenario names.
-
-    Parameters
-    ----------
-    target : str
-        A built-in name (``wmr``, ``wmr3``, ``unicycle``: built on demand into
-        ``build/fmus``) or a path to an ``.fmu`` file.
-    base_dir : Path
-        Folder a relative path is looked up in first (the scenario's), then the
-        working directory.
-
-    Returns
-    -------
-    Path
-        The file (which may not exist: the caller reports that).
-    """
-    if target.lower() in BUILTIN_FMUS:
-        from fmus.build import ensure_fmu
-
-        return Path(ensure_fmu(target.lower()))
-    path = Path(target).expanduser()
-    if not path.is_absolute():
-        candidates = [base_dir / path, Path.cwd() / path]
-        path = next((c for c in candidates if c.exists()), candidates[0])
-    return path
 
 
 class _Once:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .userfiles import file_mode
 
 __all__ = ["DEFAULT_MAX_CSV_MB", "DEFAULT_MAX_MEMORY_MB", "LOCK_NAME", "OutputLock",
            "check_output_size", "default_out_dir", "prepare_out_dir", "safe_name",
@@ -189,20 +190,6 @@ def prepare_out_dir(out: Path) -> bool:
     return not existed
 
 
-def _umask() -> int:
-    """This process's umask: from /proc where Linux gives it (reading it otherwise means
-    setting it for a moment, which other threads could see)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def write_json_atomic(path: Path, data: Any, reserve: int = 0) -> None:
     """Write ``data`` as JSON to ``path``, replacing it in one step.
 
@@ -226,7 +213,7 @@ def write_json_atomic(path: Path, data: Any, reserve: int = 0) -> None:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())  # as a plain open would (mkstemp gives 0600)
+        os.chmod(tmp, file_mode())  # as a plain open would (mkstemp gives 0600)
         os.replace(tmp, path)
     except OSError as exc:
         try:

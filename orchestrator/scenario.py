@@ -105,8 +105,6 @@ COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries
 ISOLATIONS = ("none", "process")
 LIMIT_KEYS = {"fmu_extract_mb", "max_csv_mb", "max_memory_mb"}
 LOOP_MODES = ("iterate", "delay", "error")
-#: FMUs the project builds itself (trusted: run in this process unless told otherwise).
-BUILTIN_FMU_NAMES = ("wmr", "wmr3", "unicycle")
 INTERFACES = ("co-simulation", "model-exchange")
 MAX_RETRIES = 10
 METRIC_KEYS = {"plant", "reference", "controller", "u_limit", "windows"}
@@ -742,8 +740,8 @@ class _DefaultExperiment:
 
     def _read(self) -> dict[str, tuple[float, str]]:
         if self._found is None:
+            from .fmi.builtins import resolve_fmu
             from .fmi.description import FmuFileError, read_fmu
-            from .fmu_component import resolve_fmu
 
             self._found = {}
             base_dir = Path(self.source).parent if Path(self.source).suffix else Path.cwd()
@@ -784,8 +782,8 @@ class _DefaultExperiment:
         target = raw.get("fmu")
         if not isinstance(target, str):
             return None
+        from .fmi.builtins import resolve_fmu
         from .fmi.description import FmuFileError, read_fmu
-        from .fmu_component import resolve_fmu
 
         base_dir = Path(self.source).parent if Path(self.source).suffix else Path.cwd()
         try:

@@ -32,9 +32,10 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
-from .fmu_component import FMUComponent, resolve_fmu
+from .fmi.builtins import is_builtin, resolve_fmu
+from .fmu_component import FMUComponent
 from .python_component import load_python_component
-from .scenario import BUILTIN_FMU_NAMES, Scenario
+from .scenario import Scenario
 
 __all__ = ["KINDS", "Loop", "System", "build_system"]
 
@@ -155,7 +156,7 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
                     interface=spec.interface, stop_time=scenario.stop_time,
                     tolerance=spec.rtol, extract_limit_bytes=scenario.extract_limit_bytes,
                     isolation=spec.isolation, timeout_s=spec.timeout_s, atol=spec.atol,
-                    trusted=spec.target.strip().lower() in BUILTIN_FMU_NAMES,
+                    trusted=is_builtin(spec.target),
                     thread_safe=spec.thread_safe)
             else:
                 if spec.map:

@@ -341,7 +341,7 @@ def test_the_exported_nmpc_runs_the_fuzzy_c_kernels(tmp_path):
         zf.extractall(tmp_path / "unzipped")
     lib = f"resources/{EXPORT_DIR}/lib"
     assert {f"{lib}/components/fuzzy_native.c", f"{lib}/components/fuzzy_native.py",
-            f"{lib}/fmus/compiler.py"} <= names
+            f"{lib}/orchestrator/toolchain.py"} <= names
     rt = SampledRuntime(tmp_path / "unzipped" / "resources")
     rt.setup(0.0)
     rt.exit_initialization()

@@ -466,7 +466,7 @@ def test_build_all_includes_wmr3(tmp_path, monkeypatch):
 
 
 def test_validate_fmu_file_accepts_wmr3(wmr3_fmu, capsys):
-    from fmus.platform import binary_folder
+    from orchestrator.fmi.platform import binary_folder
     from orchestrator.validate import main_validate, validate_fmu_file
 
     assert binary_folder("3.0") == "x86_64-linux" and binary_folder("2.0") == "linux64"

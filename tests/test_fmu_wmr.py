@@ -256,20 +256,21 @@ def test_missing_compiler_gives_clear_error(tmp_path, monkeypatch):
         build.build_fmu("wmr", tmp_path)
 
 
-def test_build_fmus_skips_a_missing_optional_builder(tmp_path, monkeypatch, capsys):
+def test_build_fmus_without_an_optional_builder_exits_2(tmp_path, monkeypatch, capsys):
     """Without PythonFMU (the README's plain install), the C plants are built and printed,
-    the unicycle is skipped with one line saying how to get its tool, exit status 0."""
+    and the command then refuses with exit 2, naming the package and its extra."""
     import sys
 
     from orchestrator.cli import main
 
+    monkeypatch.setenv("WMR_COSIM_CACHE", str(tmp_path / "cache"))  # nothing built yet
     monkeypatch.setitem(sys.modules, "pythonfmu", None)  # import pythonfmu -> ImportError
-    assert main(["build-fmus", "--out", str(tmp_path)]) == 0
+    out_dir = tmp_path / "out"
+    assert main(["build-fmus", "--out", str(out_dir)]) == 2
     out, err = capsys.readouterr()
-    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["WMR.fmu", "WMR3.fmu"]
+    assert sorted(p.name for p in out_dir.glob("*.fmu")) == ["WMR.fmu", "WMR3.fmu"]
     assert "WMR.fmu" in out and "WMR3.fmu" in out
-    skipped = [line for line in err.splitlines() if line.startswith("skipped:")]
-    assert len(skipped) == 1 and "PythonFMU" in skipped[0] and "pip install" in skipped[0]
+    assert "PythonFMU" in err and 'pip install "wmr-cosim[interop]"' in err
 
 
 def test_unknown_fmu_name(tmp_path):

@@ -86,11 +86,11 @@ def test_fmu_and_python_plant_agree(tmp_path, wmr_fmu):
 
 
 def test_builtin_name_and_unicycle_swap(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # built-in FMUs are built on demand into ./build/fmus
+    monkeypatch.chdir(tmp_path)  # built-in FMUs come from the cache, never from here
     params = {"h_max": 0.002}
     _, wmr = run_text(tmp_path, open_loop('fmu = "wmr"', params), "a.toml")
     _, uni = run_text(tmp_path, open_loop('fmu = "unicycle"', params), "b.toml")
-    assert (tmp_path / "build" / "fmus" / "WMR.fmu").exists()
+    assert not (tmp_path / "build").exists()
     assert wmr.ok and uni.ok
     # Both plants follow the same voltages: same first leg steady speed (no Coriolis in
     # the unicycle, so only roughly).

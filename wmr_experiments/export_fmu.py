@@ -98,7 +98,7 @@ EXPORT_FORMAT = 1
 #: Sample instants are matched to communication points within this fraction of ``T``.
 GRID_TOLERANCE = 1e-6
 #: Top-level packages of the project that a bundle may carry.
-PROJECT_PACKAGES = ("components", "fmus")
+PROJECT_PACKAGES = ("components", "fmus", "orchestrator")
 #: Data files of bundled packages (relative to the package) that the code reads.
 PACKAGE_DATA = {"fmus": ("wmr/variables.toml",), "components": ("fuzzy_native.c",)}
 

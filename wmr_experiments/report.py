@@ -349,9 +349,9 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from fmus.build import ensure_fmu
+    from orchestrator.fmi.builtins import builtin_fmu
 
-    ensure_fmu("wmr")  # build once here, not in each worker at the same time
+    builtin_fmu("wmr")  # build once here, not in each worker at the same time
     experiments = tuple(EXPERIMENTS) if experiments is None else tuple(experiments)
     unknown = sorted(set(experiments) - set(EXPERIMENTS))
     if unknown:

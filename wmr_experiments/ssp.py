@@ -130,7 +130,7 @@ def _components(sc, res: Path, export_fmu, allow_modules, rates: str) -> dict[st
     """Each component's FMU in ``res`` and what the SSD and SSV say of it."""
     from orchestrator.errors import ScenarioError
     from orchestrator.fmi.description import read_fmu
-    from orchestrator.fmu_component import resolve_fmu
+    from orchestrator.fmi.builtins import resolve_fmu
 
     parts: dict[str, dict] = {}
     used: dict[str, str] = {}

@@ -655,8 +655,8 @@ def _check(source: str, data: dict[str, Any], sc_source: str, extra: list[str],
 def _check_fmu_parameters(study: Study, keys: list[str]) -> None:
     """Varied or gridded FMU parameters must be variables of the FMU (checked on the
     model description; nothing is loaded)."""
+    from orchestrator.fmi.builtins import resolve_fmu
     from orchestrator.fmi.description import FmuFileError, read_fmu
-    from orchestrator.fmu_component import resolve_fmu
 
     infos: dict[str, Any] = {}
     for key in keys:
@@ -904,17 +904,13 @@ def _parse_number(v: str | None) -> float | int | None:
 
 def _build_fmus(study: Study) -> None:
     """Build the built-in FMUs the runs use, once here, not in each worker at once."""
-    from orchestrator.scenario import BUILTIN_FMU_NAMES
+    from orchestrator.fmi.builtins import builtin_fmu, is_builtin
 
     names = {c.get("fmu").lower() for p in study.points
              for c in p.data.get("components", {}).values()
              if isinstance(c, dict) and isinstance(c.get("fmu"), str)}
-    wanted = sorted(n for n in names if n in BUILTIN_FMU_NAMES)
-    if wanted:
-        from fmus.build import ensure_fmu
-
-        for n in wanted:
-            ensure_fmu(n)
+    for n in sorted(n for n in names if is_builtin(n)):
+        builtin_fmu(n)
 
 
 def _float_or_none(v: str | None) -> float | None:

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fmus.platform import binary_folder, binary_path
+from orchestrator.fmi.platform import binary_folder, binary_path
 
 from .archive import ArchiveError, check_archive
 

@@ -25,7 +25,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from fmus.compiler import compile_library
+from orchestrator.toolchain import compile_library
 
 __all__ = ["BatchPlan", "Job", "compile_library", "stepper"]
 

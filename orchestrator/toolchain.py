@@ -1,9 +1,10 @@
-"""The C compiler of the project: found once, used for the FMUs and the native helpers.
+"""The C toolchain: which compiler builds native code here, and one-file helper libraries.
 
-The plant FMUs (:mod:`fmus.build`), the engine's batch stepper and shared-memory loop
-(``orchestrator/fmi``) and the fuzzy predictor's kernels (``components``) are all C
-compiled on the user's machine; this module is the one place that says which compiler
-that is and how a one-file helper library is built and cached.
+The engine's batch stepper and shared-memory loop (``orchestrator/fmi``), the built-in
+FMUs of installed packages and their native kernels are all C compiled on the user's
+machine; this module is the one place that says which compiler that is and how a
+one-file helper library is built and cached. It holds no engine state, so any package
+may use it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+
+from .userfiles import cache_root
 
 __all__ = ["NoCompiler", "compile_library", "find_compiler"]
 
@@ -46,7 +49,7 @@ def find_compiler() -> str:
         if shutil.which(name):
             return name
     raise NoCompiler(
-        "no C compiler found (tried $CC, cc, gcc); the WMR FMU is compiled from C. "
+        "no C compiler found (tried $CC, cc, gcc); native code is compiled from C here. "
         "Install one, e.g. `apt-get install gcc`, or set CC to your compiler."
     )
 
@@ -54,9 +57,9 @@ def find_compiler() -> str:
 def compile_library(source: Path) -> Path:
     """The shared library built from the C file ``source``, compiled on first use.
 
-    The library is cached in a folder of this user's (``wmr-cosim-native-UID`` in the
-    temporary directory) under the source's name and hash, so that a changed source is
-    rebuilt and an unchanged one is compiled once per machine.
+    The library is cached in this user's cache folder (``native/`` below
+    :func:`orchestrator.userfiles.cache_root`) under the source's name and hash, so that
+    a changed source is rebuilt and an unchanged one is compiled once per machine.
 
     Parameters
     ----------
@@ -77,7 +80,7 @@ def compile_library(source: Path) -> Path:
     """
     source = Path(source)
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    cache = Path(tempfile.gettempdir()) / f"wmr-cosim-native-{os.getuid()}"
+    cache = cache_root() / "native"
     cache.mkdir(mode=0o700, exist_ok=True)
     lib_path = cache / f"{source.stem}-{digest}.so"
     if not lib_path.exists():
