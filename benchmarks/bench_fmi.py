@@ -64,8 +64,8 @@ def kit_fmu(name: str, out_dir: Path | None = None) -> Path:
     name : str
         A kit FMU, e.g. ``"Types2"`` or ``"Integrator2"``.
     out_dir : Path, optional
-        Where the ``.fmu`` goes; default ``build/fmus/testfmus`` below the current
-        working directory (next to the project's own FMUs).
+        Where the ``.fmu`` goes; default ``bench-testfmus`` in this user's cache
+        (:func:`orchestrator.userfiles.cache_root`).
 
     Returns
     -------
@@ -88,9 +88,9 @@ def kit_fmu(name: str, out_dir: Path | None = None) -> Path:
     from testfmus.kit import build
 
     if out_dir is None:
-        from fmus.build import default_out_dir
+        from orchestrator.userfiles import cache_root
 
-        out_dir = default_out_dir() / "testfmus"
+        out_dir = cache_root() / "bench-testfmus"
     return Path(build(name, Path(out_dir)))
 
 
