@@ -2,33 +2,59 @@
 
 Used by the two process hosts: an FMU in a process of its own
 (:mod:`orchestrator.fmi.host`) and a Python component in a process of its own
-(:mod:`orchestrator.python_host`). The child is ``python -m MODULE READ_FD WRITE_FD
-PARENT_PID``, started in a session of its own (so that killing it kills what it
-started), with this package importable from where the parent found it; it ends itself
-when its parent is gone (:func:`watch_parent`). The wire format is
+(:mod:`orchestrator.python_host`). The child runs ``MODULE.serve(READ_FD, WRITE_FD)``
+in a session of its own (so that killing its process group kills what it started),
+with this package importable from where the parent found it. The wire format is
 :mod:`orchestrator.fmi.protocol`.
 
+**How a child starts.** On Linux it is forked from a *fork server*: one process per
+module and environment, started on first use, that has imported the module and what it
+names in ``PRELOAD``, so that each further child costs a fork instead of an interpreter
+start and its imports, and shares their memory with the others (a forked child calls the
+module's ``after_fork()`` when it has one); the fork server reaps its children and
+relays their exit statuses. Elsewhere (or with
+:data:`FORK_SERVER_ENV` ``= 0``) each child is ``python -m MODULE READ_FD WRITE_FD
+PARENT_PID``. How many children a system may start is bounded before any starts
+(:func:`check_process_count`).
+
+**How a child ends.** With its run, however the run ends: a child watches its parent
+and the *owner* that asked for it (:func:`watch_parent`: the parent's pid, and a pipe
+whose write end only the owner holds, which reads as ended once the owner is gone, by
+any signal), and on Linux the kernel kills it when its fork server ends
+(``PR_SET_PDEATHSIG``). A fork server watches its owner the same way and kills its
+children first. Once a child has ended, its process group is killed too, so that what
+its native code started ends with it.
+
 Waiting for a reply gives up when the child dies (the error names the signal or the exit
-status), when a timeout passes (the child is killed), or when :data:`STOP` is set (a stop
-request of the run: the child is killed within :data:`POLL` seconds and the wait raises
-``KeyboardInterrupt``).
+status), when a timeout passes (the child is killed; the timeout bounds the whole call:
+sending the request, waiting, and receiving a reply however slowly it comes), or when
+:data:`STOP` is set (a stop request of the run: the child is killed within :data:`POLL`
+seconds and the wait raises ``KeyboardInterrupt``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import gc
+import importlib
+import json
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from pathlib import Path
 
 from .fmi.protocol import HEAD, MAX_PAYLOAD, REPLIES
 
-__all__ = ["ChildProcess", "POLL", "STOP", "how_it_ended", "watch_parent"]
+__all__ = ["ChildProcess", "FORK_SERVER_ENV", "POLL", "STOP", "how_it_ended",
+           "kill_children", "parent_death_signal", "watch_parent"]
 
 #: Set (by the run's signal handler) to make waiting calls give up.
 STOP = threading.Event()
@@ -38,11 +64,41 @@ POLL = 0.1
 PARENT_POLL = 0.25
 #: A child's exit status when it ends because its parent is gone.
 EXIT_ORPHANED = 70
+#: Longest wait for a child process to start (s): a fork server's interpreter and
+#: imports the first time, a fork after that. This is the host's own code, not the
+#: component's, so a component's ``timeout_s`` does not bound it.
+START_TIMEOUT_S = 60.0
+#: Set to ``0`` to start every child as an interpreter of its own (no fork server).
+FORK_SERVER_ENV = "WMR_COSIM_FORK_SERVER"
+#: Bytes read from a reply pipe at a time.
+READ_CHUNK = 1 << 16
+#: The parent ends of the children of this process that may still run.
+_RUNNING: weakref.WeakSet = weakref.WeakSet()
 
 
-def watch_parent(parent: int, period: float = PARENT_POLL) -> None:
-    """In a child: end this process (status :data:`EXIT_ORPHANED`) within ``period`` s
-    once ``parent`` (a process id) is no longer its parent.
+def parent_death_signal(sig: int) -> bool:
+    """Have the kernel send ``sig`` to this process when the thread that started it
+    ends (Linux ``PR_SET_PDEATHSIG``); False where there is no such thing.
+
+    Only for a process started by a thread that lives as long as the process (a main
+    thread): the kernel watches the thread, not the process.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return False
+    return prctl(1, int(sig), 0, 0, 0) == 0  # 1: PR_SET_PDEATHSIG
+
+
+def watch_parent(parent: int, period: float = PARENT_POLL, alive_fd: int | None = None,
+                 grace: float = 0.0, before_exit: Callable[[], None] | None = None) -> None:
+    """End this process (status :data:`EXIT_ORPHANED`) once ``parent`` (a process id)
+    is no longer its parent, or ``alive_fd`` (the read end of a pipe whose write end
+    only the owner holds) reads as ended: within ``period`` s of that, plus ``grace``
+    s in which the main thread may still end the process its own way, and after
+    ``before_exit()``.
 
     A child runs in a session of its own, so a signal to its parent's process group does
     not reach it, and a parent killed by SIGKILL cannot stop it. Without this, a child
@@ -50,13 +106,44 @@ def watch_parent(parent: int, period: float = PARENT_POLL) -> None:
     the caller's pipes open. The check runs on a thread of its own, which keeps running
     while the main thread is inside native code (ctypes lets go of the interpreter).
     """
+    poller = None
+    if alive_fd is not None:
+        poller = select.poll()
+        poller.register(alive_fd, select.POLLIN)
+
     def check() -> None:
-        while True:
-            if os.getppid() != parent:
-                os._exit(EXIT_ORPHANED)
-            time.sleep(period)
+        while os.getppid() == parent:
+            if poller is None:
+                time.sleep(period)
+            elif poller.poll(period * 1000):  # nobody writes: readable means ended
+                break
+        if grace > 0:
+            time.sleep(grace)
+        if before_exit is not None:
+            with contextlib.suppress(BaseException):
+                before_exit()
+        os._exit(EXIT_ORPHANED)
 
     threading.Thread(target=check, name="wmr-cosim-parent-watch", daemon=True).start()
+
+
+def kill_children() -> None:
+    """Kill every child of this process that may still run, with what it started (for a
+    process about to end abruptly, which cannot wait for them to see it gone)."""
+    for child in list(_RUNNING):
+        if child.proc.returncode is None:  # not reaped: its pid is still its own
+            with contextlib.suppress(Exception):
+                _kill_group(child.proc.pid)
+
+
+def _kill_group(pid: int) -> None:
+    """SIGKILL to the process group of ``pid`` (a child that leads its own), or to
+    ``pid`` when there is no such group."""
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
 
 
 def how_it_ended(code: int | None) -> str:
@@ -77,7 +164,7 @@ class ChildProcess:
     Parameters
     ----------
     module : str
-        The child's module, run with ``python -m``.
+        The child's module, whose ``serve(read_fd, write_fd)`` the child runs.
     label : str
         What the child is, for messages (``"the FMU's process"``).
     died : callable
@@ -85,48 +172,75 @@ class ChildProcess:
     env : dict, optional
         The child's environment (default: this process's); ``PYTHONPATH`` gains the
         project's folder either way.
+    timeout : float, optional
+        Longest wait for room in the request pipe (s; None: no bound), as a call's
+        ``timeout_s`` bounds the reply.
+
+    Raises
+    ------
+    Exception
+        What ``died`` builds, when the child cannot be started.
     """
 
     def __init__(self, module: str, label: str, died: Callable[[str], Exception],
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None = None, timeout: float | None = None) -> None:
         self.label = label
         self._error = died
-        r_req, w_req = os.pipe()
-        r_rep, w_rep = os.pipe()
+        self.timeout = timeout
         env = dict(os.environ if env is None else env)
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        r_req, w_req = os.pipe()
+        r_rep, w_rep = os.pipe()
         try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", module, str(r_req), str(w_rep), str(os.getpid())],
-                pass_fds=(r_req, w_rep), env=env, stdin=subprocess.DEVNULL,
-                start_new_session=True)
+            self.proc = _start(module, env, r_req, w_rep)
+        except BaseException as exc:
+            for fd in (w_req, r_rep):
+                os.close(fd)
+            if isinstance(exc, OSError):
+                raise died(f"{label} could not be started: {exc}") from None
+            raise
         finally:
             os.close(r_req)
             os.close(w_rep)
+        _RUNNING.add(self)
         self._w, self._r = w_req, r_rep
         os.set_blocking(r_rep, False)
-        self._buf = b""
+        os.set_blocking(w_req, False)
+        self._reply = select.poll()
+        self._reply.register(r_rep, select.POLLIN)
+        self._room = select.poll()
+        self._room.register(w_req, select.POLLOUT)
+        self._buf = bytearray()
 
     @property
     def pid(self) -> int:
         """The child's process id."""
         return self.proc.pid
 
-    def send(self, code: bytes, payload: bytes = b"") -> None:
-        """Send one request (without waiting for an answer)."""
-        data = HEAD.pack(len(payload), code) + payload
-        try:
-            while data:
+    def send(self, code: bytes, payload: bytes = b"", what: str = "a request") -> None:
+        """Send one request (without waiting for an answer); while the pipe is full,
+        wait for room as :meth:`recv` waits for a reply (death, :attr:`timeout`,
+        :data:`STOP`)."""
+        data = memoryview(HEAD.pack(len(payload), code) + payload)
+        start = None
+        while data:
+            try:
                 data = data[os.write(self._w, data):]
-        except (BrokenPipeError, OSError):
-            self.died("a request")
+                continue
+            except BlockingIOError:
+                pass
+            except OSError:  # a broken pipe: the child is gone
+                self.died(what)
+            start = time.monotonic() if start is None else start
+            self._room.poll(self._slice(start, self.timeout, what,
+                                        f"{self.label} did not take {what}") * 1000)
 
     def recv(self, what: str, timeout: float | None) -> tuple[bytes, bytes]:
         """The next reply ``(code, payload)``; ``what`` names the call for messages,
-        ``timeout`` (s) bounds the wait (None: no bound)."""
+        ``timeout`` (s) bounds the wait and the receiving (None: no bound)."""
         buf = self._buf
-        start = None
+        start = time.monotonic()
         while True:
             if len(buf) >= HEAD.size:
                 n, code = HEAD.unpack_from(buf)
@@ -139,34 +253,45 @@ class ChildProcess:
                         "killed")
                 end = HEAD.size + n
                 if len(buf) >= end:
-                    self._buf = buf[end:]
-                    return code, bytes(buf[HEAD.size:end])
+                    reply = bytes(buf[HEAD.size:end])
+                    del buf[:end]
+                    return code, reply
             try:
-                chunk = os.read(self._r, 65536)
+                chunk = os.read(self._r, READ_CHUNK)
             except BlockingIOError:
                 chunk = None
             except OSError:
                 chunk = b""
-            if chunk:
-                buf = buf + chunk
-                continue
             if chunk == b"":
-                self._buf = buf
                 self.died(what)
-            # Nothing yet: wait on the pipe, in slices so that a stop request is seen.
-            now = time.monotonic()
-            if start is None:
-                start = now
-            left = None if timeout is None else timeout - (now - start)
-            if left is not None and left <= 0:
-                self.kill()
-                raise self._error(f"{what} did not return within timeout_s = {timeout:g} s; "
-                                  f"{self.label} was killed")
-            if STOP.is_set():
-                self.kill()
-                raise KeyboardInterrupt(f"stopped while {what} was running; {self.label} "
-                                        "was killed")
-            select.select([self._r], [], [], POLL if left is None else min(POLL, left))
+            if chunk:  # however the bytes come, never past the timeout
+                buf += chunk
+                self._check(start, timeout, what)
+                continue
+            self._reply.poll(self._slice(start, timeout, what) * 1000)
+
+    def _check(self, start: float, timeout: float | None, what: str,
+               late: str | None = None) -> float | None:
+        """Seconds left of ``timeout`` since ``start`` (None: no bound); kill the child
+        and raise when none are left (``late`` says what did not happen in time, by
+        default that ``what`` did not return) or a stop was requested."""
+        left = None if timeout is None else timeout - (time.monotonic() - start)
+        if left is not None and left <= 0:
+            self.kill()
+            raise self._error(f"{late or what + ' did not return'} within timeout_s = "
+                              f"{timeout:g} s; {self.label} was killed")
+        if STOP.is_set():
+            self.kill()
+            raise KeyboardInterrupt(f"stopped while {what} was running; {self.label} "
+                                    "was killed")
+        return left
+
+    def _slice(self, start: float, timeout: float | None, what: str,
+               late: str | None = None) -> float:
+        """How long the next wait may take (s): :data:`POLL`, or less when the timeout
+        is nearer (see :meth:`_check`)."""
+        left = self._check(start, timeout, what, late)
+        return POLL if left is None else min(POLL, left)
 
     def died(self, what: str):
         """Raise the error saying how the child ended during ``what``."""
@@ -183,11 +308,9 @@ class ChildProcess:
     def kill(self) -> None:
         """Kill the child and what it started."""
         if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except OSError:
-                self.proc.kill()
-            self.proc.wait()
+            _kill_group(self.proc.pid)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(timeout=START_TIMEOUT_S)
 
     def close(self) -> None:
         """Close the pipes (the child ends when it sees that) and reap it; killed if it
@@ -202,3 +325,348 @@ class ChildProcess:
             self.proc.wait(timeout=2.0)
         except subprocess.TimeoutExpired:
             self.kill()
+        _RUNNING.discard(self)
+
+
+# -- starting children ---------------------------------------------------------------------
+_SERVERS: dict[tuple, _ForkServer] = {}
+_SERVERS_OF = [os.getpid()]  # the process the fork servers in _SERVERS belong to
+_SERVERS_LOCK = threading.Lock()
+_SERVER_MAIN = "import sys; from orchestrator.child import serve_forks; serve_forks(*sys.argv[1:])"
+
+
+def _start(module: str, env: dict[str, str], read_fd: int, write_fd: int):
+    """Start a child serving ``read_fd``/``write_fd``: its process (``pid``, ``poll()``,
+    ``wait(timeout)``, ``returncode``, as :class:`subprocess.Popen` has them)."""
+    if sys.platform.startswith("linux") and hasattr(socket, "send_fds") and \
+            env.get(FORK_SERVER_ENV, "") != "0":
+        server = _server(module, env)
+        return _Forked(server, server.fork(read_fd, write_fd))
+    return subprocess.Popen(
+        [sys.executable, "-m", module, str(read_fd), str(write_fd), str(os.getpid())],
+        pass_fds=(read_fd, write_fd), env=env, stdin=subprocess.DEVNULL,
+        start_new_session=True)
+
+
+def _server(module: str, env: dict[str, str]) -> _ForkServer:
+    """The fork server of ``module`` with environment ``env`` (started on first use;
+    idle ones of other environments are ended)."""
+    key = (module, tuple(sorted(env.items())))
+    with _SERVERS_LOCK:
+        if _SERVERS_OF[0] != os.getpid():  # a forked copy of the process that had them
+            _SERVERS.clear()
+            _SERVERS_OF[0] = os.getpid()
+        server = _SERVERS.get(key)
+        if server is not None and not server.ended:
+            return server
+        for other, old in list(_SERVERS.items()):
+            if old.ended or old.idle():
+                old.close()
+                del _SERVERS[other]
+        server = _SERVERS[key] = _ForkServer(module, env)
+        return server
+
+
+class _ForkServer:
+    """The owner's end of one fork server (see the module docstring): a datagram socket
+    for fork requests and exit statuses, and the write end of the pipe that tells the
+    server and its children that the owner lives."""
+
+    def __init__(self, module: str, env: dict[str, str]) -> None:
+        self.lock = threading.Lock()
+        self.exits: dict[int, int] = {}  # pid -> wait status
+        self.children: set[int] = set()
+        self.ended = False
+        mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        alive_r, self._alive = os.pipe()
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", _SERVER_MAIN, module, str(theirs.fileno()),
+                 str(alive_r), str(os.getpid())],
+                pass_fds=(theirs.fileno(), alive_r), env=env, stdin=subprocess.DEVNULL,
+                start_new_session=True)
+        except BaseException:
+            mine.close()
+            os.close(self._alive)
+            raise
+        finally:
+            theirs.close()
+            os.close(alive_r)
+        self.sock = mine
+        self._poller = select.poll()
+        self._poller.register(mine, select.POLLIN)
+        try:
+            with self.lock:
+                self._until(lambda msg: "ready" in msg, "starting")
+        except BaseException:
+            self.close()
+            raise
+
+    def idle(self) -> bool:
+        """No child of this server may still run."""
+        with self.lock:
+            self._drain(0.0)
+            return self.children <= set(self.exits)
+
+    def fork(self, read_fd: int, write_fd: int) -> int:
+        """Fork a child serving the two descriptors; its pid."""
+        fds = [read_fd, write_fd, *(_or_null(fd) for fd in (1, 2))]
+        try:
+            with self.lock:
+                try:
+                    socket.send_fds(self.sock, [json.dumps({"cwd": os.getcwd()}).encode()],
+                                    fds)
+                except OSError as exc:
+                    self.close()
+                    raise OSError(f"the fork server is gone ({exc})") from None
+                msg = self._until(lambda m: "pid" in m or "error" in m, "forking")
+        finally:
+            for fd in fds[2:]:
+                if fd > 2:
+                    os.close(fd)
+        if "error" in msg:
+            raise OSError(msg["error"])
+        return int(msg["pid"])
+
+    def status(self, pid: int, wait_s: float) -> int | None:
+        """The wait status of child ``pid`` once it has ended (None before), waiting up
+        to ``wait_s`` s for it."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            with self.lock:
+                self._drain(0.0)
+                if pid in self.exits or self.ended:
+                    return self.exits.get(pid, signal.SIGKILL)  # gone with its server
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._drain(min(POLL, left))
+                if pid in self.exits:
+                    return self.exits[pid]
+
+    def forget(self, pid: int) -> None:
+        with self.lock:
+            self.children.discard(pid)
+            self.exits.pop(pid, None)
+
+    def _until(self, done: Callable[[dict], bool], doing: str) -> dict:
+        """The next message that is ``done`` (others are exit statuses, recorded); for at
+        most :data:`START_TIMEOUT_S` s, and not past a stop request."""
+        start = time.monotonic()
+        while True:
+            for msg in self._drain(POLL):
+                if done(msg):
+                    return msg
+            if self.ended:
+                raise OSError(f"the fork server ended while {doing}")
+            if time.monotonic() - start > START_TIMEOUT_S:
+                self.close()
+                raise OSError(f"the fork server did not answer within "
+                              f"{START_TIMEOUT_S:g} s while {doing}")
+            if STOP.is_set():
+                raise KeyboardInterrupt(f"stopped while a child process was {doing}")
+
+    def _drain(self, wait_s: float) -> list[dict]:
+        """Read the messages there are (after waiting up to ``wait_s`` s for one),
+        recording exit statuses; returns the others."""
+        out = []
+        if self.ended or not self._poller.poll(wait_s * 1000):
+            return out
+        while True:
+            try:
+                data = self.sock.recv(4096, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return out
+            except OSError:
+                data = b""
+            if not data:
+                self.close()
+                return out
+            msg = json.loads(data)
+            if "exit" in msg:
+                self.exits[int(msg["exit"])] = int(msg["status"])
+            else:
+                out.append(msg)
+
+    def close(self) -> None:
+        """End the server (its children end with it: the kernel kills them)."""
+        if self.ended and self.proc.returncode is not None:
+            return
+        self.ended = True
+        with contextlib.suppress(OSError):
+            self.sock.close()
+        if self._alive >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self._alive)
+            self._alive = -1
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=2.0)
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _or_null(fd: int) -> int:
+    """A duplicate of ``fd``, or of the null device when ``fd`` is not open."""
+    try:
+        return os.dup(fd)
+    except OSError:
+        return os.open(os.devnull, os.O_WRONLY)
+
+
+class _Forked:
+    """A child of a fork server, as far as its owner needs a :class:`subprocess.Popen`."""
+
+    def __init__(self, server: _ForkServer, pid: int) -> None:
+        self.server, self.pid = server, pid
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        return self.wait(0.0, check=False)
+
+    def wait(self, timeout: float | None = None, check: bool = True) -> int | None:
+        if self.returncode is None:
+            st = self.server.status(self.pid, START_TIMEOUT_S if timeout is None else
+                                    timeout)
+            if st is None:
+                if check:
+                    raise subprocess.TimeoutExpired(f"child {self.pid}", timeout or 0.0)
+                return None
+            self.returncode = os.waitstatus_to_exitcode(st)
+            self.server.forget(self.pid)
+        return self.returncode
+
+
+# -- the fork server's side -------------------------------------------------------------------
+def serve_forks(module: str, sock_fd: str, alive_fd: str, owner: str) -> None:
+    """The fork server (see the module docstring): import ``module`` and its
+    ``PRELOAD``, then fork a child for each request on the socket ``sock_fd`` until
+    the owner (process id ``owner``) is gone or closes the socket; never returns."""
+    import warnings
+
+    warnings.filterwarnings("ignore", category=DeprecationWarning)  # fork with threads
+    for fd in (0, 1, 2):  # so that no descriptor received takes their place
+        try:
+            os.fstat(fd)
+        except OSError:
+            os.dup2(os.open(os.devnull, os.O_RDWR), fd)
+    served = importlib.import_module(module)
+    for name in getattr(served, "PRELOAD", ()):
+        importlib.import_module(name)
+    gc.freeze()  # the imports' objects stay put: their pages stay shared with children
+    sock = socket.socket(fileno=int(sock_fd))
+    alive, owner_pid = int(alive_fd), int(owner)
+    wake_r, wake_w = os.pipe()
+    for fd in (wake_r, wake_w):
+        os.set_blocking(fd, False)
+    signal.set_wakeup_fd(wake_w)
+    signal.signal(signal.SIGCHLD, lambda signum, frame: None)
+    poller = select.poll()
+    for fd in (sock.fileno(), alive, wake_r):
+        poller.register(fd, select.POLLIN)
+    children: set[int] = set()
+    sock.send(json.dumps({"ready": os.getpid()}).encode())
+    try:
+        while os.getppid() == owner_pid:
+            ready = {fd for fd, _ in poller.poll(PARENT_POLL * 1000)}
+            if alive in ready:
+                break
+            with contextlib.suppress(OSError):
+                os.read(wake_r, 4096)
+            _reap(children, sock)
+            if sock.fileno() in ready:
+                try:
+                    data, fds, _, _ = socket.recv_fds(sock, 4096, 4)
+                except OSError:
+                    break
+                if not data:
+                    break
+                _fork_one(served, json.loads(data), fds, children, sock,
+                          (sock, alive, wake_r, wake_w))
+    finally:
+        for pid in children:
+            _kill_group(pid)
+        os._exit(0)
+
+
+def _reap(children: set[int], sock: socket.socket) -> None:
+    """Reap the children that ended, kill what they left in their process groups, and
+    tell the owner their statuses."""
+    while True:
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            return
+        children.discard(pid)
+        with contextlib.suppress(OSError):  # the group outlives its leader only so long
+            os.killpg(pid, signal.SIGKILL)  # as a member lives: it is still this one's
+        with contextlib.suppress(OSError):
+            sock.send(json.dumps({"exit": pid, "status": status}).encode())
+
+
+def _fork_one(served, request: dict, fds: list[int], children: set[int],
+              sock: socket.socket, server_fds: tuple) -> None:
+    """Fork the child ``request`` asks for (``fds``: its two pipe ends, its stdout and
+    stderr) and answer with its pid."""
+    try:
+        if len(fds) != 4:
+            raise OSError(f"a fork request with {len(fds)} descriptors instead of 4")
+        server = os.getpid()
+        pid = os.fork()
+        if pid == 0:
+            _child_main(served, request, fds, server, server_fds)
+        children.add(pid)
+        answer = {"pid": pid}
+    except OSError as exc:
+        answer = {"error": f"{type(exc).__name__}: {exc}"}
+    finally:
+        for fd in fds:
+            os.close(fd)
+    with contextlib.suppress(OSError):
+        sock.send(json.dumps(answer).encode())
+
+
+def _child_main(served, request: dict, fds: list[int], server: int,
+                server_fds: tuple) -> None:
+    """A child just forked from the fork server: become what ``python -m MODULE`` would
+    have been, serve, and end (never returns)."""
+    code = 1
+    try:
+        os.setsid()
+        parent_death_signal(signal.SIGKILL)
+        if os.getppid() != server:  # the server ended before the line above
+            os._exit(EXIT_ORPHANED)
+        signal.set_wakeup_fd(-1)
+        for signum in (signal.SIGCHLD, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        sock, alive, wake_r, wake_w = server_fds
+        sock.close()
+        os.close(wake_r)
+        os.close(wake_w)
+        read_fd, write_fd, out, err = fds
+        null = os.open(os.devnull, os.O_RDONLY)
+        for fd, target in ((null, 0), (out, 1), (err, 2)):
+            os.dup2(fd, target)
+            os.close(fd)
+        with contextlib.suppress(OSError):
+            os.chdir(request.get("cwd") or ".")
+        after_fork = getattr(served, "after_fork", None)
+        if callable(after_fork):
+            after_fork()
+        watch_parent(server, alive_fd=alive)
+        served.serve(read_fd, write_fd)
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:
+        import traceback
+
+        traceback.print_exc()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)

@@ -8,7 +8,8 @@
 - :func:`write_json_atomic` replaces a file in one step (write a temporary file, then
   rename), so a reader never sees half a ``metrics.json``.
 - :func:`check_output_size` estimates what a run will write and keep before it starts,
-  and refuses past the scenario's limits (``[limits] max_csv_mb``, ``max_memory_mb``).
+  and refuses past its limits (:mod:`orchestrator.limits`: ``WMR_COSIM_MAX_CSV_MB``,
+  ``WMR_COSIM_MAX_MEMORY_MB``, which a scenario's ``[limits]`` may lower).
 """
 
 from __future__ import annotations
@@ -23,17 +24,14 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .limits import LIMITS, effective_mb
 from .userfiles import file_mode
 
-__all__ = ["DEFAULT_MAX_CSV_MB", "DEFAULT_MAX_MEMORY_MB", "LOCK_NAME", "OutputLock",
+__all__ = ["LOCK_NAME", "OutputLock",
            "check_output_size", "default_out_dir", "prepare_out_dir", "safe_name",
            "write_json_atomic"]
 
 LOCK_NAME = ".wmr-cosim.lock"
-#: Largest estimated ``signals.csv`` (MB) unless ``[limits] max_csv_mb`` says otherwise.
-DEFAULT_MAX_CSV_MB = 10_240.0
-#: Largest estimated in-memory results (MB) unless ``[limits] max_memory_mb`` says so.
-DEFAULT_MAX_MEMORY_MB = 4_096.0
 #: Bytes per value in the CSV (17 significant digits, sign, exponent, separator) and in
 #: memory (float64, or a pointer for other kinds).
 _CSV_BYTES, _MEMORY_BYTES = 24, 8
@@ -246,7 +244,7 @@ def _overwrite(path: Path, text: str) -> bool:
 
 
 def check_output_size(scenario, n_csv_columns: int, n_memory_columns: int | None) -> None:
-    """Refuse a run whose estimated output exceeds the scenario's limits.
+    """Refuse a run whose estimated output exceeds its limits (:mod:`.limits`).
 
     Parameters
     ----------
@@ -259,26 +257,28 @@ def check_output_size(scenario, n_csv_columns: int, n_memory_columns: int | None
     Raises
     ------
     ScenarioError
-        Naming the estimate, the limit and the key that raises it.
+        Naming the estimate, the limit, the key and the environment variable that
+        raises it.
     """
     rows = scenario.n_ticks + 1
-    limits = scenario.limits
     if n_csv_columns:
         mb = rows * (n_csv_columns + 1) * _CSV_BYTES / 2**20
-        limit = limits.get("max_csv_mb", DEFAULT_MAX_CSV_MB)
-        if mb > limit:
-            raise ScenarioError(scenario.source, "limits.max_csv_mb", f"the run would write "
-                                f"about {mb:,.0f} MB of signals.csv ({rows:,} rows of "
-                                f"{n_csv_columns + 1} columns), more than the limit of "
-                                f"{limit:,.0f} MB; shorten the run, record fewer signals "
-                                "(record = [...]) or raise the limit")
+        _refuse_above(scenario, "max_csv_mb", mb, f"write about {mb:,.0f} MB of signals.csv "
+                      f"({rows:,} rows of {n_csv_columns + 1} columns)",
+                      "record fewer signals (record = [...])")
     if n_memory_columns is not None:
         # The rows, and the metrics' samples (three per controller instant, as Python floats).
         mb = (rows * (n_memory_columns + 1) * _MEMORY_BYTES + rows * 3 * 32) / 2**20
-        limit = limits.get("max_memory_mb", DEFAULT_MAX_MEMORY_MB)
-        if mb > limit:
-            raise ScenarioError(scenario.source, "limits.max_memory_mb", f"the run would keep "
-                                f"about {mb:,.0f} MB of results in memory ({rows:,} rows of "
-                                f"{n_memory_columns + 1} columns), more than the limit of "
-                                f"{limit:,.0f} MB; shorten the run, record fewer signals or "
-                                "raise the limit")
+        _refuse_above(scenario, "max_memory_mb", mb, f"keep about {mb:,.0f} MB of results "
+                      f"in memory ({rows:,} rows of {n_memory_columns + 1} columns)",
+                      "record fewer signals")
+
+
+def _refuse_above(scenario, key: str, mb: float, would: str, fewer: str) -> None:
+    """Refuse the run when ``mb`` (its estimate) exceeds limit ``key``."""
+    limit = effective_mb(key, scenario.limits)
+    if mb > limit:
+        raise ScenarioError(scenario.source, f"limits.{key}", f"the run would {would}, more "
+                            f"than the limit of {limit:,.0f} MB; shorten the run, {fewer} or "
+                            f"raise the limit with the environment variable "
+                            f"{LIMITS[key].env}")

@@ -1,7 +1,8 @@
 """The child process of a Python component in a process of its own.
 
-Started by :class:`orchestrator.python_host.ProcessComponent` as
-``python -m orchestrator.python_host_child READ_FD WRITE_FD``. The first request builds
+Started by :class:`orchestrator.python_host.ProcessComponent` (forked from a fork
+server, or as ``python -m orchestrator.python_host_child READ_FD WRITE_FD PARENT_PID``;
+see :mod:`orchestrator.child`). The first request builds
 the component exactly as in the parent's process would (:func:`load_python_component`,
 with the same allowed folders, so the same classes are allowed and refused); then it
 answers the parent's calls until the parent closes the pipe.
@@ -23,7 +24,11 @@ from typing import Any
 from .fmi.host_child import _Channel
 from .fmi.protocol import CALL, ERR, OK, STEP, STEPPED, WRITE
 
-__all__ = ["serve", "fact_key"]
+__all__ = ["PRELOAD", "after_fork", "serve", "fact_key"]
+
+#: What a fork server of this module imports before it forks children
+#: (:mod:`orchestrator.child`); the component's own module is imported in each child.
+PRELOAD = ("orchestrator.python_component", "numpy")
 
 #: Component states kept for ``set_state`` (the oldest are dropped beyond this).
 KEEP_STATES = 16
@@ -199,6 +204,14 @@ class _Server:
                     raise ValueError(f"unknown request {code!r}")
             except Exception as exc:  # reported to the parent, which decides
                 self.reply_error(exc)
+
+
+def after_fork() -> None:
+    """In a child forked from a fork server: numpy's global generator draws its own
+    numbers, as in a process of its own (the fork copied the server's)."""
+    import numpy
+
+    numpy.random.seed()
 
 
 def serve(rfd: int, wfd: int) -> None:

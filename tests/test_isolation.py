@@ -165,9 +165,12 @@ def test_a_stop_that_reaches_the_terminate_keeps_the_results(tmp_path, test_fmu)
     """An isolated FMU that sends SIGTERM to the run's process: the run stops at the next
     tick and its terminate is cut short too, and still the results are written (exit
     130; the rows, metrics.json with the interruption, no lock left). Before, the stop
-    raised out of the terminate and left the placeholder metrics.json and the lock."""
+    raised out of the terminate and left the placeholder metrics.json and the lock.
+    The FMU signals its parent, which is the run's process when children are started
+    as interpreters of their own (a fork server's child would signal the fork server)."""
     out = tmp_path / "out"
-    code, _, err = finished(command(faults(tmp_path, test_fmu("Faults2"), 8, "process"), out))
+    code, _, err = finished(command(faults(tmp_path, test_fmu("Faults2"), 8, "process"), out,
+                                    env=dict(os.environ, WMR_COSIM_FORK_SERVER="0")))
     assert code == 130, err
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is False and "interrupted" in m["error"]
@@ -426,7 +429,7 @@ def test_a_run_leaves_no_extracted_fmu_behind(tmp_path, test_fmu, mode):
     assert not list(tmp.glob("wmr-cosim-fmus-*")), sorted(tmp.iterdir())
 
 
-def test_a_run_too_large_to_write_is_refused(tmp_path, capsys):
+def test_a_run_too_large_to_write_is_refused(tmp_path, capsys, monkeypatch):
     p = tmp_path / "s.toml"
     p.write_text(BASE.format(type="components.sources:Schedule",
                              params="{ times = [0.0], u = [1.0] }").replace(
@@ -440,6 +443,7 @@ def test_a_run_too_large_to_write_is_refused(tmp_path, capsys):
 
     with pytest.raises(ScenarioError, match="max_memory_mb"):
         Simulation(load_scenario(p))  # in-memory results have their own bound
+    monkeypatch.setenv("WMR_COSIM_MAX_CSV_MB", "1e9")  # the user raises it, not the scenario
     assert main(["run", str(p), "--out", str(tmp_path / "o"), "--set",
                  "limits.max_csv_mb=1e9", "--set", "simulation.stop_time=0.2"]) == 0
 

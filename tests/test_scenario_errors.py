@@ -204,3 +204,57 @@ def test_the_reference_is_stated_once(tmp_path, capsys):
                     'parameters.trajectory = { kind = "circle", radius = 5.0 }'))
     err = refuse(tmp_path, capsys, two)
     assert "hold different trajectory values" in err and "[shared]" in err
+
+
+# -- limits: a scenario may lower them; only the environment raises them ---------------
+@pytest.mark.parametrize("text, extra, needle, variable", [
+    (BASE + "\n[limits]\nfmu_extract_mb = 100000000\n", (),
+     "limits.fmu_extract_mb: 1e+08 MB is above the ceiling of 1024 MB", "WMR_COSIM_MAX_FMU_MB"),
+    (BASE, ("--set", "limits.max_csv_mb=1e300"),
+     "limits.max_csv_mb: 1e+300 MB is above the ceiling of 10240 MB", "WMR_COSIM_MAX_CSV_MB"),
+    (BASE + "\n[limits]\nmax_memory_mb = 5000\n", (),
+     "limits.max_memory_mb: 5000 MB is above the ceiling of 4096 MB",
+     "WMR_COSIM_MAX_MEMORY_MB"),
+], ids=["fmu_extract_mb", "max_csv_mb by --set", "max_memory_mb"])
+def test_a_scenario_cannot_raise_its_own_limits(tmp_path, capsys, text, extra, needle,
+                                                variable):
+    err = refuse(tmp_path, capsys, text, *extra)
+    assert needle in err and f"the environment variable {variable}" in err, err
+
+
+def test_the_environment_raises_a_ceiling_and_a_scenario_lowers_it(tmp_path, monkeypatch):
+    from orchestrator import load_scenario
+    from orchestrator.limits import effective_mb
+
+    path = tmp_path / "ok.toml"
+    path.write_text(BASE + "\n[limits]\nmax_csv_mb = 15000\nfmu_extract_mb = 8\n")
+    monkeypatch.setenv("WMR_COSIM_MAX_CSV_MB", "20000")
+    sc = load_scenario(path)
+    assert effective_mb("max_csv_mb", sc.limits) == 15000
+    assert sc.extract_limit_bytes == 8 * 2**20
+    assert effective_mb("max_memory_mb", sc.limits) == 4096  # not given: the ceiling
+    monkeypatch.setenv("WMR_COSIM_MAX_CSV_MB", "12000")
+    assert effective_mb("max_csv_mb", {}) == 12000
+
+
+def test_a_bad_ceiling_in_the_environment_names_the_variable(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "ok.toml"
+    path.write_text(BASE)
+    monkeypatch.setenv("WMR_COSIM_MAX_CSV_MB", "lots")
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "WMR_COSIM_MAX_CSV_MB" in err and "'lots'" in err, err
+
+
+def test_an_isolated_fmu_is_held_to_one_limit_in_parent_and_child(tmp_path, capsys,
+                                                                  monkeypatch, test_fmu):
+    """The ceiling is the environment's, which the isolated FMU's host process inherits:
+    a scenario asking for more than it is refused before anything is extracted, where the
+    parent used to extract what the child then refused."""
+    fmu = test_fmu("Loop2")
+    monkeypatch.setenv("WMR_COSIM_MAX_FMU_MB", "0.001")  # below this FMU's size
+    text = (f'[simulation]\nstop_time = 0.2\nbase_step = 0.1\n[limits]\nfmu_extract_mb = 100\n'
+            f'[components.l]\nfmu = "{fmu}"\nstep = 0.1\nisolation = "process"\n')
+    err = refuse(tmp_path, capsys, text)
+    assert "limits.fmu_extract_mb: 100 MB is above the ceiling of 0.001 MB" in err
+    assert "set by WMR_COSIM_MAX_FMU_MB" in err

@@ -1,7 +1,8 @@
 """The child process of the isolation host: runs one FMU instance for its parent.
 
-Started by :class:`orchestrator.fmi.host.ProcessBackend` as
-``python -m orchestrator.fmi.host_child READ_FD WRITE_FD``; it builds the in-process
+Started by :class:`orchestrator.fmi.host.ProcessBackend` (forked from a fork server, or
+as ``python -m orchestrator.fmi.host_child READ_FD WRITE_FD PARENT_PID``; see
+:mod:`orchestrator.child`); it builds the in-process
 backend of the FMU (:mod:`.fmi2` / :mod:`.fmi3`) and answers the parent's commands until
 the parent closes the pipe. The FMU's native code runs only here: a crash, an ``exit``
 or a hang ends this process, and the parent reports it.
@@ -32,7 +33,13 @@ from . import protocol as p
 from .backend import DISCARD, WARNING, FmiError, IoGroup, StepOutcome
 from .protocol import CALL, ERR, HEAD, OK, OUTCOME, READ, STEP, STEPPED, WRITE
 
-__all__ = ["serve"]
+__all__ = ["PRELOAD", "serve"]
+
+#: What a fork server of this module imports before it forks children
+#: (:mod:`orchestrator.child`): each child's open then loads only the FMU (lxml: what
+#: FMPy imports to read a model description).
+PRELOAD = ("orchestrator.fmi.description", "orchestrator.fmi.fmi2", "orchestrator.fmi.fmi3",
+           "lxml.etree")
 
 _HEAD = HEAD
 _DOUBLES = ("Real", "Float64")
@@ -41,7 +48,7 @@ _DOUBLES = ("Real", "Float64")
 class _Channel:
     def __init__(self, rfd: int, wfd: int) -> None:
         self.rfd, self.wfd = rfd, wfd
-        self.buf = b""
+        self.buf = bytearray()
         #: Messages read since the shared-memory channel opened (the parent counts them
         #: too: the C loop returns here while it has sent more).
         self.count = 0
@@ -56,13 +63,14 @@ class _Channel:
                 n, code = _HEAD.unpack_from(buf)
                 end = _HEAD.size + n
                 if len(buf) >= end:
-                    self.buf = buf[end:]
+                    msg = bytes(buf[_HEAD.size:end])
+                    del buf[:end]
                     self.count += 1
-                    return code, buf[_HEAD.size:end]
+                    return code, msg
             chunk = os.read(self.rfd, 65536)
             if not chunk:
                 return None
-            buf = buf + chunk
+            buf += chunk
 
     def send(self, code: bytes, payload: bytes = b"") -> None:
         data = _HEAD.pack(len(payload), code) + payload

@@ -35,9 +35,11 @@ OK, ERR, STEPPED, OUTCOME = b"o", b"e", b"s", b"u"
 HEAD = struct.Struct("<Ic")
 #: The codes a reply may carry, and the longest payload one may have (bytes): anything
 #: else in the reply pipe is not ours (native code writing into descriptors it does
-#: not own) and ends the child.
+#: not own) and ends the child. The largest replies are the values of a get (an FMI 3
+#: array as JSON) and a serialized FMU state; a bound far above those keeps what a
+#: reply can make the parent hold small beside the machine's memory.
 REPLIES = frozenset((OK, ERR, STEPPED, OUTCOME))
-MAX_PAYLOAD = 1 << 30
+MAX_PAYLOAD = 64 << 20
 
 # -- the shared-memory channel (the same numbers as host_loop.c) -----------------------
 #: Operations of a request.
