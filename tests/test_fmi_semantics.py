@@ -15,32 +15,23 @@ import zipfile
 
 import numpy as np
 import pytest
+from cli_runner import run_cli
 from fmpy_reference import simulate
+from scenario_builder import write_scenario
 
 from orchestrator import Simulation
 from orchestrator.cli import main
-from orchestrator.observers import read_signals_csv
 
 TOL = 1e-12
+SIM = "stop_time = 1.0\nbase_step = 0.1"
 
 
-def scenario(tmp_path, body: str, name: str = "s", sim: str | None = None) -> str:
-    """Write a scenario with ``body`` (top-level keys, then component tables) and a
-    ``[simulation]`` table of ``sim``; return its path."""
-    sim = sim if sim is not None else "stop_time = 1.0\nbase_step = 0.1"
-    lines = body.splitlines()
-    first = next((i for i, line in enumerate(lines) if line.startswith("[")), len(lines))
-    text = "\n".join([f'name = "{name}"', *lines[:first], "[simulation]", sim,
-                      *lines[first:]]) + "\n"
-    p = tmp_path / f"{name}.toml"
-    p.write_text(text)
-    return str(p)
-
-
-def run_cli(path, out, *extra):
-    code = main(["run", str(path), "--out", str(out), "--no-plots", *extra])
-    return code, read_signals_csv(out / "signals.csv") if (out / "signals.csv").exists() \
-        else None
+def scenario(tmp_path, body: str, name: str = "s", sim: str = SIM,
+             isolation: str | None = "none") -> str:
+    """The scenario ``body`` with a ``[simulation]`` table of ``sim``; its FMUs run in this
+    process unless ``isolation`` says otherwise (``None``: the engine's default, process
+    isolation for an FMU file)."""
+    return str(write_scenario(tmp_path, body, name=name, sim=sim, isolation=isolation))
 
 
 # -- 1. the t = 0 row shows the connected inputs --------------------------------------
@@ -56,8 +47,9 @@ parameters = {{ times = [0.0], u_r = [6.0], u_l = [-3.0] }}
 fmu = "{wmr_fmu}"
 step = 0.1
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     assert sig["plant.i_r"][0] == 6.0 and sig["plant.i_l"][0] == -3.0
     ref = simulate(wmr_fmu, stop_time=1.0, output_interval=0.1,
                    start_values={"u_r": 6.0, "u_l": -3.0}, fmi_type="CoSimulation")
@@ -79,8 +71,9 @@ fmu = "{f}"
 step = 0.1
 parameters = {{ k = 3.0 }}
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     assert sig["b.y_direct"][0] == 3.0 * 2.5
     np.testing.assert_allclose(sig["b.y_direct"], 3.0 * sig["a.x"], rtol=0, atol=TOL)
 
@@ -91,9 +84,10 @@ def test_stop_request_ends_the_run_normally(tmp_path, test_fmu, name):
     f = test_fmu(name)
     body = f'[components.s]\nfmu = "{f}"\nstep = 0.1\nparameters = {{ t_stop = 0.5 }}\n'
     out = tmp_path / "out"
-    code, (t, sig) = run_cli(scenario(tmp_path, body, sim="stop_time = 2.0\nbase_step = 0.1"),
+    r = run_cli(scenario(tmp_path, body, sim="stop_time = 2.0\nbase_step = 0.1"),
                              out)
-    assert code == 0
+    t, sig = r.time, r.signals
+    assert r.code == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is True and m["error"] is None
     assert m["stop_request"]["component"] == "s"
@@ -112,8 +106,9 @@ def test_stop_request_is_not_retried(tmp_path, test_fmu):
     body = (f'[components.s]\nfmu = "{f}"\nstep = 0.1\nretries = 3\n'
             'parameters = { t_stop = 0.35 }\n')
     out = tmp_path / "out"
-    code, (t, sig) = run_cli(scenario(tmp_path, body), out)
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), out)
+    t, sig = r.time, r.signals
+    assert r.code == 0
     m = json.loads((out / "metrics.json").read_text())
     assert [e["kind"] for e in m["events"]].count("fmu_step_retried") == 0
     assert t[-1] == pytest.approx(0.35) and sig["s.y"][-1] == pytest.approx(0.35)
@@ -129,8 +124,9 @@ step = 0.1
 parameters = {{ u_real = 1.25, u_int = -7, u_bool = true, u_enum = 3, u_str = "ab", gain = 4.0 }}
 record = ["y_real", "y_int", "y_bool", "y_str", "y_enum", "counter", "toggle", "label"]
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     ref = simulate(f, stop_time=1.0, output_interval=0.1, start_values=params,
                    fmi_type="CoSimulation")
     for var in ("y_real", "y_int", "y_bool", "y_enum", "counter", "toggle"):
@@ -155,8 +151,9 @@ fmu = "{f}"
 step = 0.1
 parameters = {{ prefix = "b:" }}
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     assert (sig["b.y_int"] == sig["a.y_int"] + 10).all()          # int_offset 10
     assert (sig["b.y_bool"] == 1 - sig["a.y_bool"]).all()
     assert list(sig["b.y_str"]) == ["b:pre:x"] * len(t)
@@ -192,8 +189,8 @@ def test_every_fmi3_type_round_trips(tmp_path, test_fmu):
     conns = ", ".join(f'["a.y_{p}", "b.u_{p}"]' for p in pairs)
     body = (f"connections = [{conns}]\n[components.a]\nfmu = \"{f}\"\nstep = 0.1\n"
             f"parameters = {{ {params} }}\n[components.b]\nfmu = \"{f}\"\nstep = 0.1\n")
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    assert r.code == 0
     sim = Simulation.from_file(scenario(tmp_path, body, name="api"))
     res = sim.run(progress=False)
     for p in pairs:
@@ -221,8 +218,9 @@ fmu = "{f}"
 step = 0.1
 parameters = {{ n = 4 }}
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     header = (tmp_path / "out" / "signals.csv").read_text().splitlines()[0]
     assert '"a.M[1,1]"' in header and "a.y[3]" in header and "c.y[4]" in header
     for i in (1, 2):
@@ -254,10 +252,13 @@ def test_array_shape_mismatch_and_bad_array_parameter(tmp_path, test_fmu, capsys
 
 
 # -- 5. instantiation failures --------------------------------------------------------
-def test_null_instance_is_bad_input_with_the_fmus_log(tmp_path, test_fmu, capsys):
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_null_instance_is_bad_input_with_the_fmus_log(tmp_path, test_fmu, capsys, isolation):
+    """The FMU's own log reaches the message, from this process or the FMU's own."""
     f = test_fmu("NullInstance2")
     body = f'[components.n]\nfmu = "{f}"\nstep = 0.1\n'
-    assert main(["run", scenario(tmp_path, body), "--out", str(tmp_path / "o")]) == 2
+    path = scenario(tmp_path, body, isolation=isolation)
+    assert main(["run", path, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "NullInstance2.fmu" in err and "refuses to instantiate" in err
 
@@ -266,8 +267,9 @@ def test_null_instance_is_bad_input_with_the_fmus_log(tmp_path, test_fmu, capsys
 def test_default_experiment_and_stop_time_reach_the_fmu(tmp_path, test_fmu):
     f = test_fmu("Experiment2")
     body = f'[components.e]\nfmu = "{f}"\n'
-    code, (t, sig) = run_cli(scenario(tmp_path, body, sim=""), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body, sim=""), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     assert t[0] == 1.0 and t[-1] == 3.0 and np.allclose(np.diff(t), 0.25)
     assert (sig["e.start_seen"] == 1.0).all() and (sig["e.stop_seen"] == 3.0).all()
 
@@ -294,8 +296,9 @@ def test_once_per_process_fmus_each_in_their_own_process_run(tmp_path, test_fmu)
     f = test_fmu("Once2")
     body = (f'[components.a]\nfmu = "{f}"\nstep = 0.1\n[components.b]\nfmu = "{f}"\n'
             f'step = 0.1\n')
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body, isolation=None), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     np.testing.assert_allclose(sig["a.y"], t, rtol=0, atol=TOL)
     np.testing.assert_allclose(sig["b.y"], t, rtol=0, atol=TOL)
 
@@ -327,8 +330,8 @@ def test_needs_execution_tool_is_reported(tmp_path, test_fmu):
                     lambda x: x.replace("<CoSimulation", '<CoSimulation needsExecutionTool="true"'))
     body = f'[components.e]\nfmu = "{f}"\nstep = 0.1\n'
     out = tmp_path / "out"
-    code, _ = run_cli(scenario(tmp_path, body), out)
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), out)
+    assert r.code == 0
     m = json.loads((out / "metrics.json").read_text())
     assert any(e["kind"] == "needs_execution_tool" for e in m["events"])
 
@@ -350,8 +353,9 @@ def test_unsupported_interfaces_are_named(tmp_path, test_fmu, capsys, name, word
 def test_structured_names_survive_the_csv(tmp_path, test_fmu):
     f = test_fmu("Names2")
     body = f'[components.n]\nfmu = "{f}"\nstep = 0.1\n'
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     assert {"n.pos[1,1]", "n.pos[2,2]", "n.'x,y'", "n.'u copy'"} <= set(sig)
     assert any('"hi' in name for name in sig)
     sim = Simulation.from_file(scenario(tmp_path, body, name="api"))
@@ -385,8 +389,9 @@ def test_loop_converges_to_the_analytic_fixed_point(tmp_path, test_fmu, algorith
     f = test_fmu("Loop2")
     sim = f"stop_time = 0.5\nbase_step = 0.1\nalgorithm = \"{algorithm}\"\nloop_tolerance = 1e-13"
     out = tmp_path / "out"
-    code, (t, sig) = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), out)
-    assert code == 0
+    r = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), out)
+    sig = r.signals
+    assert r.code == 0
     a1, b1, a2, b2 = 0.5, 1.0, -0.8, 2.0
     y1 = (a1 * b2 + b1) / (1 - a1 * a2)
     y2 = a2 * y1 + b2
@@ -400,20 +405,30 @@ def test_loop_converges_to_the_analytic_fixed_point(tmp_path, test_fmu, algorith
 def test_loop_with_delay_keeps_the_one_step_delay(tmp_path, test_fmu):
     f = test_fmu("Loop2")
     sim = "stop_time = 0.5\nbase_step = 0.1\nloops = \"delay\""
-    code, (t, sig) = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     y1 = (0.5 * 2.0 + 1.0) / (1 + 0.4)
     assert abs(sig["a.y"][1] - y1) > 1e-3  # not solved: one exchange per instant
 
 
 def test_loop_that_does_not_converge_is_an_event(tmp_path, test_fmu):
+    """A diverging loop is no failure: the run completes, every instant's exchange that
+    ran out of iterations is an event naming the loop, and the last iterate is kept."""
     f = test_fmu("Loop2")
     body = LOOP.format(f=f).replace("a = -0.8", "a = -3.0")  # |a1 a2| > 1: diverges
     sim = "stop_time = 0.2\nbase_step = 0.1\nloop_max_iterations = 20"
-    out = tmp_path / "out"
-    code, _ = run_cli(scenario(tmp_path, body, sim=sim), out)
-    m = json.loads((out / "metrics.json").read_text())
-    assert any(e["kind"] == "loop_not_converged" for e in m["events"]) or code == 1
+    r = run_cli(scenario(tmp_path, body, sim=sim), tmp_path / "out")
+    assert r.code == 0 and r.metrics["completed"] is True and r.metrics["error"] is None
+    events = [e for e in r.metrics["events"] if e["kind"] == "loop_not_converged"]
+    assert {e["time"] for e in events} == {0.0, 0.1, 0.2}
+    for e in events:
+        assert "a.y -> b.y -> a.y" in e["message"] and "20 iterations" in e["message"], e
+    # Recorded: the last iterate, consistent (b.y = a2 a.y + b2), far from the fixed point
+    # y1 = (a1 b2 + b1) / (1 - a1 a2) = 0.8 that no iteration reaches.
+    sig = r.signals
+    assert np.isfinite(sig["a.y"]).all() and (np.abs(sig["a.y"] - 0.8) > 1e3).all()
+    np.testing.assert_allclose(sig["b.y"], -3.0 * sig["a.y"] + 2.0, rtol=1e-12)
 
 
 def test_loop_error_mode_refuses_the_system(tmp_path, test_fmu, capsys):
@@ -428,8 +443,9 @@ def test_loop_error_mode_refuses_the_system(tmp_path, test_fmu, capsys):
 def test_relaxation_reaches_the_same_fixed_point(tmp_path, test_fmu):
     f = test_fmu("Loop2")
     sim = "stop_time = 0.3\nbase_step = 0.1\nloop_relaxation = 0.5\nloop_tolerance = 1e-13"
-    code, (t, sig) = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, LOOP.format(f=f), sim=sim), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     np.testing.assert_allclose(sig["a.y"], (0.5 * 2.0 + 1.0) / 1.4, rtol=1e-11)
 
 
@@ -470,8 +486,9 @@ def test_feedthrough_fmu_agrees_with_libcosim(tmp_path, test_fmu):
     assert proc.returncode == 0, proc.stderr
     rows = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("[{")][-1])
     body = f'[components.s]\nfmu = "{f}"\nstep = 0.1\nparameters = {{ u = 1.5 }}\n'
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     for k, row in enumerate(rows, start=1):
         assert math.isclose(sig["s.x"][k], row["x"], rel_tol=0, abs_tol=TOL)
         assert math.isclose(sig["s.y_direct"][k], row["y_direct"], rel_tol=0, abs_tol=TOL)
@@ -489,8 +506,9 @@ step = 0.1
 fmu = "{f}"
 step = 0.1
 '''
-    code, (t, sig) = run_cli(scenario(tmp_path, body), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, body), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     k = np.arange(1, len(t) + 1)
     assert (sig["p.n"] == k).all() and (sig["t.y_int"] == k + 10).all()
     assert (sig["t.y_bool"] == (k % 2 != 0)).all()

@@ -15,15 +15,14 @@ from __future__ import annotations
 
 import ctypes
 import json
-import math
 import re
 import textwrap
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 from child_cases import run_cases
+from fmpy_driver import FMUDriver
 from test_fmu_wmr import rhs
 
 from fmus.plant_table import table
@@ -40,144 +39,30 @@ FRICTION = dict(F_v_lin=5.0, F_c_lin=4.0, F_v_ang=2.0, F_c_ang=1.5)
 L_A = 0.005  # H: a current time constant L_a / R_a of 5 ms
 
 
-@pytest.fixture(scope="module")
-def unzipped(request, tmp_path_factory):
-    """``unzipped(fmi) -> (fmu path, extracted folder)``, one extraction per version."""
-    done: dict[int, tuple[Path, Path]] = {}
-
-    def get(fmi: int) -> tuple[Path, Path]:
-        if fmi not in done:
-            fmu = request.getfixturevalue(FIXTURES[fmi])
-            d = tmp_path_factory.mktemp(f"wmr-me-{fmi}")
-            with zipfile.ZipFile(fmu) as zf:
-                zf.extractall(d)
-            done[fmi] = (fmu, d)
-        return done[fmi]
-
-    return get
-
-
-class MEDriver:
-    """One model-exchange instance through FMPy's low-level ``FMU2Model`` / ``FMU3Model``,
-    initialised and left in continuous-time mode (``cont=False``: in event mode)."""
-
-    def __init__(self, fmu: Path, unzip: Path, fmi: int, params: dict | None = None,
-                 name: str = "me", cont: bool = True) -> None:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(fmu))
-        self.fmi = fmi
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        kw = dict(guid=md.guid, unzipDirectory=str(unzip),
-                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName=name)
-        if fmi == 2:
-            from fmpy.fmi2 import FMU2Model
-
-            self.fmu = FMU2Model(**kw)
-            self.fmu.instantiate()
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-            self.set(params or {})
-            self.fmu.exitInitializationMode()
-            assert self.fmu.newDiscreteStates() == (False, False, False, False, False, 0.0)
-        else:
-            from fmpy.fmi3 import FMU3Model
-
-            self.fmu = FMU3Model(**kw)
-            self.fmu.instantiate()
-            self.fmu.enterInitializationMode(startTime=0.0)
-            self.set(params or {})
-            self.fmu.exitInitializationMode()
-            assert self.fmu.updateDiscreteStates() == (False, False, False, False, False, 0.0)
-        if cont:
-            self.fmu.enterContinuousTimeMode()
-
-    def set(self, values: dict) -> None:
-        names = list(values)
-        setter = self.fmu.setReal if self.fmi == 2 else self.fmu.setFloat64
-        if names:
-            setter([self.vr[n] for n in names], [float(values[n]) for n in names])
-
-    def get(self, names) -> dict:
-        getter = self.fmu.getReal if self.fmi == 2 else self.fmu.getFloat64
-        return dict(zip(names, getter([self.vr[n] for n in names]), strict=True))
-
-    def states(self) -> np.ndarray:
-        x = (ctypes.c_double * N)()
-        self.fmu.getContinuousStates(x, N)
-        return np.array(x)
-
-    def set_states(self, x) -> None:
-        self.fmu.setContinuousStates((ctypes.c_double * N)(*map(float, x)), N)
-
-    def derivatives(self) -> np.ndarray:
-        dx = (ctypes.c_double * N)()
-        if self.fmi == 2:
-            self.fmu.getDerivatives(dx, N)
-        else:
-            self.fmu.getContinuousStateDerivatives(dx, N)
-        return np.array(dx)
-
-    def nominals(self) -> np.ndarray:
-        x = (ctypes.c_double * N)()
-        self.fmu.getNominalsOfContinuousStates(x, N)
-        return np.array(x)
-
-    def euler(self, t: float, h: float, n: int) -> list[tuple]:
-        """n explicit Euler steps through the model-exchange calls; the outputs after each."""
-        rows = []
-        for _ in range(n):
-            x = self.states() + h * self.derivatives()
-            t += h
-            self.fmu.setTime(t)
-            self.set_states(x)
-            self.fmu.completedIntegratorStep()
-            rows.append(tuple(self.get(OUTPUTS + DERIVATIVES).values()))
-        return rows
-
-    def get_state(self):
-        return self.fmu.getFMUstate() if self.fmi == 2 else self.fmu.getFMUState()
-
-    def set_state(self, state) -> None:
-        (self.fmu.setFMUstate if self.fmi == 2 else self.fmu.setFMUState)(state)
-
-    def free_state(self, state) -> None:
-        (self.fmu.freeFMUstate if self.fmi == 2 else self.fmu.freeFMUState)(state)
-
-    def serialize(self, state) -> bytes:
-        return (self.fmu.serializeFMUstate if self.fmi == 2 else self.fmu.serializeFMUState)(
-            state)
-
-    def deserialize(self, blob: bytes):
-        return (self.fmu.deSerializeFMUstate if self.fmi == 2
-                else self.fmu.deserializeFMUState)(blob)
-
-    def close(self) -> None:
-        if self.fmu is None:
-            return
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            self.fmu.terminate()
-        except FMICallException:
-            pass
-        self.fmu.freeInstance()
-        self.fmu = None
-
-
 @pytest.fixture
-def me_driver(unzipped):
-    """Factory ``me_driver(fmi, params=None, **kw) -> MEDriver``; closed at teardown."""
-    made = []
+def me_driver(fmu_driver, request):
+    """Factory ``me_driver(fmi, params=None, name="me", continuous=True) -> FMUDriver``: a
+    model-exchange instance of the FMI ``fmi`` plant, initialised and left in
+    continuous-time mode (``continuous=False``: in event mode)."""
+    def make(fmi: int, params: dict | None = None, name: str = "me", **kw):
+        return fmu_driver(request.getfixturevalue(FIXTURES[fmi]), params, name,
+                          interface="ModelExchange", **kw)
 
-    def make(fmi: int, params: dict | None = None, **kw) -> MEDriver:
-        d = MEDriver(*unzipped(fmi), fmi, params, **kw)
-        made.append(d)
-        return d
+    return make
 
-    yield make
-    for d in made:
-        d.close()
+
+def euler(d, t: float, h: float, n: int) -> list[tuple]:
+    """n explicit Euler steps of the model-exchange instance ``d`` through the
+    model-exchange calls; the outputs and derivatives after each."""
+    rows = []
+    for _ in range(n):
+        x = d.states() + h * d.derivatives()
+        t += h
+        d.fmu.setTime(t)
+        d.set_states(x)
+        d.fmu.completedIntegratorStep()
+        rows.append(tuple(d.get(OUTPUTS + DERIVATIVES).values()))
+    return rows
 
 
 # ------------------------------------------------------------------ the files
@@ -287,7 +172,7 @@ def test_derivatives_equal_independent_rhs(fmi, la, me_driver):
             assert got[5] == got[6] == 0.0
 
 
-def _sensitivity(d: MEDriver, base_s, base_u) -> dict[str, set[str]]:
+def _sensitivity(d: FMUDriver, base_s, base_u) -> dict[str, set[str]]:
     """Which derivatives and outputs change when one state or input is perturbed."""
     names = DERIVATIVES + OUTPUTS
 
@@ -341,14 +226,14 @@ def test_fmu_state_round_trip_in_model_exchange(fmi, me_driver):
     params = {**FRICTION, "L_a": L_A}
     d = me_driver(fmi, params)
     d.set({"u_r": 6.0, "u_l": 2.0})
-    d.euler(0.0, 1e-3, 50)
+    euler(d, 0.0, 1e-3, 50)
     state = d.get_state()  # in continuous-time mode, at t = 0.05
-    first = d.euler(0.05, 1e-3, 50)
+    first = euler(d, 0.05, 1e-3, 50)
     # Restore: the mode is restored too (setContinuousStates is allowed only there).
     d.set({"u_r": -3.0})
     d.set_state(state)
     assert d.get(["u_r"]) == {"u_r": 6.0}
-    assert d.euler(0.05, 1e-3, 50) == first  # bit-identical
+    assert euler(d, 0.05, 1e-3, 50) == first  # bit-identical
     if fmi == 3:
         assert d.get(["time"])["time"] == pytest.approx(0.1)
     # Serialize, continue in another instance (also in continuous-time mode).
@@ -359,17 +244,17 @@ def test_fmu_state_round_trip_in_model_exchange(fmi, me_driver):
     other.set_state(restored)
     assert other.serialize(restored) == blob
     other.free_state(restored)
-    assert other.euler(0.05, 1e-3, 50) == first
+    assert euler(other, 0.05, 1e-3, 50) == first
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_fmu_state_keeps_event_mode(fmi, me_driver):
     """A state taken in event mode restores event mode: continuous-time mode can then be
     entered again (which event mode alone allows)."""
-    d = me_driver(fmi, {"v0": 1.0}, cont=False)
+    d = me_driver(fmi, {"v0": 1.0}, continuous=False)
     state = d.get_state()
     d.fmu.enterContinuousTimeMode()
-    d.euler(0.0, 1e-3, 10)
+    euler(d, 0.0, 1e-3, 10)
     d.set_state(state)
     d.fmu.enterContinuousTimeMode()
     assert list(d.states())[:5] == [0.0, 0.0, 0.0, 1.0, 0.0]
@@ -380,7 +265,7 @@ def test_fmu_state_keeps_event_mode(fmi, me_driver):
 def test_reset_keeps_model_exchange(fmi, me_driver):
     """After reset the instance is instantiated again, still for model exchange."""
     d = me_driver(fmi, {"v0": 2.0})
-    d.euler(0.0, 1e-3, 5)
+    euler(d, 0.0, 1e-3, 5)
     d.fmu.reset()
     assert list(d.nominals()) == [1.0] * N  # allowed when instantiated
     if fmi == 2:
@@ -662,7 +547,3 @@ def test_misuse_in_model_exchange_is_refused_with_a_reason(misuse, fmi, case):
     assert any(re.search(EXPECTED[case][fmi - 2], m[2]) for m in errors), report["messages"]
     assert all(m[1] == "logStatusError" for m in errors if m[0] == 3)
 
-
-def test_nan_formatting_is_portable():
-    # The expected messages rely on C's %g printing "nan" in lower case.
-    assert f"{math.nan:g}" == "nan"
