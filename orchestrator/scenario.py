@@ -70,16 +70,29 @@ raises :class:`ScenarioError` naming the file, the dotted key and what is expect
 from __future__ import annotations
 
 import copy
-import json
 import math
-import re
 import sys
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+from .checks import (
+    bare_name,
+    boolean,
+    dotted,
+    fits_64_bits,
+    number,
+    one_of,
+    short,
+    strings,
+    table,
+    text,
+    unknown_keys,
+    walk,
+    whole,
+)
 from .errors import ScenarioError
+from .limits import LIMITS, scenario_limits
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -103,7 +116,8 @@ STEP_CONTROL_KEYS = {"rtol", "atol", "max_depth"}
 COMPONENT_KEYS = {"fmu", "type", "step", "parameters", "map", "record", "retries",
                   "interface", "rtol", "atol", "isolation", "timeout_s", "thread_safe"}
 ISOLATIONS = ("none", "process")
-LIMIT_KEYS = {"fmu_extract_mb", "max_csv_mb", "max_memory_mb"}
+#: The ``[limits]`` keys: a scenario may lower each limit, never raise it (orchestrator.limits).
+LIMIT_KEYS = set(LIMITS)
 LOOP_MODES = ("iterate", "delay", "error")
 INTERFACES = ("co-simulation", "model-exchange")
 MAX_RETRIES = 10
@@ -116,16 +130,6 @@ TICK_TOLERANCE = 1e-9
 # A run longer than this many base steps is refused as a typo (1e9 steps of 0.02 s are
 # 231 days of simulated time); without a bound, base_step = 1e-300 would "run" forever.
 MAX_TICKS = 10**9
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def dotted(prefix: str, key: Any) -> str:
-    """``prefix.key`` for messages, with ``key`` quoted as TOML writes it when it is not a
-    bare key, so that a key holding a newline or a dot still gives a one-line message."""
-    k = str(key)
-    if not _BARE_KEY.match(k):
-        k = json.dumps(k, ensure_ascii=False)
-    return f"{prefix}.{k}" if prefix else k
 
 
 @dataclass
@@ -394,24 +398,11 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
 MAX_NESTING = 32
 
 
-def _walk(value: Any, key: str = "") -> Iterator[tuple[str, Any, int]]:
-    """Every node of a TOML value, without recursion: ``(key, node, depth)``, the key as
-    messages write it (``a.b[2]``) and the depth in tables and arrays (the top is 1)."""
-    todo = [(key, value, 1)]
-    while todo:
-        where, node, depth = todo.pop()
-        yield where, node, depth
-        if isinstance(node, dict):
-            todo.extend((dotted(where, k), v, depth + 1) for k, v in node.items())
-        elif isinstance(node, list):
-            todo.extend((f"{where}[{i}]", v, depth + 1) for i, v in enumerate(node))
-
-
 def _nesting(data: Any) -> int:
     """How many tables and arrays deep ``data`` nests (counted only up to one more than
     :data:`MAX_NESTING`)."""
     deepest = 0
-    for _, node, depth in _walk(data):
+    for _, node, depth in walk(data):
         if isinstance(node, (dict, list)):
             deepest = max(deepest, depth)
             if depth > MAX_NESTING:
@@ -462,55 +453,12 @@ def _parse_value(raw: str) -> Any:
     return parsed["v"] if list(parsed) == ["v"] else raw
 
 
-def _check_integers(source: str, key: str, value: Any) -> None:
-    """Refuse an integer in ``value`` (a parameter, or a table or list of them) that no
-    FMI type or numpy array holds (beyond 64 bits), naming its key."""
-    for where, node, _ in _walk(value, key):
-        if isinstance(node, int) and not isinstance(node, bool) and \
-                not -2**63 <= node < 2**64:
-            raise ScenarioError(source, where, f"expected a number that fits in 64 bits, got "
-                                f"an integer of {len(str(abs(node)))} digits")
-
-
-def _number(source: str, key: str, value: Any, *, positive: bool = False,
-            nonnegative: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(source, key, f"expected a number, got {_short(value)}")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ScenarioError(source, key, f"expected a number of ordinary size, got an integer "
-                            f"of {len(str(abs(value)))} digits") from None
-    if not math.isfinite(value):
-        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ScenarioError(source, key, f"expected a number > 0, got {value!r}")
-    if nonnegative and value < 0:
-        raise ScenarioError(source, key, f"expected a number >= 0, got {value!r}")
-    return value
-
-
-def _short(value: Any, n: int = 60) -> str:
-    """``repr(value)`` cut to ``n`` characters, for messages about huge values."""
-    text = repr(value)
-    return text if len(text) <= n else text[:n] + "..."
-
-
-def _table(source: str, key: str, value: Any) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise ScenarioError(source, key, f"expected a table, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _unknown(source: str, prefix: str, table: dict[str, Any], allowed: set[str]) -> None:
-    for k in table:
-        if k not in allowed:
-            hint = ""
-            if prefix and k in TOP_KEYS:
-                hint = (f" ({k!r} is a top-level key: in TOML it must stand before the first "
-                        f"[table], or be written as [[{k}]] tables)")
-            raise ScenarioError(source, dotted(prefix.rstrip("."), k),
-                                f"unknown key; expected one of {sorted(allowed)}{hint}")
+def _top_key_hint(key: str) -> str:
+    """More words for an unknown key inside a table that is a top-level key's name."""
+    if key in TOP_KEYS:
+        return (f" ({key!r} is a top-level key: in TOML it must stand before the first "
+                f"[table], or be written as [[{key}]] tables)")
+    return ""
 
 
 def ticks_of(step: float, base_step: float) -> int | None:
@@ -525,24 +473,75 @@ def ticks_of(step: float, base_step: float) -> int | None:
 
 
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
-    """Check scenario data (as parsed from TOML) and return a :class:`Scenario`."""
-    _table(source, "", data)
-    _unknown(source, "", data, TOP_KEYS)
+    """Check scenario data (as parsed from TOML) and return a :class:`Scenario`.
+
+    Each part of the file is checked by a function of its own, in this order (the first
+    problem found is the one reported): the top-level keys, ``[simulation]``'s keys, the
+    component tables, the times, the run's settings, each component, the exchange
+    order, ``connections``, ``[[events]]``, ``[metrics]``, ``[shared]``, ``[limits]``.
+    """
+    table(source, "", data)
+    unknown_keys(source, "", data, TOP_KEYS)
+    name = _name(source, data)
+    sim = _simulation_table(source, data)
+    raw_specs = _component_tables(source, data)
+    defaults = _DefaultExperiment(source, raw_specs)
+    times = _times(source, sim, defaults)
+    settings = _run_settings(source, sim)
+    components = {cname: _component(source, prefix, cname, craw, times.base_step, defaults)
+                  for cname, (prefix, craw) in raw_specs.items()}
+    order = _order(source, sim, components)
+    connections = _connections(source, data.get("connections", []), components)
+    events = _events(source, data.get("events", []), components, times.start_time,
+                     times.stop_time, times.base_step, times.n_ticks)
+    metric_fields = _metrics(source, data, components)
+    shared = _shared(source, data, components)
+    limits = scenario_limits(source, table(source, "limits", data.get("limits", {})))
+    extract_limit = None
+    if "fmu_extract_mb" in limits:
+        extract_limit = int(limits["fmu_extract_mb"] * 2**20)
+    return Scenario(
+        name=name, source=source, **times._asdict(), **settings, order=order,
+        components=components, connections=connections, data=data, **metric_fields,
+        shared=shared, extract_limit_bytes=extract_limit, limits=limits, events=events,
+    )
+
+
+class _Times(NamedTuple):
+    """The run's times (s) and its number of base steps."""
+
+    start_time: float
+    stop_time: float
+    base_step: float
+    n_ticks: int
+
+
+def _name(source: str, data: dict[str, Any]) -> str:
+    """``name`` (default: the file name) and ``description``."""
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str) or not name.strip():
-        raise ScenarioError(source, "name", f"expected a non-empty string, got {name!r}")
+        raise ScenarioError(source, "name", f"expected a non-empty string, got {short(name)}")
     if "description" in data and not isinstance(data["description"], str):
         raise ScenarioError(source, "description", "expected a string")
+    return name
 
+
+def _simulation_table(source: str, data: dict[str, Any]) -> dict[str, Any]:
+    """The ``[simulation]`` table, its keys checked (their values come later)."""
     if "simulation" not in data:
         raise ScenarioError(source, "simulation", "missing table; expected [simulation] with "
                             "stop_time and base_step")
-    sim = _table(source, "simulation", data["simulation"])
-    _unknown(source, "simulation.", sim, SIMULATION_KEYS)
+    sim = table(source, "simulation", data["simulation"])
+    unknown_keys(source, "simulation", sim, SIMULATION_KEYS, _top_key_hint)
+    return sim
 
+
+def _component_tables(source: str, data: dict[str, Any]
+                      ) -> dict[str, tuple[str, dict[str, Any]]]:
+    """``[components.NAME]``: name -> (its key for messages, its table)."""
     if "components" not in data:
         raise ScenarioError(source, "components", "missing; expected [components.NAME] tables")
-    comps_raw = _table(source, "components", data["components"])
+    comps_raw = table(source, "components", data["components"])
     if not comps_raw:
         raise ScenarioError(source, "components", "no components; expected at least one")
     raw_specs: dict[str, tuple[str, dict[str, Any]]] = {}
@@ -551,22 +550,26 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         if not cname.isidentifier():
             raise ScenarioError(source, prefix, "component names must be identifiers "
                                 "(letters, digits, underscores)")
-        raw_specs[cname] = (prefix, _table(source, prefix, craw))
+        raw_specs[cname] = (prefix, table(source, prefix, craw))
+    return raw_specs
 
-    defaults = _DefaultExperiment(source, raw_specs)
+
+def _times(source: str, sim: dict[str, Any], defaults: _DefaultExperiment) -> _Times:
+    """Start, stop and base step, from ``[simulation]`` or the FMUs' DefaultExperiment,
+    and the number of base steps between start and stop."""
     if "base_step" in sim:
-        base = _number(source, "simulation.base_step", sim["base_step"], positive=True)
+        base = number(source, "simulation.base_step", sim["base_step"], positive=True)
     else:
         base = defaults.get("step", "simulation.base_step")
     if "start_time" in sim:
-        start = _number(source, "simulation.start_time", sim["start_time"], nonnegative=True)
+        start = number(source, "simulation.start_time", sim["start_time"], nonnegative=True)
     else:
         start = defaults.get("start", None, default=0.0)
         if start < 0:
             raise ScenarioError(source, "simulation.start_time", f"the FMU's DefaultExperiment "
                                 f"gives startTime = {start}; expected a time >= 0")
     if "stop_time" in sim:
-        stop = _number(source, "simulation.stop_time", sim["stop_time"], positive=True)
+        stop = number(source, "simulation.stop_time", sim["stop_time"], positive=True)
     else:
         stop = defaults.get("stop", "simulation.stop_time")
     if stop <= start:
@@ -579,12 +582,15 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     if n_ticks > MAX_TICKS:
         raise ScenarioError(source, "simulation.base_step", f"{n_ticks} base steps of {base} s "
                             f"from start_time to stop_time; expected at most {MAX_TICKS}")
-    algorithm = sim.get("algorithm", "gauss-seidel")
-    if algorithm not in ALGORITHMS:
-        raise ScenarioError(source, "simulation.algorithm",
-                            f"expected one of {list(ALGORITHMS)}, got {algorithm!r}")
-    settle = _number(source, "simulation.settle_time", sim.get("settle_time", 0.0),
-                     nonnegative=True)
+    return _Times(start, stop, base, n_ticks)
+
+
+def _run_settings(source: str, sim: dict[str, Any]) -> dict[str, Any]:
+    """The ``[simulation]`` settings besides the times, as :class:`Scenario` fields."""
+    algorithm = one_of(source, "simulation.algorithm", sim.get("algorithm", "gauss-seidel"),
+                       ALGORITHMS)
+    settle = number(source, "simulation.settle_time", sim.get("settle_time", 0.0),
+                    nonnegative=True)
     loops = _loops(source, sim)
     step_control = _step_control(source, sim)
     workers = sim.get("workers", "auto")
@@ -592,24 +598,29 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         workers = None
     elif isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
         raise ScenarioError(source, "simulation.workers", "expected \"auto\" or a whole "
-                            f"number of threads from 1 to 256, got {workers!r}")
+                            f"number of threads from 1 to 256, got {short(workers)}")
+    return {"algorithm": algorithm, "settle_time": settle, "loops": loops,
+            "step_control": step_control, "workers": workers}
 
-    components: dict[str, ComponentSpec] = {}
-    for cname, (prefix, craw) in raw_specs.items():
-        components[cname] = _component(source, prefix, cname, craw, base, defaults)
 
+def _order(source: str, sim: dict[str, Any], components: dict[str, ComponentSpec]
+           ) -> list[str]:
+    """``simulation.order``: every component once (default: the file's order)."""
     order = sim.get("order", list(components))
     if (not isinstance(order, list) or not all(isinstance(c, str) for c in order)
             or sorted(order) != sorted(components)):
         raise ScenarioError(source, "simulation.order", "expected a list naming every "
                             f"component once, i.e. a permutation of {list(components)}, "
-                            f"got {order!r}")
+                            f"got {short(order)}")
+    return list(order)
 
-    connections = _connections(source, data.get("connections", []), components)
-    events = _events(source, data.get("events", []), components, start, stop, base, n_ticks)
 
-    metrics_raw = _table(source, "metrics", data.get("metrics", {}))
-    _unknown(source, "metrics.", metrics_raw, METRIC_KEYS)
+def _metrics(source: str, data: dict[str, Any], components: dict[str, ComponentSpec]
+             ) -> dict[str, Any]:
+    """``[metrics]``: the roles' components, ``u_limit`` and the windows, as
+    :class:`Scenario` fields."""
+    metrics_raw = table(source, "metrics", data.get("metrics", {}))
+    unknown_keys(source, "metrics", metrics_raw, METRIC_KEYS, _top_key_hint)
     metrics = {role: role for role in METRIC_ROLES}
     for role in METRIC_ROLES:
         if role not in metrics_raw:
@@ -621,17 +632,20 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         metrics[role] = cname
     u_limit = None
     if "u_limit" in metrics_raw:
-        u_limit = _number(source, "metrics.u_limit", metrics_raw["u_limit"], positive=True)
-    windows_raw = _table(source, "metrics.windows", metrics_raw.get("windows", {}))
+        u_limit = number(source, "metrics.u_limit", metrics_raw["u_limit"], positive=True)
+    windows_raw = table(source, "metrics.windows", metrics_raw.get("windows", {}))
     windows = {}
     for wname, wstart in windows_raw.items():
         key = dotted("metrics.windows", wname)
-        if not _BARE_KEY.match(str(wname)):
-            raise ScenarioError(source, key, "a window name is a bare key (letters, digits, "
-                                "_ and -): it becomes a suffix of the metric names")
-        windows[wname] = _number(source, key, wstart, nonnegative=True)
+        bare_name(source, key, wname, "a window name", "a suffix of the metric names")
+        windows[wname] = number(source, key, wstart, nonnegative=True)
+    return {"metrics": metrics, "u_limit": u_limit, "metric_windows": windows}
 
-    shared = dict(_table(source, "shared", data.get("shared", {})))
+
+def _shared(source: str, data: dict[str, Any], components: dict[str, ComponentSpec]
+            ) -> dict[str, Any]:
+    """``[shared]``: values stated once; no Python component may give its own."""
+    shared = dict(table(source, "shared", data.get("shared", {})))
     for cname, spec in components.items():
         for pname in spec.parameters:
             if pname in shared and spec.kind == "python":
@@ -639,22 +653,7 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
                                     f"{pname!r} is stated once for every component in "
                                     f"[shared]; change shared.{pname} instead of giving "
                                     f"{cname} its own")
-    limits = _table(source, "limits", data.get("limits", {}))
-    _unknown(source, "limits.", limits, LIMIT_KEYS)
-    limit_values = {k: _number(source, f"limits.{k}", v, positive=True)
-                    for k, v in limits.items()}
-    extract_limit = None
-    if "fmu_extract_mb" in limit_values:
-        extract_limit = int(limit_values["fmu_extract_mb"] * 2**20)
-
-    return Scenario(
-        name=name, source=source, start_time=start, stop_time=stop, base_step=base,
-        n_ticks=n_ticks, algorithm=algorithm, settle_time=settle, order=list(order),
-        components=components, connections=connections, metrics=metrics, data=data,
-        metric_windows=windows, u_limit=u_limit, loops=loops, shared=shared,
-        extract_limit_bytes=extract_limit, limits=limit_values, step_control=step_control,
-        events=events, workers=workers,
-    )
+    return shared
 
 
 def _events(source: str, raw: Any, components: dict[str, ComponentSpec], start: float,
@@ -664,12 +663,12 @@ def _events(source: str, raw: Any, components: dict[str, ComponentSpec], start: 
     out = []
     for i, ev in enumerate(raw):
         key = f"events[{i}]"
-        ev = _table(source, key, ev)
-        _unknown(source, f"{key}.", ev, {"time", "set"})
+        ev = table(source, key, ev)
+        unknown_keys(source, key, ev, {"time", "set"})
         if "time" not in ev or "set" not in ev:
             raise ScenarioError(source, key, "an event takes 'time' (s) and 'set' (a table "
                                 "of \"component.name\" = value)")
-        t = _number(source, f"{key}.time", ev["time"])
+        t = number(source, f"{key}.time", ev["time"])
         if not start <= t <= stop:
             raise ScenarioError(source, f"{key}.time", f"{t} s is outside the run "
                                 f"[{start}, {stop}] s")
@@ -677,7 +676,7 @@ def _events(source: str, raw: Any, components: dict[str, ComponentSpec], start: 
         if tick is None:
             raise ScenarioError(source, f"{key}.time", f"{t} s is not on the grid of "
                                 f"simulation.base_step ({base} s)")
-        values = _table(source, f"{key}.set", ev["set"])
+        values = table(source, f"{key}.set", ev["set"])
         if not values:
             raise ScenarioError(source, f"{key}.set", "sets nothing; expected at least one "
                                 "\"component.name\" = value")
@@ -699,30 +698,22 @@ def _step_control(source: str, sim: dict[str, Any]) -> StepControl | None:
         return StepControl()
     if raw is False:
         return None
-    raw = _table(source, "simulation.step_control", raw)
-    _unknown(source, "simulation.step_control.", raw, STEP_CONTROL_KEYS)
-    rtol = _number(source, "simulation.step_control.rtol", raw.get("rtol", 1e-3), positive=True)
-    atol = _number(source, "simulation.step_control.atol", raw.get("atol", 1e-6), positive=True)
-    depth = raw.get("max_depth", 6)
-    if isinstance(depth, bool) or not isinstance(depth, int) or not 1 <= depth <= 20:
-        raise ScenarioError(source, "simulation.step_control.max_depth",
-                            f"expected a whole number from 1 to 20, got {depth!r}")
+    raw = table(source, "simulation.step_control", raw)
+    unknown_keys(source, "simulation.step_control", raw, STEP_CONTROL_KEYS)
+    rtol = number(source, "simulation.step_control.rtol", raw.get("rtol", 1e-3), positive=True)
+    atol = number(source, "simulation.step_control.atol", raw.get("atol", 1e-6), positive=True)
+    depth = whole(source, "simulation.step_control.max_depth", raw.get("max_depth", 6), 1, 20)
     return StepControl(rtol=rtol, atol=atol, max_depth=depth)
 
 
 def _loops(source: str, sim: dict[str, Any]) -> LoopSettings:
-    mode = sim.get("loops", "iterate")
-    if mode not in LOOP_MODES:
-        raise ScenarioError(source, "simulation.loops",
-                            f"expected one of {list(LOOP_MODES)}, got {mode!r}")
-    tol = _number(source, "simulation.loop_tolerance", sim.get("loop_tolerance", 1e-10),
-                  positive=True)
-    n = sim.get("loop_max_iterations", 100)
-    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 10_000:
-        raise ScenarioError(source, "simulation.loop_max_iterations",
-                            f"expected a whole number from 1 to 10000, got {n!r}")
-    w = _number(source, "simulation.loop_relaxation", sim.get("loop_relaxation", 1.0),
-                positive=True)
+    mode = one_of(source, "simulation.loops", sim.get("loops", "iterate"), LOOP_MODES)
+    tol = number(source, "simulation.loop_tolerance", sim.get("loop_tolerance", 1e-10),
+                 positive=True)
+    n = whole(source, "simulation.loop_max_iterations", sim.get("loop_max_iterations", 100),
+              1, 10_000)
+    w = number(source, "simulation.loop_relaxation", sim.get("loop_relaxation", 1.0),
+               positive=True)
     if w > 1.0:
         raise ScenarioError(source, "simulation.loop_relaxation",
                             f"expected a number in (0, 1], got {w}")
@@ -794,20 +785,47 @@ class _DefaultExperiment:
 
 def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
                base: float, defaults: _DefaultExperiment) -> ComponentSpec:
-    _unknown(source, f"{prefix}.", raw, COMPONENT_KEYS)
+    """One ``[components.NAME]`` table (``prefix`` is its key for messages)."""
+    unknown_keys(source, prefix, raw, COMPONENT_KEYS, _top_key_hint)
+    kind, target = _component_target(source, prefix, raw)
+    step, ticks = _component_step(source, prefix, name, raw, kind, base, defaults)
+    params = table(source, f"{prefix}.parameters", raw.get("parameters", {}))
+    fits_64_bits(source, f"{prefix}.parameters", params)
+    mapping = table(source, f"{prefix}.map", raw.get("map", {}))
+    for k, v in mapping.items():
+        if not isinstance(v, str) or not v:
+            raise ScenarioError(source, dotted(f"{prefix}.map", k), "expected the component's own "
+                                f"variable name as a string, got {short(v)}")
+    record = raw.get("record")
+    if record is not None:
+        strings(source, f"{prefix}.record", record, "a list of output names")
+    isolation, timeout = _isolation(source, prefix, raw)
+    return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
+                         parameters=dict(params), map=dict(mapping), record=record,
+                         isolation=isolation, timeout_s=timeout,
+                         **_fmu_options(source, prefix, raw, kind))
+
+
+def _component_target(source: str, prefix: str, raw: dict[str, Any]) -> tuple[str, str]:
+    """``("fmu", name or path)`` or ``("python", "module:Class")``."""
     has_fmu, has_type = "fmu" in raw, "type" in raw
     if has_fmu == has_type:
         raise ScenarioError(source, prefix, "expected exactly one of 'fmu' (an FMU name or "
                             "path) or 'type' (a Python component as \"module:Class\")")
     kind = "fmu" if has_fmu else "python"
-    target = raw["fmu"] if has_fmu else raw["type"]
-    key = f"{prefix}.{kind if has_fmu else 'type'}"
-    if not isinstance(target, str) or not target.strip():
-        raise ScenarioError(source, key, f"expected a non-empty string, got {target!r}")
+    key = f"{prefix}.{'fmu' if has_fmu else 'type'}"
+    target = text(source, key, raw["fmu"] if has_fmu else raw["type"])
     if kind == "python" and (target.count(":") != 1 or not all(target.split(":"))):
-        raise ScenarioError(source, key, f"expected \"module:Class\", got {target!r}")
+        raise ScenarioError(source, key, f"expected \"module:Class\", got {short(target)}")
+    return kind, target
+
+
+def _component_step(source: str, prefix: str, name: str, raw: dict[str, Any], kind: str,
+                    base: float, defaults: _DefaultExperiment) -> tuple[float, int]:
+    """The communication step (s; an FMU's default: its DefaultExperiment's where that
+    is on the base grid, else the base step) and the base steps in it."""
     if "step" in raw:
-        step = _number(source, f"{prefix}.step", raw["step"], positive=True)
+        step = number(source, f"{prefix}.step", raw["step"], positive=True)
     elif kind == "fmu":
         own = defaults.step_of(name)
         step = own if own is not None and ticks_of(own, base) is not None else base
@@ -818,58 +836,46 @@ def _component(source: str, prefix: str, name: str, raw: dict[str, Any],
     if ticks is None:
         raise ScenarioError(source, f"{prefix}.step", f"{step} s is not an integer multiple "
                             f"of simulation.base_step ({base} s)")
-    params = _table(source, f"{prefix}.parameters", raw.get("parameters", {}))
-    _check_integers(source, f"{prefix}.parameters", params)
-    mapping = _table(source, f"{prefix}.map", raw.get("map", {}))
-    for k, v in mapping.items():
-        if not isinstance(v, str) or not v:
-            raise ScenarioError(source, dotted(f"{prefix}.map", k), "expected the component's own "
-                                f"variable name as a string, got {v!r}")
-    record = raw.get("record")
-    if record is not None and (not isinstance(record, list)
-                               or not all(isinstance(r, str) for r in record)):
-        raise ScenarioError(source, f"{prefix}.record", "expected a list of output names")
-    retries = raw.get("retries", 0)
-    if isinstance(retries, bool) or not isinstance(retries, int) \
-            or not 0 <= retries <= MAX_RETRIES:
-        raise ScenarioError(source, f"{prefix}.retries", f"expected a whole number from 0 to "
-                            f"{MAX_RETRIES}, got {retries!r}")
+    return step, ticks
+
+
+def _fmu_options(source: str, prefix: str, raw: dict[str, Any], kind: str) -> dict[str, Any]:
+    """The keys for FMUs only (retries, interface, tolerances, thread_safe), as
+    :class:`ComponentSpec` fields."""
+    retries = whole(source, f"{prefix}.retries", raw.get("retries", 0), 0, MAX_RETRIES)
     for fmu_only in ("retries", "interface", "rtol", "atol", "thread_safe"):
         if fmu_only in raw and kind != "fmu" and raw[fmu_only] != 0:
             raise ScenarioError(source, f"{prefix}.{fmu_only}", f"{fmu_only} is for FMUs; this "
                                 "component has 'type'")
     interface = raw.get("interface")
-    if interface is not None and interface not in INTERFACES:
-        raise ScenarioError(source, f"{prefix}.interface",
-                            f"expected one of {list(INTERFACES)}, got {interface!r}")
-    tols = {}
-    for tk in ("rtol", "atol"):
-        if tk in raw:
-            tols[tk] = _number(source, f"{prefix}.{tk}", raw[tk], positive=True)
+    if interface is not None:
+        one_of(source, f"{prefix}.interface", interface, INTERFACES)
+    tols = {tk: number(source, f"{prefix}.{tk}", raw[tk], positive=True)
+            for tk in ("rtol", "atol") if tk in raw}
+    thread_safe = raw.get("thread_safe")
+    if thread_safe is not None:
+        boolean(source, f"{prefix}.thread_safe", thread_safe)
+    return {"retries": retries, "interface": interface, "rtol": tols.get("rtol"),
+            "atol": tols.get("atol"), "thread_safe": thread_safe}
+
+
+def _isolation(source: str, prefix: str, raw: dict[str, Any]) -> tuple[str | None, float | None]:
+    """``isolation`` and ``timeout_s`` (a step timeout needs a process of its own)."""
     timeout = None
     if "timeout_s" in raw:
-        timeout = _number(source, f"{prefix}.timeout_s", raw["timeout_s"], positive=True)
+        timeout = number(source, f"{prefix}.timeout_s", raw["timeout_s"], positive=True)
     isolation = raw.get("isolation")
     if isolation is None:
         # Default (for an FMU resolved with its interface, see FMUComponent; a Python
         # component runs in this process); a step timeout needs a process of its own.
         isolation = "process" if timeout is not None else None
-    elif isolation not in ISOLATIONS:
-        raise ScenarioError(source, f"{prefix}.isolation",
-                            f"expected one of {list(ISOLATIONS)}, got {isolation!r}")
+    else:
+        one_of(source, f"{prefix}.isolation", isolation, ISOLATIONS)
     if timeout is not None and isolation != "process":
         raise ScenarioError(source, f"{prefix}.timeout_s", "a step timeout needs the "
                             "component in a process of its own; expected isolation = "
                             "\"process\" (or no isolation key)")
-    thread_safe = raw.get("thread_safe")
-    if thread_safe is not None and not isinstance(thread_safe, bool):
-        raise ScenarioError(source, f"{prefix}.thread_safe",
-                            f"expected true or false, got {thread_safe!r}")
-    return ComponentSpec(name=name, kind=kind, target=target, step=step, ticks=ticks,
-                         parameters=dict(params), map=dict(mapping), record=record,
-                         retries=retries, interface=interface, rtol=tols.get("rtol"),
-                         atol=tols.get("atol"), isolation=isolation, timeout_s=timeout,
-                         thread_safe=thread_safe)
+    return isolation, timeout
 
 
 def _connections(source: str, raw: Any, components: dict[str, ComponentSpec]
