@@ -5,8 +5,9 @@ and the class's methods run in the simulation. So a ``type`` is resolved with ca
 before anything of it is called:
 
 1. The module must come from an allowed place: the project's own ``components``
-   package; a package registered by an installed distribution under the entry-point
-   group ``wmr_cosim.components`` (the entry point's value is a module or package name
+   package; the engine's own components (:data:`ENGINE_COMPONENTS`); a package
+   registered by an installed distribution under the entry-point group
+   ``wmr_cosim.components`` (the entry point's value is a module or package name
    whose modules may be used, e.g. ``myrobots = "myrobots.components"``); or a folder
    the user names (``wmr-cosim run --allow-module PATH``, ``Simulation(...,
    allow_modules=[...])``, or the environment variable ``WMR_COSIM_ALLOW_MODULES``, a
@@ -42,6 +43,9 @@ ALLOW_ENV = "WMR_COSIM_ALLOW_MODULES"
 REQUIRED_METHODS = ("initialize", "set_inputs", "do_step", "get_outputs", "terminate")
 #: The project's own component package.
 OWN_PACKAGE = "components"
+#: Modules of the engine's own components, which every scenario may name (the SSP
+#: reader's LinearTransformation on a connection).
+ENGINE_COMPONENTS = (f"{__name__.partition('.')[0]}.ssp.transform",)
 
 
 def _own_folder() -> Path:
@@ -78,6 +82,8 @@ def _check_module(module_name: str, source: str, key: str,
     top = module_name.split(".")[0]
     if not all(part.isidentifier() for part in module_name.split(".")):
         raise ScenarioError(source, key, f"{module_name!r} is not a module name")
+    if module_name in ENGINE_COMPONENTS:
+        return
     if top == OWN_PACKAGE:
         spec = importlib.util.find_spec(top)
         if spec is not None and spec.origin and _inside(Path(spec.origin), _own_folder()):

@@ -5,6 +5,7 @@ inside the archive and the element."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -19,8 +20,6 @@ from orchestrator.cli import main
 from orchestrator.errors import ScenarioError
 from orchestrator.scenario import load_scenario
 from orchestrator.ssp import parse_ssp, read_ssp, schema
-
-pytest.importorskip("pythonfmu")
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -316,6 +315,26 @@ def test_foreign_ssp_runs_in_our_master(tmp_path, wmr_fmu, algorithm):
         assert sc.order.index("ssp_gain_1") == sc.order.index("Leader") + 1
 
 
+def test_a_transformation_is_a_component_of_the_engine(tmp_path, wmr_fmu, monkeypatch):
+    """Reading and running an SSP with LinearTransformations needs no optional package:
+    each is the engine's own component (it was a PythonFMU gain FMU built at read time,
+    refused without PythonFMU)."""
+    from orchestrator.ssp import transform
+
+    for name in ("pythonfmu", "pythonfmu.builder"):
+        monkeypatch.setitem(sys.modules, name, None)
+    p = _foreign_ssp(tmp_path, wmr_fmu)
+    with pytest.warns(UserWarning):
+        sc = load_scenario(p, ["simulation.stop_time=0.2"])
+    gain = sc.components["ssp_gain_1"]
+    assert gain.kind == "python" and gain.target == transform.TYPE
+    assert gain.parameters == {"factor": 4.0, "offset": 1.0}
+    assert gain.step == sc.base_step
+    res = Simulation(sc, plots=False).run(progress=False)
+    assert res.ok, res.error
+    np.testing.assert_array_equal(res["ssp_gain_1.y"], 4.0 * res["Leader.v"] + 1.0)
+
+
 def test_foreign_ssp_through_the_command_line(tmp_path, wmr_fmu, capsys):
     p = _foreign_ssp(tmp_path, wmr_fmu)
     with pytest.warns(UserWarning):
@@ -324,6 +343,81 @@ def test_foreign_ssp_through_the_command_line(tmp_path, wmr_fmu, capsys):
     assert code == 0, capsys.readouterr().err
     header = (tmp_path / "out" / "signals.csv").read_text().splitlines()[0]
     assert "Vehicle_Robot.x" in header and "Leader.v" in header
+
+
+# -- the archive and its XML --------------------------------------------------------
+def test_ssp_members_have_the_limits_of_an_fmu(tmp_path, capsys, wmr_fmu, monkeypatch):
+    """One set of limits for FMU and SSP archives: a member that would leave the
+    extraction folder, a symbolic link, too many members, too many bytes (the SSP had a
+    limit of its own, 4 GB, that the environment did not change)."""
+    ssd = _plant_ssd("")
+    p = _archive(tmp_path / "big.ssp", {"SystemStructure.ssd": ssd,
+                                        "resources/WMR.fmu": wmr_fmu})
+    monkeypatch.setenv("WMR_COSIM_MAX_FMU_MB", str(wmr_fmu.stat().st_size / 2**20 / 2))
+    code, err = _run_cli(capsys, p)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "big.ssp" in err and "more than the limit" in err and "WMR_COSIM_MAX_FMU_MB" in err
+    monkeypatch.delenv("WMR_COSIM_MAX_FMU_MB")
+    monkeypatch.setenv("WMR_COSIM_MAX_FMU_MEMBERS", "1")
+    code, err = _run_cli(capsys, p)
+    assert code == 2 and "2 members, more than the limit of 1" in err
+    monkeypatch.delenv("WMR_COSIM_MAX_FMU_MEMBERS")
+    slip = _archive(tmp_path / "slip.ssp", {"SystemStructure.ssd": ssd,
+                                            "resources/WMR.fmu": wmr_fmu,
+                                            "../outside.txt": "x"})
+    code, err = _run_cli(capsys, slip)
+    assert code == 2 and "'../outside.txt' contains '..'" in err
+    link = zipfile.ZipInfo("resources/link.fmu")
+    link.external_attr = 0o120777 << 16  # a symbolic link, as zip -y stores one
+    _archive(tmp_path / "link.ssp", {"SystemStructure.ssd": ssd, "resources/WMR.fmu": wmr_fmu})
+    with zipfile.ZipFile(tmp_path / "link.ssp", "a") as zf:
+        zf.writestr(link, "/etc/passwd")
+    code, err = _run_cli(capsys, tmp_path / "link.ssp")
+    assert code == 2 and "'resources/link.fmu' is a symbolic link" in err
+
+
+def _inline_binding(value: str) -> str:
+    return ('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+            '<ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>'
+            f'<ssv:Parameter name="m_c"><ssv:Real value="{value}"/></ssv:Parameter>'
+            '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
+            '</ssd:ParameterBinding></ssd:ParameterBindings>')
+
+
+@pytest.mark.parametrize("case", ["declared", "undefined"])
+def test_entities_are_bad_input(tmp_path, capsys, wmr_fmu, case):
+    """XML that is not well-formed (an undefined entity) and a document type declaring
+    an entity are exit 2 naming the file. The declared entity, used inside an inline
+    parameter set, gave XMLSyntaxError and exit 1: checking the set parsed it again
+    without the declaration."""
+    ssd = _plant_ssd("", extra=_inline_binding("&mass;"))
+    if case == "declared":
+        dtd = '<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY mass "41.5">]>\n'
+        ssd = ssd.replace("?>\n", "?>\n" + dtd, 1)
+    p = _archive(tmp_path / f"{case}.ssp", {"SystemStructure.ssd": ssd,
+                                             "resources/WMR.fmu": wmr_fmu})
+    code, err = _run_cli(capsys, p)
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert f"{case}.ssp:SystemStructure.ssd" in err
+    assert ("Entity 'mass' not defined" if case == "undefined" else "<!DOCTYPE") in err
+
+
+def test_a_supervised_run_leaves_no_extraction_folder(tmp_path, wmr_fmu):
+    """The SSP's FMUs are extracted into the process's folder of extractions, which the
+    worker removes before it ends (it ends with os._exit, so a folder removed at exit
+    stayed: one /tmp/wmr-ssp-* per run)."""
+    p = _archive(tmp_path / "plain.ssp", {"SystemStructure.ssd": _plant_ssd(""),
+                                          "resources/WMR.fmu": wmr_fmu})
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    env.pop("WMR_COSIM_SUPERVISE", None)
+    proc = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(p), "--no-plots",
+                           "--out", str(tmp_path / "out")], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "signals.csv").is_file()
+    assert sorted(q.name for q in tmp.iterdir()) == []
 
 
 # -- export-ssp ----------------------------------------------------------------------
@@ -350,6 +444,7 @@ parameters = {{ m_c = 40.0, x0 = 1.0, theta0 = 0.3 }}
 
 @pytest.fixture(scope="module")
 def schedule_ssp(tmp_path_factory, wmr_fmu):
+    pytest.importorskip("pythonfmu")  # the schedule becomes an FMU
     from wmr_experiments.ssp import export_ssp
 
     d = tmp_path_factory.mktemp("export_ssp")

@@ -274,8 +274,8 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
         expected["ours-gauss-seidel"] = (
             "expected: outputs with direct feedthrough feed other FMUs ("
             + ", ".join(chained[:4]) + (", ..." if len(chained) > 4 else "")
-            + "; a LinearTransformation is a gain FMU here), which Gauss-Seidel passes on "
-            "at once and Jacobi one step later")
+            + "; a LinearTransformation is a gain component here), which Gauss-Seidel "
+            "passes on at once and Jacobi one step later")
     report = _compare(runs, tolerance, roles, start, stop, n_ticks, base, k, settle,
                       feedthrough, expected)
     report.update({"system": str(system), "ssp": str(ssp), "tolerance": tolerance,
@@ -288,9 +288,9 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
 
 
 def _var(info, name: str):
-    from orchestrator.ssp import _var as var
+    from orchestrator.ssp import variable
 
-    return var(info, name)
+    return variable(info, name)
 
 
 def _feedthrough(sys_) -> set[str]:
@@ -337,13 +337,13 @@ def _set_names(ssp: Path) -> list[str]:
 
     from lxml import etree
 
-    from orchestrator.ssp import NS, _parser
+    from orchestrator.ssp import NS, parser
 
     out: list[str] = []
     with zipfile.ZipFile(ssp) as zf:
         for n in zf.namelist():
             if n.endswith((".ssv", ".ssd")):
-                root = etree.fromstring(zf.read(n), _parser())
+                root = etree.fromstring(zf.read(n), parser())
                 for ps in root.iter(f"{{{NS['ssv']}}}ParameterSet"):
                     if ps.get("name") not in out:
                         out.append(ps.get("name"))

@@ -34,7 +34,7 @@ single-rate master such as FMPy's SSP simulation does anyway); the exported comp
 still sample on their own grids.
 
 The SSD and SSVs are validated against the SSP 1.0 schemas before the archive is
-written (:func:`orchestrator.ssp.validate`).
+written (:func:`orchestrator.ssp.schema.validate`, the schemas the reader uses).
 """
 
 from __future__ import annotations
@@ -88,6 +88,7 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
     """
     from orchestrator.errors import ScenarioError
     from orchestrator.scenario import ALGORITHMS, Scenario, load_scenario
+    from orchestrator.ssp.schema import validate
 
     from .export_fmu import builder, export_fmu
 
@@ -107,8 +108,6 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
         if initial_inputs:
             _initial_inputs(sc, parts)
         ssd = _ssd(sc, parts, algorithm)
-        from orchestrator.ssp import validate
-
         validate(ssd, "ssd", f"{out}:SystemStructure.ssd")
         files = {"SystemStructure.ssd": _xml(ssd)}
         for p in parts.values():
@@ -129,8 +128,8 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
 def _components(sc, res: Path, export_fmu, allow_modules, rates: str) -> dict[str, dict]:
     """Each component's FMU in ``res`` and what the SSD and SSV say of it."""
     from orchestrator.errors import ScenarioError
-    from orchestrator.fmi.description import read_fmu
     from orchestrator.fmi.builtins import resolve_fmu
+    from orchestrator.fmi.description import read_fmu
 
     parts: dict[str, dict] = {}
     used: dict[str, str] = {}
@@ -208,16 +207,13 @@ def _initial_inputs(sc, parts: dict[str, dict]) -> None:
 
 def _all_fmu_data(sc, parts: dict[str, dict]) -> dict[str, Any]:
     """The scenario with every component as its FMU in the archive folder."""
-    from orchestrator.scenario import COMPONENT_KEYS
-
     comps = {}
     for name in sc.order:
         p = parts[name]
         entry: dict[str, Any] = {"fmu": str(p["fmu"]), "step": p["step"]}
         if p["kind"] == "fmu" and p["parameters"]:
             entry["parameters"] = dict(p["parameters"])
-        if "isolation" in COMPONENT_KEYS:
-            entry["isolation"] = "none"
+        entry["isolation"] = "none"
         comps[name] = entry
     conns = [[f"{fc}.{parts[fc]['map'].get(fv, fv)}", f"{tc}.{parts[tc]['map'].get(tv, tv)}"]
              for fc, fv, tc, tv in sc.connections]
@@ -256,7 +252,7 @@ def _unit_table(parts: dict[str, dict]) -> dict[str, dict[str, float]]:
 def _ssd(sc, parts: dict[str, dict], algorithm: str):
     from lxml import etree
 
-    from orchestrator.ssp import NS, OSP_ANNOTATION, OSP_NS, WMR_ANNOTATION, WMR_NS
+    from orchestrator.ssp.schema import NS, OSP_ANNOTATION, OSP_NS, WMR_ANNOTATION, WMR_NS
 
     nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "osp": OSP_NS,
              "wmr": WMR_NS}
@@ -352,7 +348,7 @@ def _num(v) -> str:
 def _ssv(p: dict, set_name: str):
     from lxml import etree
 
-    from orchestrator.ssp import NS
+    from orchestrator.ssp.schema import NS
 
     ssv, ssc = f"{{{NS['ssv']}}}", f"{{{NS['ssc']}}}"
     root = etree.Element(f"{ssv}ParameterSet", nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
@@ -394,12 +390,10 @@ def describe_ssp(path: str | Path) -> dict[str, Any]:
     """What this project's annotations in an SSP say: ``components`` (name -> ``step``,
     ``sample_step``, ``type``, ``kind``), ``metrics`` roles, ``base_step``,
     ``algorithm``, ``settle_time``; empty entries for an SSP from another tool."""
-    from lxml import etree
-
-    from orchestrator.ssp import NS, WMR_ANNOTATION, WMR_NS, _parser
+    from orchestrator.ssp.schema import NS, SSD_NAME, WMR_ANNOTATION, WMR_NS, parse_xml
 
     with zipfile.ZipFile(path) as zf:
-        root = etree.fromstring(zf.read("SystemStructure.ssd"), _parser())
+        root = parse_xml(zf.read(SSD_NAME), f"{path}:{SSD_NAME}")
     out: dict[str, Any] = {"components": {}, "metrics": {}}
     q = f"ssc:Annotation[@type='{WMR_ANNOTATION}']"
     for comp in root.iterfind(".//ssd:Component", NS):

@@ -1,21 +1,21 @@
 """The FMU file: checks of the zip archive and extraction, once per file.
 
 An FMU from someone else is untrusted input. Before anything is extracted, the archive
-is checked: it must be a zip file with a ``modelDescription.xml`` at its top level, no
-member may leave the extraction folder (absolute paths, ``..``, drive letters,
-backslashes), and the members' total uncompressed size must stay under a limit
-(:data:`DEFAULT_EXTRACT_LIMIT_MB`, overridable by the environment variable
-``WMR_COSIM_MAX_FMU_MB`` or the scenario's ``[limits] fmu_extract_mb``), so that a small
-archive that expands to gigabytes (a "zip bomb") is refused instead of filling the disk.
-Its number of members is bounded the same way (:data:`MAX_MEMBERS`, overridable by
-``WMR_COSIM_MAX_FMU_MEMBERS``): a small archive of many empty files would otherwise
-fill the file system's inodes and take minutes to unpack.
+is checked: it must be a zip file with a ``modelDescription.xml`` at its top level, and
+the checks of :mod:`orchestrator.safe_zip` must pass (no member may leave the
+extraction folder or be a symbolic link; the number of members and their total
+uncompressed size are bounded by limits that the environment variables
+``WMR_COSIM_MAX_FMU_MEMBERS`` and ``WMR_COSIM_MAX_FMU_MB`` raise; the scenario's
+``[limits] fmu_extract_mb`` sets the size limit of its FMUs).
 
 :func:`extract` unpacks each file once per process and hands the same folder to every
 instance (the folders live until the process ends; the least recently used ones beyond
 :data:`CACHE_SIZE` are removed when no instance uses them). They live in one folder per
 process, named after its id (:func:`cache_roots`), which :func:`cleanup` removes at exit
-and which another process can remove after this one was killed.
+and which another process can remove after this one was killed. Other extractions of
+the run (an SSP's FMUs) take folders there too (:func:`scratch_folder`), so they go
+the same way. A forked child starts a folder of its own: the parent's stays the
+parent's.
 """
 
 from __future__ import annotations
@@ -28,85 +28,27 @@ import threading
 import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
-__all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "Extraction", "MAX_MEMBERS",
-           "cache_roots", "check_archive", "cleanup", "extract", "extract_limit_bytes",
-           "release"]
+from ..safe_zip import (
+    DEFAULT_EXTRACT_LIMIT_MB,
+    LIMIT_ENV,
+    MAX_MEMBERS,
+    MEMBERS_ENV,
+    ArchiveError,
+    check_members,
+    extract_limit_bytes,
+    open_zip,
+)
 
-#: Largest total uncompressed size of an FMU's members (MB) unless overridden.
-DEFAULT_EXTRACT_LIMIT_MB = 1024.0
-#: Environment variable that overrides :data:`DEFAULT_EXTRACT_LIMIT_MB` (MB).
-LIMIT_ENV = "WMR_COSIM_MAX_FMU_MB"
-#: Most members an FMU archive may have unless overridden.
-MAX_MEMBERS = 50_000
-#: Environment variable that overrides :data:`MAX_MEMBERS`.
-MEMBERS_ENV = "WMR_COSIM_MAX_FMU_MEMBERS"
+__all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "Extraction", "LIMIT_ENV",
+           "MAX_MEMBERS", "MEMBERS_ENV", "cache_roots", "check_archive", "cleanup",
+           "extract", "extract_limit_bytes", "release", "scratch_folder"]
+
 #: Extracted FMUs kept for reuse while unused.
 CACHE_SIZE = 32
 #: The start of the name of each process's folder of extractions (then ``PID-``).
 ROOT_PREFIX = "wmr-cosim-fmus-"
-
-
-class ArchiveError(ValueError):
-    """The file is not a usable FMU archive; the message says why."""
-
-
-def extract_limit_bytes(limit_mb: float | None = None) -> int:
-    """The extraction limit in bytes: ``limit_mb``, else the environment's, else the default.
-
-    Raises
-    ------
-    ArchiveError
-        When the environment variable is not a positive number.
-    """
-    if limit_mb is None:
-        raw = os.environ.get(LIMIT_ENV)
-        if raw is None:
-            limit_mb = DEFAULT_EXTRACT_LIMIT_MB
-        else:
-            try:
-                limit_mb = float(raw)
-            except ValueError:
-                raise ArchiveError(f"{LIMIT_ENV}={raw!r} is not a number of megabytes") \
-                    from None
-            if not limit_mb > 0:
-                raise ArchiveError(f"{LIMIT_ENV}={raw!r} must be > 0 (MB)")
-    return int(limit_mb * 1024 * 1024)
-
-
-def max_members() -> int:
-    """The most members an archive may have: :data:`MEMBERS_ENV`, else
-    :data:`MAX_MEMBERS`.
-
-    Raises
-    ------
-    ArchiveError
-        When the environment variable is not a positive whole number.
-    """
-    raw = os.environ.get(MEMBERS_ENV)
-    if raw is None:
-        return MAX_MEMBERS
-    try:
-        value = int(raw)
-    except ValueError:
-        value = 0
-    if value <= 0:
-        raise ArchiveError(f"{MEMBERS_ENV}={raw!r}: expected a whole number of members > 0")
-    return value
-
-
-def _unsafe(name: str) -> str | None:
-    """Why the member name ``name`` could leave the extraction folder, or None."""
-    if "\\" in name:
-        return "contains a backslash"
-    if name.startswith("/") or (len(name) > 1 and name[1] == ":"):
-        return "is an absolute path"
-    if ".." in PurePosixPath(name).parts:
-        return "contains '..'"
-    if "\x00" in name:
-        return "contains a NUL character"
-    return None
 
 
 def check_archive(path: Path, limit_bytes: int | None = None) -> list[str]:
@@ -126,39 +68,17 @@ def check_archive(path: Path, limit_bytes: int | None = None) -> list[str]:
     """
     path = Path(path)
     where = str(path)
-    if not path.exists():
-        raise ArchiveError(f"{where!r}: no such FMU file")
     if path.is_dir():
         raise ArchiveError(f"{where!r} is a folder; expected an .fmu file (an FMU is a zip "
                            "archive: zip an extracted FMU's contents)")
-    if not zipfile.is_zipfile(path):
-        raise ArchiveError(f"{where!r} is not an FMU (not a zip archive)")
-    limit = extract_limit_bytes() if limit_bytes is None else int(limit_bytes)
-    try:
-        with zipfile.ZipFile(path) as z:
-            infos = z.infolist()
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ArchiveError(f"{where!r}: cannot read the zip archive ({exc})") from None
+    with open_zip(path, "FMU") as z:
+        infos = z.infolist()
+    check_members(infos, where, "FMU", limit_bytes,
+                  raise_hint="[limits] fmu_extract_mb in the scenario")
     names = [i.filename for i in infos]
-    most = max_members()
-    if len(names) > most:
-        raise ArchiveError(f"{where!r} has {len(names)} members, more than the limit of "
-                           f"{most}; raise it with the environment variable {MEMBERS_ENV} "
-                           "if you trust this FMU")
     if "modelDescription.xml" not in names:
         raise ArchiveError(f"{where!r} is not an FMU (no modelDescription.xml at the top "
                            "level of the archive)")
-    for name in names:
-        why = _unsafe(name)
-        if why is not None:
-            raise ArchiveError(f"{where!r}: the member {name!r} {why}; an FMU's members "
-                               "must stay inside the folder it is extracted to")
-    total = sum(i.file_size for i in infos)
-    if total > limit:
-        raise ArchiveError(
-            f"{where!r} expands to {total / 2**20:.1f} MB, more than the limit of "
-            f"{limit / 2**20:.1f} MB; raise it with [limits] fmu_extract_mb in the scenario "
-            f"or the environment variable {LIMIT_ENV} if you trust this FMU")
     return names
 
 
@@ -174,14 +94,35 @@ class Extraction:
 _lock = threading.Lock()
 _cache: OrderedDict[tuple, Extraction] = OrderedDict()
 _root: Path | None = None
+_registered = False
 
 
 def _cache_root() -> Path:
-    global _root
+    global _root, _registered
     if _root is None:
         _root = Path(tempfile.mkdtemp(prefix=f"{ROOT_PREFIX}{os.getpid()}-"))
-        atexit.register(cleanup)
+        if not _registered:  # a forked child has its parent's registration already
+            atexit.register(cleanup)
+            _registered = True
     return _root
+
+
+def _forget_after_fork() -> None:
+    """In a forked child: the parent's folder and extractions are not this process's."""
+    global _lock, _root
+    _lock = threading.Lock()  # another thread may have held it when the fork came
+    _root = None
+    _cache.clear()
+
+
+os.register_at_fork(after_in_child=_forget_after_fork)
+
+
+def scratch_folder(prefix: str) -> Path:
+    """A new folder in this process's folder of extractions, removed with it."""
+    with _lock:
+        root = _cache_root()
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=root))
 
 
 def cleanup() -> None:
