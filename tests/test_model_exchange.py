@@ -12,24 +12,20 @@ import json
 
 import numpy as np
 import pytest
+from cli_runner import run_cli
 from fmpy_reference import simulate
+from scenario_builder import write_scenario
 
 from orchestrator import Simulation
 from orchestrator.cli import main
-from orchestrator.observers import read_signals_csv
 
 RTOL = 1e-8
 
 
 def scenario(tmp_path, text: str, name: str = "s") -> str:
-    p = tmp_path / f"{name}.toml"
-    p.write_text(f'name = "{name}"\n' + text)
-    return str(p)
-
-
-def run(path, out):
-    code = main(["run", str(path), "--out", str(out), "--no-plots"])
-    return code, read_signals_csv(out / "signals.csv")
+    """The scenario ``text``; its co-simulation FMUs run in this process, as the
+    model-exchange ones do by default."""
+    return str(write_scenario(tmp_path, text, name=name, isolation="none"))
 
 
 def close(ours, ref, what):
@@ -50,8 +46,9 @@ fmu = "{f}"
 step = 0.01
 rtol = {RTOL}
 '''
-    code, (t, sig) = run(scenario(tmp_path, text), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, text), tmp_path / "out")
+    sig = r.signals
+    assert r.code == 0
     ref = simulate(f, stop_time=2.0, output_interval=0.01, relative_tolerance=RTOL,
                    fmi_type="ModelExchange", record_events=False)
     close(sig["b.h"], ref["h"], "h")
@@ -77,8 +74,9 @@ rtol = {RTOL}
 atol = 1e-12
 parameters = {{ k = {k} }}
 '''
-    code, (t, sig) = run(scenario(tmp_path, text), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, text), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     x2 = np.exp(-k * t)
     x1 = (k * np.exp(-t) - np.exp(-k * t)) / (k - 1)
     np.testing.assert_allclose(sig["s.x1"], x1, rtol=1e-6, atol=1e-10)
@@ -99,8 +97,9 @@ fmu = "{f}"
 step = 0.05
 rtol = {RTOL}
 '''
-    code, (t, sig) = run(scenario(tmp_path, text), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, text), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     period = 0.25
     phase = np.mod(t, 2 * period)
     tri = np.where(phase <= period, phase, 2 * period - phase)
@@ -134,15 +133,17 @@ rtol = 1e-10
 atol = 1e-12
 parameters = {{ gain = -1.0, x0 = 1.0 }}
 '''
-    code, (t, sig) = run(scenario(tmp_path, text), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, text), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     np.testing.assert_allclose(sig["a.y"], np.sin(t), rtol=0, atol=1e-7)
     np.testing.assert_allclose(sig["b.y"], np.cos(t), rtol=0, atol=1e-7)
     # The same FMUs as co-simulation (inputs held over each step) are explicit or
     # symplectic Euler, visibly off: the continuous coupling is what gives the above.
     cs = text.replace('interface = "model-exchange"', 'interface = "co-simulation"')
-    code, (t2, sig2) = run(scenario(tmp_path, cs, "cs"), tmp_path / "out2")
-    assert code == 0 and np.max(np.abs(sig2["a.y"] - np.sin(t2))) > 1e-3
+    r = run_cli(scenario(tmp_path, cs, "cs"), tmp_path / "out2")
+    t2, sig2 = r.time, r.signals
+    assert r.code == 0 and np.max(np.abs(sig2["a.y"] - np.sin(t2))) > 1e-3
 
 
 def test_me_fmu_with_cs_fmu_and_python_component(tmp_path, test_fmu):
@@ -168,8 +169,9 @@ step = 0.1
 rtol = 1e-10
 parameters = {{ gain = 1.0, x0 = 0.5 }}
 '''
-    code, (t, sig) = run(scenario(tmp_path, text), tmp_path / "out")
-    assert code == 0
+    r = run_cli(scenario(tmp_path, text), tmp_path / "out")
+    t, sig = r.time, r.signals
+    assert r.code == 0
     np.testing.assert_allclose(sig["me.y"], 0.5 + 3.0 * t, rtol=0, atol=1e-8)
 
 
@@ -219,10 +221,10 @@ def test_stop_request_in_model_exchange(tmp_path, test_fmu):
     """The bouncing ball's metrics.json records the run; a clean end (no stop request)."""
     f = test_fmu("BouncingBall2")
     out = tmp_path / "out"
-    code, _ = run(scenario(tmp_path, f'[simulation]\nstop_time = 3.0\nbase_step = 0.01\n'
-                           f'[components.b]\nfmu = "{f}"\nstep = 0.01\n'), out)
+    r = run_cli(scenario(tmp_path, f'[simulation]\nstop_time = 3.0\nbase_step = 0.01\n'
+                         f'[components.b]\nfmu = "{f}"\nstep = 0.01\n'), out)
     m = json.loads((out / "metrics.json").read_text())
-    assert code == 0 and m["completed"] and m["stop_request"] is None
+    assert r.code == 0 and m["completed"] and m["stop_request"] is None
 
 
 OSC = '''connections = [["a.y", "b.u"], ["b.y", "a.u"]]

@@ -8,14 +8,12 @@ to be reentrant must never step at the same moment (Overlap2 of the test kit cou
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
+from cli_runner import run_cli
 
 from orchestrator.cli import main
 from orchestrator.fmi import native
-from orchestrator.observers import read_signals_csv
 
 
 def fleet(tmp_path, n: int, *, algorithm: str = "jacobi", workers="auto", fmu: str = "wmr",
@@ -42,12 +40,6 @@ def fleet(tmp_path, n: int, *, algorithm: str = "jacobi", workers="auto", fmu: s
     return str(p)
 
 
-def run(path, out):
-    code = main(["run", str(path), "--out", str(out), "--no-plots"])
-    metrics = json.loads((out / "metrics.json").read_text())
-    return code, read_signals_csv(out / "signals.csv"), metrics
-
-
 @pytest.fixture
 def python_path(monkeypatch):
     """Make the master step every FMU from Python, as without a C compiler."""
@@ -59,20 +51,23 @@ def python_path(monkeypatch):
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_batch_stepping_is_bit_identical_to_one_at_a_time(tmp_path, python_path, algorithm):
     path = fleet(tmp_path, 10, algorithm=algorithm, workers=2)
-    code, (t, batched), m = run(path, tmp_path / "batched")
-    assert code == 0 and m["completed"]
+    r = run_cli(path, tmp_path / "batched")
+    t, batched, m = r.time, r.signals, r.metrics
+    assert r.code == 0 and m["completed"]
     [group] = m["batch_stepping"]
     assert sorted(group["components"]) == sorted(f"p{i}" for i in range(10))
     assert group["threads"] == 2 and group["step"] == pytest.approx(0.02)
 
-    code1, (_, one_thread), m1 = run(fleet(tmp_path, 10, algorithm=algorithm, workers=1,
-                                           name="one"), tmp_path / "one")
-    assert code1 == 0 and m1["batch_stepping"][0]["threads"] == 1
+    r1 = run_cli(fleet(tmp_path, 10, algorithm=algorithm, workers=1, name="one"),
+                 tmp_path / "one")
+    one_thread = r1.signals
+    assert r1.code == 0 and r1.metrics["batch_stepping"][0]["threads"] == 1
 
     python_path()
-    code2, (t2, plain), m2 = run(fleet(tmp_path, 10, algorithm=algorithm, workers=2,
-                                       name="plain"), tmp_path / "plain")
-    assert code2 == 0 and m2["batch_stepping"] == []
+    r2 = run_cli(fleet(tmp_path, 10, algorithm=algorithm, workers=2, name="plain"),
+                 tmp_path / "plain")
+    t2, plain = r2.time, r2.signals
+    assert r2.code == 0 and r2.metrics["batch_stepping"] == []
     np.testing.assert_array_equal(t, t2)
     assert set(batched) == set(plain) == set(one_thread)
     for key in plain:
@@ -83,11 +78,13 @@ def test_batch_stepping_is_bit_identical_to_one_at_a_time(tmp_path, python_path,
 
 
 def test_fmi3_plants_are_batched_too(tmp_path, python_path):
-    code, (_, batched), m = run(fleet(tmp_path, 8, fmu="wmr3", workers=2), tmp_path / "b")
-    assert code == 0 and len(m["batch_stepping"][0]["components"]) == 8
+    r = run_cli(fleet(tmp_path, 8, fmu="wmr3", workers=2), tmp_path / "b")
+    batched, m = r.signals, r.metrics
+    assert r.code == 0 and len(m["batch_stepping"][0]["components"]) == 8
     python_path()
-    code, (_, plain), _ = run(fleet(tmp_path, 8, fmu="wmr3", name="p"), tmp_path / "p")
-    assert code == 0
+    r2 = run_cli(fleet(tmp_path, 8, fmu="wmr3", name="p"), tmp_path / "p")
+    plain = r2.signals
+    assert r2.code == 0
     for key in plain:
         np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
 
@@ -101,13 +98,15 @@ def test_isolated_plants_are_batched_with_the_others(tmp_path, python_path):
         text = text.replace(f"[components.p{i}]\n", f'[components.p{i}]\nisolation = "process"\n')
     mixed = tmp_path / "mixed.toml"
     mixed.write_text(text)
-    code, (t, batched), m = run(mixed, tmp_path / "b")
-    assert code == 0 and m["completed"]
+    r = run_cli(mixed, tmp_path / "b")
+    t, batched, m = r.time, r.signals, r.metrics
+    assert r.code == 0 and m["completed"]
     [group] = m["batch_stepping"]
     assert sorted(group["components"]) == ["p0", "p1", "p2", "p3"]
     python_path()
-    code, (t2, plain), _ = run(fleet(tmp_path, 4, name="plain"), tmp_path / "p")
-    assert code == 0
+    r2 = run_cli(fleet(tmp_path, 4, name="plain"), tmp_path / "p")
+    t2, plain = r2.time, r2.signals
+    assert r2.code == 0
     np.testing.assert_array_equal(t, t2)
     for key in plain:
         np.testing.assert_array_equal(batched[key], plain[key], err_msg=key)
@@ -115,8 +114,9 @@ def test_isolated_plants_are_batched_with_the_others(tmp_path, python_path):
 
 
 def test_auto_workers_keep_small_systems_on_one_thread(tmp_path):
-    code, _, m = run(fleet(tmp_path, 3), tmp_path / "out")
-    assert code == 0 and m["batch_stepping"][0]["threads"] == 1
+    r = run_cli(fleet(tmp_path, 3), tmp_path / "out")
+    m = r.metrics
+    assert r.code == 0 and m["batch_stepping"][0]["threads"] == 1
 
 
 def overlap_system(tmp_path, overlap_fmu, n: int, thread_safe: bool | None) -> str:
@@ -134,8 +134,9 @@ def overlap_system(tmp_path, overlap_fmu, n: int, thread_safe: bool | None) -> s
 
 def test_fmu_not_known_to_be_reentrant_never_steps_concurrently(tmp_path, test_fmu):
     f = test_fmu("Overlap2")
-    code, (t, sig), m = run(overlap_system(tmp_path, f, 8, None), tmp_path / "out")
-    assert code == 0 and m["completed"]
+    r = run_cli(overlap_system(tmp_path, f, 8, None), tmp_path / "out")
+    t, sig, m = r.time, r.signals, r.metrics
+    assert r.code == 0 and m["completed"]
     assert len(m["batch_stepping"][0]["components"]) == 8
     assert max(sig[f"o{i}.overlap"].max() for i in range(8)) == 1.0
     for i in range(8):  # y = (1 + i) t exactly, on every row
@@ -146,8 +147,9 @@ def test_thread_safe_fmu_steps_on_two_threads_at_once(tmp_path, test_fmu):
     """The other side of the test above: declared reentrant, the same instances do run
     concurrently, so the counter can see it."""
     f = test_fmu("Overlap2")
-    code, (t, sig), m = run(overlap_system(tmp_path, f, 8, True), tmp_path / "out")
-    assert code == 0 and m["batch_stepping"][0]["threads"] == 2
+    r = run_cli(overlap_system(tmp_path, f, 8, True), tmp_path / "out")
+    t, sig, m = r.time, r.signals, r.metrics
+    assert r.code == 0 and m["batch_stepping"][0]["threads"] == 2
     assert max(sig[f"o{i}.overlap"].max() for i in range(8)) == 2.0
     for i in range(8):
         np.testing.assert_allclose(sig[f"o{i}.y"], (1.0 + i) * t, rtol=0, atol=1e-12)
@@ -166,14 +168,11 @@ def test_failing_fmu_in_a_batch_is_named(tmp_path, test_fmu):
               "parameters = { mode = 5, fault_time = 0.5 }"]
     p = tmp_path / "fault.toml"
     p.write_text("\n".join(lines) + "\n")
-    out = tmp_path / "out"
-    code = main(["run", str(p), "--out", str(out), "--no-plots"])
-    assert code == 1
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["completed"] is False
-    assert "bad" in m["error"] and "0.5" in m["error"]
-    t, _ = read_signals_csv(out / "signals.csv")
-    assert t[-1] == pytest.approx(0.5)
+    r = run_cli(p, tmp_path / "out")
+    assert r.code == 1
+    assert r.metrics["completed"] is False
+    assert "bad" in r.metrics["error"] and "0.5" in r.metrics["error"]
+    assert r.time[-1] == pytest.approx(0.5)
 
 
 def test_workers_key_checked(tmp_path):
