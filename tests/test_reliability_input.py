@@ -15,12 +15,12 @@ import math
 import os
 import re
 import shutil
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+from cli_runner import run_command
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from toml_writer import dumps
@@ -529,9 +529,8 @@ def test_console_command_prints_one_line_and_no_traceback(tmp_path, case):
     _, text, extra = next(c for c in SUBPROCESS_CASES if c[0] == case)
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(path), "--out",
-                           str(tmp_path / "out"), "--no-plots", *extra],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    proc = run_command("run", str(path), "--out", str(tmp_path / "out"), "--no-plots", *extra,
+                       cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -10,13 +10,13 @@ column) and at the end may differ by at most 20 MB.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import start_command
 
 REPO = Path(__file__).resolve().parents[1]
 CASE1 = REPO / "scenarios" / "paper_case1.toml"
@@ -74,11 +74,9 @@ def last_time(path: Path) -> float | None:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_one_hour_run_memory_flat_and_csv_streams(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "orchestrator", "run", str(CASE1),
-           "--set", f"simulation.stop_time={STOP:g}", "--no-plots", "--out", str(out)]
     start = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = start_command("run", str(CASE1), "--set", f"simulation.stop_time={STOP:g}",
+                         "--no-plots", "--out", str(out), cwd=REPO)
     csv_path = out / "signals.csv"
     samples: list[tuple[float, float, float]] = []  # (wall s, simulated s, RSS MB)
     full_reads: list[int] = []

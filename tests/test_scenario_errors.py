@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_runner import run_command
 
 from orchestrator.cli import main
 
@@ -154,8 +153,7 @@ def test_console_command_exit_status(tmp_path):
     """The installed console command itself returns 2 and prints one line."""
     path = tmp_path / "bad.toml"
     path.write_text(BASE.replace("step = 0.1", "step = 0.03"))
-    proc = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(path)],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = run_command("run", str(path), cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
     assert "components.driver.step" in proc.stderr
