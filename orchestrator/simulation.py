@@ -410,8 +410,8 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
         For bad input, found before the run: the scenario, the output folder, and a
         component that cannot be initialised with the scenario's parameters (an FMU
         refusing ``m_c = -1`` in initialisation mode, say). A crash of an FMU's process
-        during initialisation and failures after it do not raise: the run stops, and its
-        results so far are written.
+        or a stop (Ctrl-C, SIGTERM) during initialisation, and failures after it, do not
+        raise: the run stops, and its results so far are written.
     """
     scenario = load_scenario(path, overrides)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario.name)
@@ -421,6 +421,9 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None,
         on_ready(sim)
     try:
         sim.initialize()
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: an interrupted run, said so
+        sim.master.record_failure(exc)
+        return sim.results()
     except ComponentError as exc:
         if getattr(exc, "crashed", False):  # native code died: not bad input, a failed run
             sim.master.record_failure(exc)

@@ -480,7 +480,10 @@ class _Server:
 
 def serve(rfd: int, wfd: int) -> None:
     """Answer the parent's requests on the pipe pair until it closes it."""
-    _Server(_Channel(rfd, wfd)).serve()
+    try:
+        _Server(_Channel(rfd, wfd)).serve()
+    except BrokenPipeError:
+        pass  # the parent stopped reading (it was interrupted or died): nobody to answer
 
 
 if __name__ == "__main__":  # pragma: no cover - run as the host process

@@ -243,3 +243,34 @@ class Exits(Stuck):
 
     def get_outputs(self):
         return {"u_r": self.t}
+
+
+class SlowStart:
+    """A sampled source of ``u_r`` whose initialisation writes the file ``marker`` and then
+    takes ``hold_s`` seconds, so that a test can stop a run while it is initialising."""
+
+    sampled = True
+    inputs = ()
+    outputs = ("u_r",)
+
+    def __init__(self, marker: str, hold_s: float = 60.0):
+        self.marker, self.hold_s = marker, hold_s
+
+    def initialize(self, t0, step):
+        import time
+        from pathlib import Path
+
+        Path(self.marker).write_text("initialising\n")
+        time.sleep(self.hold_s)
+
+    def set_inputs(self, values):
+        pass
+
+    def do_step(self, t, h):
+        pass
+
+    def get_outputs(self):
+        return {"u_r": 1.0}
+
+    def terminate(self):
+        pass
