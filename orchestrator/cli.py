@@ -65,15 +65,32 @@ def _register_validate(sub) -> None:
     v.set_defaults(handler=_validate)
 
 
-def _parser() -> argparse.ArgumentParser:
+#: The engine's own commands, by name.
+_OWN = {"build-fmus": _register_build, "run": _register_run, "validate": _register_validate}
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The command ``argv`` names (its first word that is not an option), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; a plug-in's command is loaded only when it is the one asked for
+    (``command``), or for help (None, or a name that is not an engine command)."""
     p = argparse.ArgumentParser(
         prog="wmr-cosim",
-        description="FMI co-simulation of a differential-drive robot under adaptive fuzzy NMPC.")
+        description="FMI co-simulation: run scenarios, SSP systems and FMUs; the commands "
+                    "of installed packages besides.")
     p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for register in (_register_build, _register_run, _register_validate):
+    for register in _OWN.values():
         register(sub)
-    for ep in sorted(metadata.entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+    if command in _OWN:
+        return p
+    points = sorted(metadata.entry_points(group=COMMAND_GROUP), key=lambda e: e.name)
+    if any(ep.name == command for ep in points):
+        points = [ep for ep in points if ep.name == command]
+    for ep in points:
         try:
             ep.load()(sub)
         except Exception as exc:  # one broken plugin must not take the others down
@@ -90,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     the run, never its results; called from Python with ``argv``, it runs in this
     process (set ``WMR_COSIM_SUPERVISE=1`` to supervise there too).
     """
-    args = _parser().parse_args(argv)
+    args = _parser(_command_of(sys.argv[1:] if argv is None else argv)).parse_args(argv)
     debug = args.debug or os.environ.get("WMR_COSIM_DEBUG") == "1"
     supervise = (argv is None or os.environ.get("WMR_COSIM_SUPERVISE") == "1") and \
         os.environ.get("WMR_COSIM_SUPERVISE") != "0" and hasattr(os, "fork")
@@ -187,8 +204,7 @@ def run_command(args: argparse.Namespace, on_ready=None, progress_stream=None) -
     finally:
         _on_sigterm(previous)
     m = res.metrics
-    for key in ("mse_position", "mse_velocity", "max_abs_u", "wall_time_s",
-                "controller_step_ms_median", "controller_step_ms_p99"):
+    for key in res.summary:  # the analyses' keys, or the engine's own
         value = m.get(key)
         if isinstance(value, float):
             print(f"{key:26s} {value:.6g}")

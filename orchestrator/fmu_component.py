@@ -171,14 +171,14 @@ class FMUComponent:
         #: Why the FMU's terminate failed, when it did (see :meth:`terminate`).
         self.terminate_error: str | None = None
         self.retries = int(retries)
-        self._can_state = bool(info.flag(self.interface, "canGetAndSetFMUstate"))
-        self._variable_step = bool(info.flag(self.interface,
+        self.can_save_state = bool(info.flag(self.interface, "canGetAndSetFMUstate"))
+        self.variable_step = bool(info.flag(self.interface,
                                              "canHandleVariableCommunicationStepSize"))
-        if self.retries and not self._can_state:
+        if self.retries and not self.can_save_state:
             raise ScenarioError(source, f"{key}.retries", f"{info.name} cannot get and set "
                                 "its FMU state, which retrying a step needs; expected "
                                 "retries = 0")
-        if self.retries and not self._variable_step:
+        if self.retries and not self.variable_step:
             raise ScenarioError(source, f"{key}.retries", f"{info.name} declares "
                                 "canHandleVariableCommunicationStepSize = false, so a step "
                                 "cannot be redone in sub-steps; expected retries = 0")
@@ -746,7 +746,7 @@ class FMUComponent:
     def get_state(self):
         """Save the FMU state; None if the FMU cannot (or is integrated as model
         exchange, whose solver state is the master's)."""
-        if not self._can_state or self.model_exchange:
+        if not self.can_save_state or self.model_exchange:
             return None
         return self._backend.get_state()
 

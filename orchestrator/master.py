@@ -86,6 +86,7 @@ import numpy as np
 
 from .cores import usable_cores
 from .errors import ComponentError, ScenarioError, StopRequested
+from .manipulators import ScenarioEvents
 from .observers import Observer, picker
 from .system import System
 
@@ -147,8 +148,8 @@ class Master:
             spec = sc.components[cname]
             out_idx = [system.index[f"{cname}.{v}"] for v in system.outputs[cname]]
             srcs = system.sources[cname]
-            self._entries.append(_Entry(cname, comp, spec.ticks, spec.ticks * sc.base_step,
-                                        bool(getattr(comp, "sampled", False)), out_idx,
+            self._entries.append(_Entry(cname, comp, system.caps[cname], spec.ticks,
+                                        spec.ticks * sc.base_step, out_idx,
                                         [n for n, _ in srcs], [i for _, i in srcs],
                                         [system.kinds[i] for i in out_idx],
                                         system.feedthrough[cname]))
@@ -177,16 +178,10 @@ class Master:
         self._slope: dict[int, float] = {}
         if sc.step_control is not None:
             self._prepare_step_control()
-        by_name = {e.name: e for e in self._entries}
-        #: Scenario events by tick: [(entry, {name: value}, event)].
-        self._events: dict[int, list] = {}
-        for ev in sc.events:
-            per: dict[str, dict[str, Any]] = {}
-            for target, value in ev.values.items():
-                cname, _, var = target.partition(".")
-                per.setdefault(cname, {})[var] = value
-            for cname, vals in per.items():
-                self._events.setdefault(ev.tick, []).append((by_name[cname], vals, ev))
+        #: The scenario's [[events]]: a manipulator applied at the start of each tick.
+        self._scenario_events = ScenarioEvents(
+            sc.events, {e.name: e.cap.set_values for e in self._entries})
+        self._current: _Entry | None = None
 
     def _prepare_loops(self) -> list[_LoopPlan]:
         settings = self.scenario.loops
@@ -197,15 +192,14 @@ class Master:
         for lp in self.system.loops:
             members = [by_name[c] for c in lp.components]
             for e in members:
-                if not getattr(e.comp, "reread_after_set", True):
+                if not e.cap.reread_after_set:
                     raise ScenarioError(self.scenario.source, f"components.{e.name}",
                                         f"{e.name} is on the algebraic loop {lp.describe()}, "
                                         "and as an FMI 3.0 co-simulation FMU in Step Mode it "
                                         "cannot give new outputs for new inputs within one "
                                         "communication point; set simulation.loops = "
                                         '"delay" to break the loop with a one-step delay')
-                if e.sampled and not (callable(getattr(e.comp, "get_state", None))
-                                      and callable(getattr(e.comp, "set_state", None))):
+                if e.sampled and not e.cap.stateful:
                     raise ScenarioError(self.scenario.source, f"components.{e.name}",
                                         f"{e.name} is on the algebraic loop {lp.describe()} "
                                         "and is sampled, so iterating the loop repeats its "
@@ -223,9 +217,8 @@ class Master:
         # Co-simulation FMUs that can save their state (model-exchange FMUs control their
         # own integration error; Python components are not rolled back).
         ctl = [e for e in self._continuous
-               if getattr(e.comp, "model_exchange", None) is False
-               and bool(getattr(e.comp, "_can_state", False))]
-        refused = [e.name for e in ctl if getattr(e.comp, "_variable_step", True) is False]
+               if e.cap.model_exchange is False and e.cap.can_save_state]
+        refused = [e.name for e in ctl if not e.cap.variable_step]
         if refused:
             raise ScenarioError(sc.source, "simulation.step_control", f"{refused[0]} cannot "
                                 "take steps of other sizes (canHandleVariableCommunicationStep"
@@ -314,8 +307,8 @@ class Master:
                 self._iterate(plan, 0, t0, initial=True)
             for e in self._entries:
                 current = e
-                exit_init = getattr(e.comp, "exit_initialization", None)
-                if callable(exit_init):
+                exit_init = e.cap.exit_initialization
+                if exit_init is not None:
                     if beacon is not None:
                         beacon.mark(0, e.index)
                     exit_init()
@@ -348,8 +341,8 @@ class Master:
         for e in self._continuous:
             if e in self._controlled:
                 continue
-            job = getattr(e.comp, "native_job", None)
-            part = job() if callable(job) else None
+            job = e.cap.native_job
+            part = job() if job is not None else None
             if part is not None:
                 candidates.setdefault(e.ticks, []).append((e, part))
         if not candidates or stepper() is None:
@@ -444,125 +437,143 @@ class Master:
             raise
 
     def _tick(self, final: bool) -> None:
+        """One base step in the order of the module docstring, phase by phase; ``final``:
+        the stop time's row only (nothing integrates past it)."""
         n = self.n
         t = self.time_of(n)
-        gs = self._gauss_seidel
-        values = self.values
-        beacon = self.beacon
-        current = None
+        self._current = None  # the component being called, which a failure is blamed on
         try:
-            if n in self._events:
-                for e, vals, ev in self._events[n]:
-                    current = e
-                    setter = getattr(e.comp, "set_values", None) or e.comp.set_parameters
-                    setter(dict(vals))
-                    self.events.append({"time": t, "component": e.name, "kind":
-                                        "scenario_event", "message": f"events[{ev.index}] set "
-                                        + ", ".join(f"{k} = {v!r}" for k, v in vals.items())})
-                current = None
-            snapshot = values if gs or not self._sampled_read else list(values)
-            started: list[_Entry] = []  # steps running in the components' own processes
-            waiting: set[int] = set()  # the outputs they will publish
-            for e in self._sampled:
-                if n % e.ticks == 0:
-                    if started and gs and not waiting.isdisjoint(e.in_idx):
-                        for s in started:  # e reads what they are computing
-                            current = s
-                            s.comp.finish_step()
-                            self._publish(s, t)
-                        started, waiting = [], set()
-                    current = e
-                    if beacon is not None:
-                        beacon.mark(n, e.index)
-                    if e.in_loop:
-                        e.saved = e.comp.get_state()
-                    if e.in_idx:  # a source (a reference, a schedule) has nothing to read
-                        self._feed(e, snapshot)
-                    if e.parallel:
-                        if len(started) >= self._max_parallel:
-                            s = started.pop(0)  # as many in flight as workers allow
-                            current = s
-                            s.comp.finish_step()
-                            self._publish(s, t)
-                            waiting.difference_update(s.out_idx)
-                            current = e
-                        e.comp.start_step(t, e.step)
-                        started.append(e)
-                        waiting.update(e.out_idx)
-                    else:
-                        e.comp.do_step(t, e.step)
-                        self._publish(e, t)
-            for s in started:
-                current = s
-                s.comp.finish_step()
-                self._publish(s, t)
-            source = values if gs or not self._continuous_read else list(values)
-            for e in self._continuous:
-                if n % e.ticks == 0:
-                    current = e
-                    if beacon is not None:
-                        beacon.mark(n, e.index)
-                    if self._feed(e, source) and e.reread:
-                        self._publish(e, t)
-            current = None
+            self._scenario_events.apply(n, t, self.events)
+            self._sample(n, t)
+            self._feed_continuous(n, t)
             for plan in self._loops:
                 self._iterate(plan, n, t)
-            for o in self.observers:
-                o.record(n, t, values)
-            self.last_recorded = t
+            self._record(n, t)
             if final:
                 return
-            controlled = self._controlled
-            for e in self._stepped:
-                if n % e.ticks == 0:
-                    current = e
-                    if beacon is not None:
-                        beacon.mark(n, e.index)
-                    if e not in controlled:
-                        e.comp.do_step(t, e.step)
-                    self._pending.setdefault(n + e.ticks, []).append(e)
-            for batch in self._plans:
-                ticks, h, plan, entries = batch
-                if n % ticks == 0:
-                    current = entries[0]
-                    if beacon is not None:
-                        beacon.mark(n, entries[0].index)
-                    odd = plan.step(t, h)
-                    t_end = t + h
-                    for e in entries:
-                        e.comp.time = t_end
-                    if odd:
-                        for i, e in enumerate(entries):
-                            job = plan.job(i)
-                            if job.stage != 2:
-                                current = e
-                                e.comp.native_outcome(job, t, h)
-                    self._pending_batches.setdefault(n + ticks, []).append((batch, odd))
-            if controlled and n % controlled[0].ticks == 0:
-                current = controlled[0]
-                self._controlled_step(controlled, t, controlled[0].step, 0, first=True)
-            current = None
-            self.n = n + 1
-            t_next = self.time_of(self.n)
-            for e in self._pending.pop(self.n, ()):
-                current = e
-                self._publish(e, t_next)
-            for (_, _, plan, entries), odd in self._pending_batches.pop(self.n, ()):
-                if odd:  # a non-finite output among them: the usual check names it
-                    for e in entries:
-                        current = e
-                        self._publish(e, t_next, e.batched)
-                plan.publish(values)
-            if beacon is not None:
-                beacon.clear()
+            self._integrate(n, t)
+            self._advance(n)
         except StopRequested as exc:
-            exc.entry = current
+            exc.entry = self._current
             raise
         except ComponentError:
             raise
         except (Exception, SystemExit) as exc:  # a component's sys.exit() ends its run only
-            name = current.name if current is not None else "master"
-            raise ComponentError(name, t, _what(exc)) from exc
+            e = self._current
+            raise ComponentError(e.name if e is not None else "master", t, _what(exc)) from exc
+
+    def _call(self, e: _Entry, n: int) -> None:
+        """``e`` is about to be called at tick ``n`` (a failure is blamed on it)."""
+        self._current = e
+        if self.beacon is not None:
+            self.beacon.mark(n, e.index)
+
+    def _sample(self, n: int, t: float) -> None:
+        """Phase 1: the sampled components due at ``t``, in scenario order; those in
+        processes of their own step in parallel until someone reads their outputs."""
+        gs = self._gauss_seidel
+        values = self.values
+        snapshot = values if gs or not self._sampled_read else list(values)
+        started: list[_Entry] = []  # steps running in the components' own processes
+        waiting: set[int] = set()  # the outputs they will publish
+        for e in self._sampled:
+            if n % e.ticks:
+                continue
+            if started and gs and not waiting.isdisjoint(e.in_idx):
+                for s in started:  # e reads what they are computing
+                    self._finish(s, t)
+                started, waiting = [], set()
+            self._call(e, n)
+            if e.in_loop:
+                e.saved = e.comp.get_state()
+            if e.in_idx:  # a source (a reference, a schedule) has nothing to read
+                self._feed(e, snapshot)
+            if e.parallel:
+                if len(started) >= self._max_parallel:
+                    s = started.pop(0)  # as many in flight as workers allow
+                    self._finish(s, t)
+                    waiting.difference_update(s.out_idx)
+                    self._current = e
+                e.comp.start_step(t, e.step)
+                started.append(e)
+                waiting.update(e.out_idx)
+            else:
+                e.comp.do_step(t, e.step)
+                self._publish(e, t)
+        for s in started:
+            self._finish(s, t)
+
+    def _finish(self, e: _Entry, t: float) -> None:
+        """Collect the step ``e`` runs in its own process and publish its outputs."""
+        self._current = e
+        e.comp.finish_step()
+        self._publish(e, t)
+
+    def _feed_continuous(self, n: int, t: float) -> None:
+        """Phase 2: the continuous components due at ``t`` get their inputs; outputs with
+        direct feedthrough of a changed input are read again."""
+        values = self.values
+        source = values if self._gauss_seidel or not self._continuous_read else list(values)
+        for e in self._continuous:
+            if n % e.ticks == 0:
+                self._call(e, n)
+                if self._feed(e, source) and e.reread:
+                    self._publish(e, t)
+        self._current = None
+
+    def _record(self, n: int, t: float) -> None:
+        """Phase 4: the row of ``t`` to every observer."""
+        values = self.values
+        for o in self.observers:
+            o.record(n, t, values)
+        self.last_recorded = t
+
+    def _integrate(self, n: int, t: float) -> None:
+        """Phase 5: the continuous components due at ``t`` integrate to ``t + H``: one by
+        one, in the C batch stepper's groups, or as the step-controlled set."""
+        controlled = self._controlled
+        for e in self._stepped:
+            if n % e.ticks == 0:
+                self._call(e, n)
+                if e not in controlled:
+                    e.comp.do_step(t, e.step)
+                self._pending.setdefault(n + e.ticks, []).append(e)
+        for batch in self._plans:
+            ticks, h, plan, entries = batch
+            if n % ticks == 0:
+                self._call(entries[0], n)
+                odd = plan.step(t, h)
+                t_end = t + h
+                for e in entries:
+                    e.comp.time = t_end
+                if odd:
+                    for i, e in enumerate(entries):
+                        job = plan.job(i)
+                        if job.stage != 2:
+                            self._current = e
+                            e.comp.native_outcome(job, t, h)
+                self._pending_batches.setdefault(n + ticks, []).append((batch, odd))
+        if controlled and n % controlled[0].ticks == 0:
+            self._current = controlled[0]
+            self._controlled_step(controlled, t, controlled[0].step, 0, first=True)
+        self._current = None
+
+    def _advance(self, n: int) -> None:
+        """Phase 6: the clock moves to tick ``n + 1``; outputs computed for that time are
+        published."""
+        self.n = n + 1
+        t_next = self.time_of(self.n)
+        for e in self._pending.pop(self.n, ()):
+            self._current = e
+            self._publish(e, t_next)
+        for (_, _, plan, entries), odd in self._pending_batches.pop(self.n, ()):
+            if odd:  # a non-finite output among them: the usual check names it
+                for e in entries:
+                    self._current = e
+                    self._publish(e, t_next, e.batched)
+            plan.publish(self.values)
+        if self.beacon is not None:
+            self.beacon.clear()
 
     def _controlled_step(self, entries: list[_Entry], t0: float, h: float, depth: int,
                          first: bool = False) -> None:
@@ -791,18 +802,20 @@ class _Entry:
     """One component as the master drives it: its timing, bus positions and bound
     exchange functions."""
 
-    __slots__ = ("name", "comp", "ticks", "step", "sampled", "out_idx", "in_names", "in_idx",
+    __slots__ = ("name", "comp", "cap", "ticks", "step", "sampled", "out_idx", "in_names",
+                 "in_idx",
                  "read", "write", "kinds", "all_real", "holds_inputs", "last_in", "reread",
                  "in_loop", "saved", "feedthrough", "index", "batched", "parallel",
                  "out_slice", "n_out", "take_in")
 
-    def __init__(self, name, comp, ticks, step, sampled, out_idx, in_names, in_idx, kinds,
+    def __init__(self, name, comp, cap, ticks, step, out_idx, in_names, in_idx, kinds,
                  feedthrough):
         self.name = name
         self.comp = comp
+        self.cap = cap
         self.ticks = ticks
         self.step = step
-        self.sampled = sampled
+        self.sampled = cap.sampled
         self.out_idx = out_idx
         self.n_out = len(out_idx)
         #: The outputs' bus positions as a slice when they are contiguous (a component's
@@ -818,17 +831,17 @@ class _Entry:
         self.all_real = all(k == "real" for k in kinds)
         self.feedthrough = feedthrough
         # FMUs keep their inputs between calls, so unchanged inputs need no call.
-        self.holds_inputs = bool(getattr(comp, "holds_inputs", False))
+        self.holds_inputs = cap.holds_inputs
         self.last_in = None
         connected = set(in_names)
         # Outputs that depend directly on a connected input are read again when it changes
         # (where the component allows reading after setting within one instant).
         self.reread = any(connected & set(deps) for deps in feedthrough.values()) and \
-            bool(getattr(comp, "reread_after_set", True))
+            cap.reread_after_set
         self.in_loop = False
         self.saved = None
         #: the component steps in a process of its own: started, then collected
-        self.parallel = callable(getattr(comp, "start_step", None))
+        self.parallel = cap.parallel
         #: None, or how to read the outputs the C batch stepper fetched after its step
         #: (the outputs after a later set of inputs are read from the FMU as usual)
         self.batched = None
@@ -843,15 +856,15 @@ class _Entry:
         component goes through ``get_outputs()`` and ``set_inputs(dict)``.
         """
         comp = self.comp
-        fast_read = getattr(comp, "get_output_values", None)
-        if callable(fast_read):
+        fast_read = self.cap.output_values
+        if fast_read is not None:
             self.read = fast_read
         else:
             names = tuple(comp.outputs)
             get, pick = comp.get_outputs, picker(names)
             self.read = lambda: pick(get())
-        setter = getattr(comp, "input_setter", None)
-        if callable(setter) and self.in_names:
+        setter = self.cap.input_setter
+        if setter is not None and self.in_names:
             self.write = setter(tuple(self.in_names))
         else:
             names_in, set_inputs = tuple(self.in_names), comp.set_inputs

@@ -16,8 +16,7 @@ unless an observer is asked to keep everything:
   results), up to a row limit fixed before the run.
 - :class:`PlotBuffer` keeps a thinned copy (at most ``max_rows`` rows, evenly spaced)
   for the plots.
-- :class:`orchestrator.metrics.TrackingMetrics` accumulates the metrics on the
-  controller's grid.
+- analyses (:mod:`orchestrator.analyses`) accumulate a domain's metrics.
 
 Results are read from these objects, never from the files they wrote.
 """
@@ -273,7 +272,7 @@ class MemoryRecorder:
 
 
 class PlotBuffer:
-    """A thinned copy of some real signals for plots: at most ``max_rows`` rows.
+    """A thinned copy of some numeric signals for plots: at most ``max_rows`` rows.
 
     When full, every second kept row is dropped and the stride doubles, so the kept
     rows stay evenly spaced over the whole run and memory stays bounded however long
@@ -282,7 +281,8 @@ class PlotBuffer:
     Parameters
     ----------
     columns : sequence of str
-        Signals to keep (missing or non-real ones are ignored).
+        Signals to keep (missing ones and strings are ignored; integers and booleans are
+        kept as floats).
     max_rows : int
         At most this many rows (>= 2).
     """
@@ -300,9 +300,10 @@ class PlotBuffer:
         self._last: tuple[float, ...] | None = None
 
     def start(self, signals: Sequence[str], kinds: Sequence[str], t0: float) -> None:
-        """Choose the columns that exist and are real."""
+        """Choose the columns that exist and are numeric."""
         index = {s: i for i, s in enumerate(signals)}
-        self.names = [c for c in self.wanted if c in index and kinds[index[c]] == "real"]
+        self.names = [c for c in self.wanted
+                      if c in index and kinds[index[c]] in ("real", "integer", "boolean")]
         self._idx = [index[c] for c in self.names]
         self._take = picker(self._idx)
 

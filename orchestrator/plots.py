@@ -1,20 +1,23 @@
-"""PNG plots of a run: trajectory, velocities and voltages (matplotlib, no display)."""
+"""PNG plots of any run: each recorded output against time, a panel per component.
+
+Plots that mean something in a domain (a robot's trajectory) come from analyses
+(:mod:`orchestrator.analyses`); :func:`pyplot` and :func:`save_figure` serve them too.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_columns", "plot_run", "pyplot", "save_figure"]
+__all__ = ["MAX_LINES", "MAX_PANELS", "plot_signals", "pyplot", "save_figure",
+           "signals_to_plot"]
 
-
-def plot_columns(plant: str = "plant", reference: str = "reference",
-                 controller: str = "controller") -> list[str]:
-    """The signals :func:`plot_run` draws, for the thinned buffer that feeds it."""
-    return [f"{plant}.{v}" for v in ("x", "y", "v", "omega")] + \
-        [f"{reference}.{v}" for v in ("x", "y", "v", "omega")] + \
-        [f"{controller}.{v}" for v in ("u_r", "u_l")]
+#: Panels (components) in ``signals.png`` at the most; the title says when some are left.
+MAX_PANELS = 12
+#: Lines in one panel at the most; its legend says when some are left.
+MAX_LINES = 10
 
 
 def pyplot():
@@ -27,83 +30,6 @@ def pyplot():
     return plt
 
 
-def plot_run(time: np.ndarray, signals: dict[str, np.ndarray], out_dir: Path, *,
-             plant: str = "plant", reference: str = "reference", controller: str = "controller",
-             u_bounds: tuple[float, float] | None = (-12.0, 12.0), title: str = "") -> list[Path]:
-    """Write ``trajectory.png``, ``velocities.png`` and ``voltages.png`` where the signals exist.
-
-    Parameters
-    ----------
-    time : ndarray, shape (n,)
-        Seconds.
-    signals : dict of str to ndarray
-        Recorded columns ``component.variable``.
-    out_dir : Path
-    plant, reference, controller : str
-        Component names to read ``x, y, v, omega`` and ``u_r, u_l`` from.
-    u_bounds : (float, float) or None
-        Voltage bounds (V) drawn as dashed lines.
-
-    Returns
-    -------
-    list of Path
-        The files written.
-    """
-    plt = pyplot()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-
-    def get(c, v):
-        return signals.get(f"{c}.{v}")
-
-    if get(plant, "x") is not None and get(plant, "y") is not None:
-        fig, ax = plt.subplots(figsize=(6, 6))
-        if get(reference, "x") is not None and get(reference, "y") is not None:
-            ax.plot(get(reference, "x"), get(reference, "y"), "k--", lw=1.2, label="desired")
-        ax.plot(get(plant, "x"), get(plant, "y"), "C0", lw=1.5, label="actual")
-        ax.plot(get(plant, "x")[:1], get(plant, "y")[:1], "C0o", label="start")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        ax.set_title(title or "Trajectory")
-        written.append(save_figure(fig, out_dir / "trajectory.png"))
-
-    if get(plant, "v") is not None:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-        for ax, var, unit in zip(axes, ("v", "omega"), ("m/s", "rad/s")):
-            if get(plant, var) is None:
-                continue
-            if get(reference, var) is not None:
-                ax.plot(time, get(reference, var), "k--", lw=1.2, label="desired")
-            ax.plot(time, get(plant, var), "C0", lw=1.2, label="actual")
-            ax.set_ylabel(f"{var} ({unit})")
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="best")
-        axes[-1].set_xlabel("time (s)")
-        axes[0].set_title(title or "Velocities")
-        written.append(save_figure(fig, out_dir / "velocities.png"))
-
-    if get(controller, "u_r") is not None:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-        for ax, var, label in zip(axes, ("u_r", "u_l"), ("right wheel", "left wheel")):
-            if get(controller, var) is None:
-                continue
-            ax.step(time, get(controller, var), "C1", where="post", lw=1.0, label=label)
-            if u_bounds is not None:
-                for b in u_bounds:
-                    ax.axhline(b, color="r", ls=":", lw=1.0)
-            ax.set_ylabel(f"{var} (V)")
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="best")
-        axes[-1].set_xlabel("time (s)")
-        axes[0].set_title(title or "Motor voltages")
-        written.append(save_figure(fig, out_dir / "voltages.png"))
-    return written
-
-
 def save_figure(fig, path: Path) -> Path:
     """Lay out, save as PNG and close ``fig``; return ``path``."""
     plt = pyplot()
@@ -111,3 +37,65 @@ def save_figure(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _panels(names: Sequence[str]) -> dict[str, list[str]]:
+    panels: dict[str, list[str]] = {}
+    for name in names:
+        component = name.split(".", 1)[0]
+        panels.setdefault(component, []).append(name)
+    return panels
+
+
+def signals_to_plot(signals: Sequence[str], kinds: Sequence[str]) -> list[str]:
+    """The signals :func:`plot_signals` draws: numeric ones (real, integer, boolean),
+    at most :data:`MAX_LINES` of each of the first :data:`MAX_PANELS` components."""
+    numeric = [s for s, k in zip(signals, kinds) if k in ("real", "integer", "boolean")]
+    panels = _panels(numeric)
+    return [s for comp in list(panels)[:MAX_PANELS] for s in panels[comp][:MAX_LINES]]
+
+
+def plot_signals(time: np.ndarray, signals: Mapping[str, np.ndarray], out_dir: Path,
+                 title: str = "", total: Mapping[str, int] | None = None) -> list[Path]:
+    """Write ``signals.png``: one panel per component, its signals against time.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Seconds.
+    signals : mapping of str to ndarray, each shape (n,)
+        ``component.variable`` columns (as :func:`signals_to_plot` chose them).
+    out_dir : Path
+    title : str
+        The figure's title (the scenario's name).
+    total : mapping of str to int, optional
+        Each component's number of numeric recorded signals, so that a panel says how
+        many it leaves out.
+
+    Returns
+    -------
+    list of Path
+        ``[out_dir / "signals.png"]``, or ``[]`` when there is nothing to draw.
+    """
+    panels = _panels([s for s in signals if len(signals[s]) == len(time)])
+    if not panels or len(time) < 2:
+        return []
+    plt = pyplot()
+    n = len(panels)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.2 + 2.1 * n), sharex=True, squeeze=False)
+    for ax, (component, names) in zip(axes[:, 0], panels.items()):
+        for name in names:
+            values = np.asarray(signals[name], dtype=float)
+            ax.plot(time, values, lw=1.1, label=name.split(".", 1)[1])
+        shown = len(names)
+        left = (total or {}).get(component, shown) - shown
+        ax.set_ylabel(component)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small",
+                  title=f"{left} more not shown" if left > 0 else None,
+                  title_fontsize="x-small")
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].set_title(title or "Recorded outputs")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [save_figure(fig, out_dir / "signals.png")]

@@ -27,15 +27,12 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     [limits]                          # optional
     fmu_extract_mb = 1024             # largest uncompressed size of an FMU
 
-    [metrics]                         # optional: which components the metrics read
-    plant = "plant"
-    reference = "reference"
-    controller = "controller"
-    u_limit = 12.0                    # V, for the saturation metric
-    windows = { onset = 5.0 }         # further metric windows from these times
+    [metrics]                         # a table of an installed analysis: checked by it
+    plant = "plant"                   # (this one: wmr_experiments.tracking, the robot's
+    u_limit = 12.0                    # tracking metrics and plots)
 
     [components.plant]
-    fmu = "wmr"                       # a built-in FMU name or a path to any .fmu
+    fmu = "wmr"                       # a named FMU (orchestrator.fmi.builtins) or a path
     step = 0.02                       # s, an integer multiple of base_step
     parameters = { m_c = 36.0 }       # set before initialisation mode
     map = { x = "pos_x" }             # optional: our name = the FMU's variable name
@@ -76,8 +73,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from .analyses import check_tables, context_of, table_names
 from .checks import (
-    bare_name,
     boolean,
     dotted,
     fits_64_bits,
@@ -107,8 +104,10 @@ __all__ = ["ComponentSpec", "LoopSettings", "SCENARIO_GROUP", "Scenario", "Scena
 #: Entry-point group of the packages whose scenario folders ``run NAME`` searches.
 SCENARIO_GROUP = "wmr_cosim.scenarios"
 
-TOP_KEYS = {"name", "description", "simulation", "components", "connections", "metrics",
-            "shared", "limits", "events"}
+#: The engine's own top-level keys; installed analyses add tables of their own
+#: (orchestrator.analyses: ``[metrics]`` is the robot's).
+TOP_KEYS = {"name", "description", "simulation", "components", "connections", "shared",
+            "limits", "events"}
 SIMULATION_KEYS = {"stop_time", "base_step", "start_time", "algorithm", "settle_time", "order",
                    "loops", "loop_tolerance", "loop_max_iterations", "loop_relaxation",
                    "step_control", "workers"}
@@ -121,8 +120,6 @@ LIMIT_KEYS = set(LIMITS)
 LOOP_MODES = ("iterate", "delay", "error")
 INTERFACES = ("co-simulation", "model-exchange")
 MAX_RETRIES = 10
-METRIC_KEYS = {"plant", "reference", "controller", "u_limit", "windows"}
-METRIC_ROLES = ("plant", "reference", "controller")
 ALGORITHMS = ("gauss-seidel", "jacobi")
 # Steps must be integer multiples of the base step up to this relative slack, because
 # decimal step sizes such as 0.1 / 0.02 are not exact in binary floating point.
@@ -248,12 +245,9 @@ class Scenario:
     components : dict[str, ComponentSpec]
     connections : list[tuple[str, str, str, str]]
         ``(from_component, from_variable, to_component, to_variable)``.
-    metrics : dict[str, str]
-        Roles ``plant``, ``reference``, ``controller`` -> component names.
-    metric_windows : dict[str, float]
-        Further metric windows: name -> start time (s).
-    u_limit : float or None
-        Voltage bound (V) for the saturation metric.
+    analyses : dict
+        The tables of installed analyses (``[metrics]``...), as read; each was checked by
+        its analysis (:mod:`orchestrator.analyses`).
     loops : LoopSettings
     step_control : StepControl or None
         Error-controlled communication steps, or None (fixed steps).
@@ -284,10 +278,8 @@ class Scenario:
     order: list[str]
     components: dict[str, ComponentSpec]
     connections: list[tuple[str, str, str, str]]
-    metrics: dict[str, str]
     data: dict[str, Any]
-    metric_windows: dict[str, float] = field(default_factory=dict)
-    u_limit: float | None = None
+    analyses: dict[str, Any] = field(default_factory=dict)
     loops: LoopSettings = field(default_factory=LoopSettings)
     step_control: StepControl | None = None
     events: list[ScenarioEvent] = field(default_factory=list)
@@ -478,10 +470,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     Each part of the file is checked by a function of its own, in this order (the first
     problem found is the one reported): the top-level keys, ``[simulation]``'s keys, the
     component tables, the times, the run's settings, each component, the exchange
-    order, ``connections``, ``[[events]]``, ``[metrics]``, ``[shared]``, ``[limits]``.
+    order, ``connections``, ``[[events]]``, ``[shared]``, ``[limits]``, and last the
+    tables of installed analyses (:mod:`orchestrator.analyses`), each by its analysis.
     """
     table(source, "", data)
-    unknown_keys(source, "", data, TOP_KEYS)
+    analysis_tables = table_names()
+    unknown_keys(source, "", data, TOP_KEYS | analysis_tables)
     name = _name(source, data)
     sim = _simulation_table(source, data)
     raw_specs = _component_tables(source, data)
@@ -494,17 +488,19 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     connections = _connections(source, data.get("connections", []), components)
     events = _events(source, data.get("events", []), components, times.start_time,
                      times.stop_time, times.base_step, times.n_ticks)
-    metric_fields = _metrics(source, data, components)
     shared = _shared(source, data, components)
     limits = scenario_limits(source, table(source, "limits", data.get("limits", {})))
     extract_limit = None
     if "fmu_extract_mb" in limits:
         extract_limit = int(limits["fmu_extract_mb"] * 2**20)
-    return Scenario(
+    scenario = Scenario(
         name=name, source=source, **times._asdict(), **settings, order=order,
-        components=components, connections=connections, data=data, **metric_fields,
+        components=components, connections=connections, data=data,
+        analyses={k: data[k] for k in sorted(analysis_tables) if k in data},
         shared=shared, extract_limit_bytes=extract_limit, limits=limits, events=events,
     )
+    check_tables(scenario.analyses, context_of(scenario, frozenset(TOP_KEYS)))
+    return scenario
 
 
 class _Times(NamedTuple):
@@ -613,33 +609,6 @@ def _order(source: str, sim: dict[str, Any], components: dict[str, ComponentSpec
                             f"component once, i.e. a permutation of {list(components)}, "
                             f"got {short(order)}")
     return list(order)
-
-
-def _metrics(source: str, data: dict[str, Any], components: dict[str, ComponentSpec]
-             ) -> dict[str, Any]:
-    """``[metrics]``: the roles' components, ``u_limit`` and the windows, as
-    :class:`Scenario` fields."""
-    metrics_raw = table(source, "metrics", data.get("metrics", {}))
-    unknown_keys(source, "metrics", metrics_raw, METRIC_KEYS, _top_key_hint)
-    metrics = {role: role for role in METRIC_ROLES}
-    for role in METRIC_ROLES:
-        if role not in metrics_raw:
-            continue
-        cname = metrics_raw[role]
-        if not isinstance(cname, str) or cname not in components:
-            raise ScenarioError(source, f"metrics.{role}", f"names no component; expected one "
-                                f"of {list(components)}, got {cname!r}")
-        metrics[role] = cname
-    u_limit = None
-    if "u_limit" in metrics_raw:
-        u_limit = number(source, "metrics.u_limit", metrics_raw["u_limit"], positive=True)
-    windows_raw = table(source, "metrics.windows", metrics_raw.get("windows", {}))
-    windows = {}
-    for wname, wstart in windows_raw.items():
-        key = dotted("metrics.windows", wname)
-        bare_name(source, key, wname, "a window name", "a suffix of the metric names")
-        windows[wname] = number(source, key, wstart, nonnegative=True)
-    return {"metrics": metrics, "u_limit": u_limit, "metric_windows": windows}
 
 
 def _shared(source: str, data: dict[str, Any], components: dict[str, ComponentSpec]

@@ -25,10 +25,11 @@ from typing import Any
 import numpy as np
 
 from . import blas, child
+from .analyses import Analysis, context_of, make_analyses
 from .errors import ComponentError, ScenarioError
 from .fmi.backend import keep_cwd
 from .master import Master
-from .metrics import TrackingMetrics, jsonable
+from .metrics import jsonable
 from .observers import CsvWriter, MemoryRecorder, PlotBuffer
 from .outdir import (
     OutputLock,
@@ -73,6 +74,8 @@ class Results:
     #: ``(time, signals)`` of the thinned plot buffer (at most a few thousand evenly
     #: spaced rows of the plotted signals), None when the run made no plots.
     plot_data: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
+    #: The metric keys the command line prints after the run, in order.
+    summary: tuple[str, ...] = ("wall_time_s", "real_time_factor")
 
     def __getitem__(self, signal: str) -> np.ndarray:
         try:
@@ -175,24 +178,22 @@ class Simulation:
             self._guard.release()
 
     def _observers(self, keep: bool) -> dict[str, object]:
-        """The observers of this run: metrics always; the CSV, the plot buffer and the
-        in-memory rows as asked."""
+        """The observers of this run: the scenario's analyses; the CSV, the plot buffer
+        and the in-memory rows as asked."""
         sc, system = self.scenario, self.system
-        roles = sc.metrics
-        ctrl = sc.components.get(roles["controller"])
-        obs: dict[str, object] = {"metrics": TrackingMetrics(
-            roles["plant"], roles["reference"], roles["controller"],
-            sample_ticks=ctrl.ticks if ctrl else 1,
-            sample_step=ctrl.step if ctrl else sc.base_step,
-            settle_time=sc.settle_time, windows=sc.metric_windows, u_limit=sc.u_limit)}
+        self.analyses: dict[str, Analysis] = make_analyses(sc.analyses, context_of(sc))
+        obs: dict[str, object] = {f"analysis:{k}": a for k, a in self.analyses.items()}
         recorded = system.recorded_signals
         if self.out_dir is not None:
             obs["csv"] = CsvWriter(self.out_dir / "signals.csv", recorded)
             if self.plots:
-                from .plots import plot_columns
+                from .plots import signals_to_plot
 
-                obs["plots"] = PlotBuffer(plot_columns(roles["plant"], roles["reference"],
-                                                       roles["controller"]))
+                kinds = [system.kind_of(s) for s in recorded]
+                wanted = dict.fromkeys(signals_to_plot(recorded, kinds))
+                for a in self.analyses.values():
+                    wanted.update(dict.fromkeys(a.plot_signals))
+                obs["plots"] = PlotBuffer(list(wanted))
         if keep:
             obs["memory"] = MemoryRecorder(sc.n_ticks + 1, recorded)
         return obs
@@ -305,22 +306,20 @@ class Simulation:
         else:
             time, signals = np.zeros(0), {}
         events = m.all_events()
-        roles = sc.metrics
         metrics: dict[str, Any] = {}
-        try:
-            metrics.update(self.observers["metrics"].result())
-        except Exception as exc:  # the results on disk matter more than a statistic
-            metrics["metrics_error"] = f"{type(exc).__name__}: {exc}"
+        for name, analysis in self.analyses.items():
+            try:
+                metrics.update(analysis.result(m))
+            except Exception as exc:  # the results on disk matter more than a statistic
+                metrics["metrics_error"] = f"[{name}]: {type(exc).__name__}: {exc}"
         metrics["settle_time"] = sc.settle_time
         metrics["wall_time_s"] = m.wall_time
         start = sc.start_time
         end = m.last_recorded if m.last_recorded is not None else start
         metrics["simulated_time_s"] = end - start
         metrics["real_time_factor"] = (end - start) / m.wall_time if m.wall_time > 0 else None
-        st = m.step_times(roles["controller"])
-        metrics["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size else None
-        metrics["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) \
-            if st.size else None
+        metrics["ticks"] = m.n
+        metrics["step_ms"] = _step_ms(m, self.system.components)
         metrics["events"] = events
         metrics["scenario"] = sc.name
         metrics["stop_time"] = sc.stop_time
@@ -336,9 +335,11 @@ class Simulation:
             "component": stop.component, "time": stop.time, "message": stop.message}
         metrics = jsonable(metrics)
         buffer = self.observers.get("plots")
+        summary = tuple(k for a in self.analyses.values() for k in a.summary)
         res = Results(time=time, signals=signals, metrics=metrics,
                       error=metrics["error"], out_dir=self.out_dir,
-                      plot_data=buffer.arrays() if buffer is not None else None)
+                      plot_data=buffer.arrays() if buffer is not None else None,
+                      **({"summary": tuple(dict.fromkeys(summary))} if summary else {}))
         if self.out_dir is not None:
             try:
                 res.files = self._write(res)
@@ -377,21 +378,47 @@ class Simulation:
                           f"{res.error}") from None
         files.append(out / "metrics.json")
         if res.plot_data is not None:
-            from .plots import plot_run
+            files += self._plot(res, out)
+        return files
 
-            time, signals = res.plot_data
-            roles = self.scenario.metrics
+    def _plot(self, res: Results, out: Path) -> list[Path]:
+        """Every analysis' plots, then ``signals.png``; a failed plot is an event."""
+        from .plots import plot_signals
+
+        time, signals = res.plot_data
+        if len(time) < 2:
+            return []
+        title = self.scenario.name
+        recorded = self.system.recorded_signals
+        total: dict[str, int] = {}
+        for s in recorded:
+            if self.system.kind_of(s) != "string":
+                total[s.split(".", 1)[0]] = total.get(s.split(".", 1)[0], 0) + 1
+        generic = {s: signals[s] for s in signals if s in set(recorded)}
+        makers = [(name, lambda a=a: a.plot(time, signals, out, title))
+                  for name, a in self.analyses.items()]
+        makers.append(("signals", lambda: plot_signals(time, generic, out, title, total)))
+        files: list[Path] = []
+        for _name, make in makers:
             try:
-                if len(time) > 1:
-                    files += plot_run(time, signals, out, plant=roles["plant"],
-                                      reference=roles["reference"],
-                                      controller=roles["controller"], title=self.scenario.name)
+                files += make()
             except Exception as exc:  # a plot is not worth the results already written
                 res.metrics["events"].append({
                     "time": res.metrics["end_time"], "component": "master",
                     "kind": "plot_failed", "message": f"{type(exc).__name__}: {exc}"})
-                write_json_atomic(out / "metrics.json", res.metrics)
+                write_json_atomic(self.out_dir / "metrics.json", res.metrics)
         return files
+
+
+def _step_ms(master: Master, components) -> dict[str, dict[str, float]]:
+    """Median and 99th percentile of each component's measured step times (ms)."""
+    out = {}
+    for name in components:
+        st = master.step_times(name)
+        if st.size:
+            out[name] = {"median": float(np.median(st) * 1e3),
+                         "p99": float(np.percentile(st, 99) * 1e3)}
+    return out
 
 
 def run_scenario(path: str | Path, out_dir: str | Path | None = None,

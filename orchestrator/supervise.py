@@ -251,7 +251,8 @@ def _write_recovered(out: Path, args, message: str, t: float, component: str,
                      interrupted: bool) -> None:
     """``metrics.json`` after a crash: the metrics over the rows on disk (the worker's
     observers are gone), ``completed = false`` and the reason."""
-    from .metrics import TrackingMetrics, jsonable
+    from .analyses import context_of, make_analyses
+    from .metrics import jsonable
     from .observers import read_signals_csv
     from .outdir import LOCK_NAME, write_json_atomic
     from .scenario import load_scenario
@@ -259,15 +260,10 @@ def _write_recovered(out: Path, args, message: str, t: float, component: str,
     sc = load_scenario(args.scenario, args.overrides)
     time_, signals = read_signals_csv(out / "signals.csv") if (out / "signals.csv").exists() \
         else ([], {})
-    roles = sc.metrics
-    ctrl = sc.components.get(roles["controller"])
-    metrics_obs = TrackingMetrics(roles["plant"], roles["reference"], roles["controller"],
-                                  sample_ticks=ctrl.ticks if ctrl else 1,
-                                  sample_step=ctrl.step if ctrl else sc.base_step,
-                                  settle_time=sc.settle_time, windows=sc.metric_windows,
-                                  u_limit=sc.u_limit)
+    analyses = list(make_analyses(sc.analyses, context_of(sc)).values())
     names = list(signals)
-    metrics_obs.start(names, ["real"] * len(names), sc.start_time)
+    for a in analyses:
+        a.start(names, ["real"] * len(names), sc.start_time)
     cols = [signals[c] for c in names]
     for k in range(len(time_)):
         row = []
@@ -276,8 +272,11 @@ def _write_recovered(out: Path, args, message: str, t: float, component: str,
             row.append(float(v) if isinstance(v, (int, float)) or hasattr(v, "dtype") and
                        v.dtype.kind in "fiub" else 0.0)
         n = round((float(time_[k]) - sc.start_time) / sc.base_step)
-        metrics_obs.record(n, float(time_[k]), row)
-    m: dict[str, Any] = dict(metrics_obs.result())
+        for a in analyses:
+            a.record(n, float(time_[k]), row)
+    m: dict[str, Any] = {}
+    for a in analyses:
+        m.update(a.result(None))
     end = float(time_[-1]) if len(time_) else sc.start_time
     kind = "interrupted" if interrupted else "error"
     m.update({"settle_time": sc.settle_time, "scenario": sc.name, "stop_time": sc.stop_time,

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .component import Capabilities, capabilities, join
 from .errors import ScenarioError
 from .fmi.builtins import is_builtin, resolve_fmu
 from .fmu_component import FMUComponent
@@ -91,6 +92,9 @@ class System:
     sources: dict[str, list[tuple[str, int]]] = field(default_factory=dict)
     outputs: dict[str, list[str]] = field(default_factory=dict)
     recorded: list[int] = field(default_factory=list)
+    #: What each component offers beyond the interface, read once
+    #: (:func:`orchestrator.component.capabilities`).
+    caps: dict[str, Capabilities] = field(default_factory=dict)
     feedthrough: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
     loops: list[Loop] = field(default_factory=list)
     me_groups: list[Any] = field(default_factory=list)
@@ -99,6 +103,11 @@ class System:
     def recorded_signals(self) -> list[str]:
         """Names of the recorded signals: the columns of ``signals.csv`` after ``time``."""
         return [self.signals[i] for i in self.recorded]
+
+    def kind_of(self, signal: str) -> str:
+        """The value kind of a signal on the bus (``real``, ``integer``, ``boolean``,
+        ``string``)."""
+        return self.kinds[self.index[signal]]
 
     def terminate(self) -> list[tuple[str, str]]:
         """Terminate every component; a failure does not keep the others from it.
@@ -173,12 +182,11 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
                                                          cname, src, allow_modules,
                                                          scenario.shared)
         for comp in built.values():  # components building in their own processes
-            ready = getattr(comp, "ready", None)
-            if callable(ready):
-                ready()
+            join(comp)
+        caps = {cname: capabilities(comp) for cname, comp in built.items()}
         _check_once_per_process(scenario, built)
-        _check_shared_facts(scenario, built)
-        system = System(scenario=scenario, components=built)
+        _check_shared_facts(scenario, built, caps)
+        system = System(scenario=scenario, components=built, caps=caps)
         _wire(system)
         system.loops = find_loops(system)
         system.me_groups = me_groups(system)
@@ -226,7 +234,7 @@ def _check_events(system: System) -> None:
                 "_", "").isalnum() else f"events[{ev.index}].set"
             if isinstance(comp, FMUComponent):
                 problem = comp.settable_problem(var, value, connected[cname])
-            elif not callable(getattr(comp, "set_parameters", None)):
+            elif system.caps[cname].set_values is None:
                 problem = (f"{cname} ({type(comp).__name__}) cannot change parameters during "
                            "a run: it has no set_parameters(dict) method")
             else:
@@ -235,7 +243,8 @@ def _check_events(system: System) -> None:
                 raise ScenarioError(sc.source, key, problem)
 
 
-def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
+def _check_shared_facts(scenario: Scenario, built: dict[str, Any],
+                        caps: dict[str, Capabilities]) -> None:
     """Facts that components must agree on (each lists its own in ``shared_facts``, e.g.
     the reference trajectory of a controller and of the reference component): a
     component that was not told the fact (it holds its default) and another holding a
@@ -244,8 +253,8 @@ def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
     holders: dict[str, list[tuple[str, Any, bool]]] = {}
     for cname, comp in built.items():
         told = scenario.components[cname].parameters
-        for fact in getattr(comp, "shared_facts", ()) or ():
-            value = getattr(comp, fact, None)
+        for fact in caps[cname].shared_facts:
+            value = getattr(comp, fact, None)  # the fact itself: the component named it
             mine = fact in told
             for other, held, theirs in holders.get(fact, ()):
                 if mine and theirs or held == value:
@@ -258,17 +267,11 @@ def _check_shared_facts(scenario: Scenario, built: dict[str, Any]) -> None:
             holders.setdefault(fact, []).append((cname, value, mine))
 
 
-def _kinds(comp) -> dict[str, str]:
-    kinds = getattr(comp, "kinds", None) or {}
-    return {n: kinds.get(n, "real") for n in (*comp.inputs, *comp.outputs)}
-
-
-def _feedthrough(comp) -> dict[str, tuple[str, ...]]:
+def _feedthrough(comp, cap: Capabilities) -> dict[str, tuple[str, ...]]:
     # Undeclared: none. A sampled component samples its inputs as they stand when it
     # runs (before the continuous components' inputs change at that instant), so it
     # closes no loop unless it declares otherwise.
-    ft = getattr(comp, "feedthrough", None) or {}
-    return {o: tuple(ft.get(o, ())) for o in comp.outputs}
+    return {o: tuple(cap.feedthrough.get(o, ())) for o in comp.outputs}
 
 
 def _expand(comp, var: str, names: tuple[str, ...]) -> list[str] | None:
@@ -284,8 +287,8 @@ def _suffix(name: str, base: str) -> str:
     return name[len(base):]
 
 
-def _not_exchanged(comp, var: str) -> str | None:
-    reasons = getattr(comp, "not_exchanged", {}) or {}
+def _not_exchanged(cap: Capabilities, var: str) -> str | None:
+    reasons = cap.not_exchanged
     if var in reasons:
         return reasons[var]
     for n, why in reasons.items():
@@ -300,7 +303,8 @@ def _wire(system: System) -> None:
     kinds: dict[str, dict[str, str]] = {}
     for cname, comp in system.components.items():
         outs = list(comp.outputs)
-        kinds[cname] = _kinds(comp)
+        cap = system.caps[cname]
+        kinds[cname] = dict(cap.kinds)
         for k in kinds[cname].values():
             if k not in KINDS:
                 raise ScenarioError(src, f"components.{cname}", f"a variable of kind {k!r}; "
@@ -312,12 +316,12 @@ def _wire(system: System) -> None:
             for i, r in enumerate(record):
                 elems = _expand(comp, r, tuple(outs))
                 if elems is None:
-                    why = _not_exchanged(comp, r)
+                    why = _not_exchanged(cap, r)
                     raise ScenarioError(src, f"components.{cname}.record[{i}]", why or
                                         f"{cname} has no output {r!r}; expected one of {outs}")
                 keep.update(elems)
         system.outputs[cname] = outs
-        system.feedthrough[cname] = _feedthrough(comp)
+        system.feedthrough[cname] = _feedthrough(comp, cap)
         for var in outs:
             if var in keep:
                 system.recorded.append(len(system.signals))
@@ -332,9 +336,9 @@ def _wire(system: System) -> None:
         f_elems = _expand(fcomp, fv, tuple(fcomp.outputs))
         if f_elems is None:
             extra = ""
-            if _expand(fcomp, fv, tuple(getattr(fcomp, "inputs", ()))):
+            if _expand(fcomp, fv, tuple(fcomp.inputs)):
                 extra = f" ({fv!r} is an input of {fc}, a connection goes output -> input)"
-            why = _not_exchanged(fcomp, fv)
+            why = _not_exchanged(system.caps[fc], fv)
             raise ScenarioError(src, key, why or f"{fc} has no output {fv!r}{extra}; "
                                 f"expected one of {list(fcomp.outputs)}")
         t_elems = _expand(tcomp, tv, tuple(tcomp.inputs))
@@ -342,7 +346,7 @@ def _wire(system: System) -> None:
             extra = ""
             if _expand(tcomp, tv, tuple(tcomp.outputs)):
                 extra = f" ({tv!r} is an output of {tc}, a connection goes output -> input)"
-            why = _not_exchanged(tcomp, tv)
+            why = _not_exchanged(system.caps[tc], tv)
             raise ScenarioError(src, key, why or f"{tc} has no input {tv!r}{extra}; "
                                 f"expected one of {list(tcomp.inputs)}")
         if len(f_elems) > 1 or len(t_elems) > 1:
@@ -354,8 +358,8 @@ def _wire(system: System) -> None:
         for fe, te in zip(f_elems, t_elems):
             fk, tk = kinds[fc][fe], kinds[tc][te]
             if not (fk == tk or (fk == "integer" and tk == "real")):
-                ftype = getattr(fcomp, "fmi_types", {}).get(fe, fk)
-                ttype = getattr(tcomp, "fmi_types", {}).get(te, tk)
+                ftype = system.caps[fc].fmi_types.get(fe, fk)
+                ttype = system.caps[tc].fmi_types.get(te, tk)
                 raise ScenarioError(src, key, f"{fc}.{fe} ({ftype}) -> {tc}.{te} ({ttype}): "
                                     f"a {tk} input takes {tk} outputs"
                                     + (" (or integer ones)" if tk == "real" else "")
@@ -368,10 +372,10 @@ def _wire(system: System) -> None:
             seen_inputs[target] = i
             system.sources[tc].append((te, system.index[f"{fc}.{fe}"]))
     for cname, comp in system.components.items():
-        if isinstance(comp, FMUComponent) or not getattr(comp, "sampled", True):
+        if isinstance(comp, FMUComponent) or not system.caps[cname].sampled:
             continue  # plant inputs have start values; leaving one open is allowed
         connected = {name for name, _ in system.sources[cname]}
-        optional = set(getattr(comp, "optional_inputs", ()))
+        optional = system.caps[cname].optional_inputs
         missing = [n for n in comp.inputs if n not in connected and n not in optional]
         if missing:
             raise ScenarioError(src, "connections", f"input(s) {missing} of component "

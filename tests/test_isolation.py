@@ -185,7 +185,7 @@ def test_a_crash_in_instantiate_is_a_failed_run(tmp_path, test_fmu, isolation):
     run did not complete and why."""
     out = tmp_path / "out"
     proc = command(faults(tmp_path, test_fmu("Faults2"), 0, isolation), out,
-                   env=dict(os.environ, WMR_TEST_CRASH_IN_INSTANTIATE="1"))
+                   env=dict(os.environ, WMR_TEST_FAULT_IN_INSTANTIATE="1"))
     code, _, err = finished(proc)
     assert code == 1, err
     assert "component 'f'" in err and "SIGSEGV" in err and "t = 0 s" in err, err

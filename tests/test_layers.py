@@ -99,11 +99,16 @@ def test_no_import_cycle_inside_components():
         " -> ".join(c) for c in cycles)
 
 
+#: The one engine module components may use: the C toolchain, which holds no engine state.
+ENGINE_TOOLS = ("orchestrator.toolchain",)
+
+
 @pytest.mark.parametrize("name", sorted(_modules()))
 def test_components_do_not_import_the_orchestrator(name):
     tree = ast.parse(_modules()[name].read_text())
     bad = [target for target, _ in _imports(tree)
-           if target == "orchestrator" or target.startswith("orchestrator.")]
+           if (target == "orchestrator" or target.startswith("orchestrator."))
+           and not target.startswith(ENGINE_TOOLS)]
     assert not bad, f"{name} imports {sorted(set(bad))}: components must not depend on " \
                     f"the master"
 
@@ -120,8 +125,8 @@ def test_components_import_each_other_at_module_level(name):
 
 # -- the engine: orchestrator/ (with orchestrator/fmi/) imports nothing above it ---------------
 ENGINE = Path(__file__).resolve().parents[1] / "orchestrator"
-#: What the engine must never import: the layers built on it.
-ABOVE_ENGINE = ("components", "wmr_experiments", "wmr_benchmarks", "benchmarks")
+#: What the engine must never import: the layers built on it, and the robot's FMUs.
+ABOVE_ENGINE = ("components", "wmr_experiments", "wmr_benchmarks", "benchmarks", "fmus")
 
 
 def _engine_modules() -> dict[str, Path]:
@@ -165,31 +170,30 @@ def test_the_engine_imports_nothing_above_it(name):
                     "the experiments or the benchmarks built on it"
 
 
-def test_no_import_cycle_in_the_engine_at_module_level():
-    """Module-level imports only (a late import inside a function is how the engine keeps
-    its start-up light, and is not a cycle at import time)."""
+def _engine_graph() -> dict[str, set[str]]:
+    """``module -> engine modules it imports``, wherever the import stands (a late import
+    inside a function counts: it is how a cycle hides)."""
     mods = _engine_modules()
     graph = {}
     for name, path in mods.items():
-        tree = ast.parse(path.read_text(), str(path))
-        top = ast.Module(body=[n for n in tree.body if isinstance(n, (ast.Import,
-                                                                      ast.ImportFrom))],
-                         type_ignores=[])
-        package = name if path.stem == "__init__" else name.rpartition(".")[0]
-        names = []
-        for node in top.body:
-            if isinstance(node, ast.ImportFrom) and node.level:
-                anchor = package.split(".")[:len(package.split(".")) - (node.level - 1)]
-                base = ".".join([*anchor, node.module] if node.module else anchor)
-                names += [base] + [f"{base}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                names += [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
-            else:
-                names += [a.name for a in node.names]
-        graph[name] = {n for n in names if n in mods and n != name}
-    cycles = [c for c in find_cycles(graph)
-              if not any(m.endswith("__init__") for m in c)]
-    # a package's __init__ importing its own modules is not a cycle to worry about
-    cycles = [c for c in cycles if not (len(c) == 3 and c[0].startswith(c[1] + "."))]
+        targets = set(_engine_imports(name, path))
+        graph[name] = {t for t in targets if t in mods and t != name}
+    return graph
+
+
+def test_the_engine_graph_counts_late_imports():
+    """Guard against a vacuous pass: a known import inside a function is an edge."""
+    graph = _engine_graph()
+    assert "orchestrator.python_host" in graph["orchestrator.system"]  # late, in a method
+    assert "orchestrator.model_exchange" in graph["orchestrator.system"]
+
+
+def test_no_import_cycle_in_the_engine():
+    """No cycle, late imports included. An edge from a module to a package it lies in is
+    left out: Python has begun that package's ``__init__`` before any of its modules, so
+    ``from . import x`` inside the package is no cycle at import time."""
+    graph = {k: {t for t in v if not k.startswith(t + ".")}
+             for k, v in _engine_graph().items()}
+    cycles = find_cycles(graph)
     assert not cycles, "import cycles in the engine: " + "; ".join(" -> ".join(c)
                                                                    for c in cycles)

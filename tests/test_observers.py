@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.metrics import TrackingMetrics
 from orchestrator.observers import CsvWriter, MemoryRecorder, PlotBuffer, read_signals_csv
+from wmr_experiments.tracking import TrackingMetrics
 
 ODD = ["c.pos[1,1]", 'c.say "hi"', "c.x,y", "c. lead", "c.ünï"]
 

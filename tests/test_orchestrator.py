@@ -153,7 +153,9 @@ def test_python_api_step_and_read(tmp_path):
 
 
 def test_results_files_and_csv_round_trip(tmp_path):
-    path = write(tmp_path, OPEN_LOOP.format(stop=1.0, driver_step=0.1))
+    # [metrics] switches the robot's tracking analysis on (wmr_experiments.tracking)
+    path = write(tmp_path, OPEN_LOOP.format(stop=1.0, driver_step=0.1)
+                 + '[metrics]\ncontroller = "driver"\n')
     out = tmp_path / "out"
     res = run_scenario(path, out, progress=False)
     assert res.ok
@@ -321,7 +323,7 @@ def test_a_plot_failure_keeps_the_run(tmp_path, monkeypatch):
     def broken(*a, **k):
         raise ValueError("no display for you")
 
-    monkeypatch.setattr(plots, "plot_run", broken)
+    monkeypatch.setattr(plots, "plot_signals", broken)
     out = tmp_path / "out"
     res = run_scenario(write(tmp_path, OPEN_LOOP.format(stop=0.5, driver_step=0.1)), out,
                        progress=False)

@@ -631,7 +631,7 @@ def _ecospy(spec: dict):
 def _mse(run: Run, roles: dict, start: float, stop: float, n_ticks: int, k: int,
          settle: float) -> float | None:
     """The position MSE from a run's recorded values (orchestrator.metrics' definition)."""
-    from orchestrator.metrics import TrackingMetrics
+    from .tracking import TrackingMetrics
 
     if not roles or run.status != "ok" or not run.signals:
         return None

@@ -47,6 +47,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from .tracking import roles_of
+
 __all__ = ["RATES", "describe_ssp", "export_ssp"]
 
 #: How component steps are written: the scenario's, or every one at the base step.
@@ -221,7 +223,7 @@ def _all_fmu_data(sc, parts: dict[str, dict]) -> dict[str, Any]:
         "start_time": sc.start_time, "stop_time": sc.stop_time, "base_step": sc.base_step,
         "algorithm": sc.algorithm, "settle_time": sc.settle_time, "order": list(sc.order)},
         "components": comps, "connections": conns,
-        "metrics": {r: c for r, c in sc.metrics.items() if c in sc.components}}
+        "metrics": {r: c for r, c in roles_of(sc).items() if c in sc.components}}
 
 
 def _var_unit(md, var_name: str) -> str | None:
@@ -320,7 +322,7 @@ def _ssd(sc, parts: dict[str, dict], algorithm: str):
                              endConnector=parts[tc]["map"].get(tv, tv))
     anns = etree.SubElement(system, f"{ssd}Annotations")
     a = etree.SubElement(anns, f"{ssc}Annotation", type=WMR_ANNOTATION)
-    roles = {r: c for r, c in sc.metrics.items() if c in sc.components}
+    roles = {r: c for r, c in roles_of(sc).items() if c in sc.components}
     etree.SubElement(a, f"{wmr}Metrics", roles)
     if used_units:
         us = etree.SubElement(root, f"{ssd}Units")

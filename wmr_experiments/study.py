@@ -102,10 +102,11 @@ from typing import Any
 import numpy as np
 
 from orchestrator.errors import ScenarioError
-from orchestrator.metrics import TRACKING_KEYS, jsonable
+from orchestrator.metrics import jsonable
 from orchestrator.scenario import TOP_KEYS, apply_overrides, find_scenario, parse_scenario
 
 from .engine import RunResult, RunTask, run_many
+from .tracking import TRACKING_KEYS
 
 if sys.version_info >= (3, 11):
     import tomllib

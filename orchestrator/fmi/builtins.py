@@ -27,6 +27,7 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
+from ..errors import MissingExtra
 from ..userfiles import cache_root, file_mode
 
 __all__ = ["GROUP", "BuiltinError", "builtin_fmu", "is_builtin", "names", "resolve_fmu"]
@@ -166,9 +167,9 @@ def _build(key: str, builder, home: Path, folder: Path) -> Path:
     try:
         try:
             built = Path(builder.build(tmp))
+        except MissingExtra:
+            raise
         except Exception as exc:
-            if type(exc).__name__ == "MissingExtra":
-                raise
             raise BuiltinError(f"building the FMU {key!r} failed: {exc}") from exc
         if built.parent.resolve() != tmp.resolve() or not built.is_file():
             raise BuiltinError(f"the builder of {key!r} returned {built}, not a file in the "

@@ -1,6 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- Faults3: the first fmi3DoStep that starts at t >= fault_time does what mode says (0 none,
-     1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent); the library constructor
+     1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent, 9 start a process, 10 trickle a reply,
+     11 announce a 1 GiB reply, 12 a reply of junk; with $WMR_TEST_FAULT_IN_INSTANTIATE, instantiate
+     does that mode); the library constructor
      appends a line to $WMR_TEST_CONSTRUCTOR_MARKER when loaded. Run it in a child process. -->
 <fmiModelDescription
   fmiVersion="3.0"
@@ -29,7 +31,7 @@
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous" description="Simulation time"/>
     <Float64 name="y" valueReference="1" causality="output" variability="continuous" description="The time"/>
-    <Int32 name="mode" valueReference="2" causality="parameter" variability="fixed" start="0" min="0" max="8" description="0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent"/>
+    <Int32 name="mode" valueReference="2" causality="parameter" variability="fixed" start="0" min="0" max="12" description="0 none, 1 segfault, 2 abort, 3 exit(0), 4 hang, 5 fmi3Error, 6 exit(3), 7 write into others' descriptors, 8 SIGTERM the parent, 9 start a process, 10 trickle a reply, 11 announce a 1 GiB reply, 12 a reply of junk"/>
     <Float64 name="fault_time" valueReference="3" causality="parameter" variability="fixed" start="0.5" description="The first doStep starting at or after this time does the fault"/>
   </ModelVariables>
 
