@@ -20,6 +20,14 @@ worker streams ``signals.csv`` one write per row and keeps a small shared *beaco
 An FMU with ``isolation = "process"`` is contained one level lower (its own child
 process, :mod:`orchestrator.fmi.host`); the supervisor covers every in-process
 component.
+
+The worker ends with the supervisor, however the supervisor ends (even by SIGKILL, which
+it cannot see coming): on Linux the kernel sends the worker a SIGTERM the moment the
+supervisor is gone, which stops the run as a signal does (its results are written), and
+a watch ends the worker :data:`GRACE_S` later if it still runs (a step stuck in native
+code), after killing its children and removing its extracted FMUs. Its children end with
+it (:mod:`orchestrator.child`), and the output folder's lock, which only the worker
+holds, with them.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .child import EXIT_ORPHANED, kill_children, parent_death_signal, watch_parent
 from .fmi import archive
 
 __all__ = ["GRACE_S", "Beacon", "run_supervised"]
@@ -140,9 +149,11 @@ def run_supervised(args, run_command) -> int:
     rfd, wfd = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
+    supervisor = os.getpid()
     pid = os.fork()
     if pid == 0:  # the worker
         os.close(rfd)
+        _end_with(supervisor)
         code = 1
         try:
             code = _worker(args, run_command, beacon, wfd)
@@ -156,6 +167,21 @@ def run_supervised(args, run_command) -> int:
     finally:  # a worker that was killed left its extracted FMUs behind
         for root in archive.cache_roots(pid):
             shutil.rmtree(root, ignore_errors=True)
+
+
+def _end_with(supervisor: int) -> None:
+    """In the worker: end with the supervisor (process id ``supervisor``; see the module
+    docstring)."""
+    parent_death_signal(signal.SIGTERM)
+    if os.getppid() != supervisor:  # it ended before the line above
+        os._exit(EXIT_ORPHANED)
+    watch_parent(supervisor, grace=GRACE_S, before_exit=_abandon)
+
+
+def _abandon() -> None:
+    """What a worker whose supervisor is gone does before it ends abruptly."""
+    kill_children()
+    archive.cleanup()
 
 
 def _supervise(pid: int, rfd: int, beacon: Beacon, args) -> int:
