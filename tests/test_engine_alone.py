@@ -10,6 +10,7 @@ import sys
 import textwrap
 
 import pytest
+from scenario_builder import write_scenario
 
 #: Top-level modules a run of foreign FMUs with plots off must not load.
 NOT_LOADED = ("fmus", "components", "wmr_experiments", "wmr_benchmarks", "matplotlib",
@@ -24,24 +25,12 @@ PROBE = textwrap.dedent("""\
 
 
 def _system(tmp_path, fmu) -> str:
-    path = tmp_path / "two.toml"
-    path.write_text(textwrap.dedent(f"""\
-        name = "two"
-        connections = [["a.x", "b.u"]]
-
-        [simulation]
-        stop_time = 0.5
-        base_step = 0.01
-
-        [components.a]
-        fmu = "{fmu}"
-        isolation = "none"
-
-        [components.b]
-        fmu = "{fmu}"
-        isolation = "none"
-        """))
-    return str(path)
+    """Two foreign FMUs in a chain, in this process."""
+    return str(write_scenario(tmp_path, {
+        "connections": [["a.x", "b.u"]],
+        "simulation": {"stop_time": 0.5, "base_step": 0.01},
+        "components": {"a": {"fmu": str(fmu)}, "b": {"fmu": str(fmu)}}},
+        name="two", isolation="none"))
 
 
 def _run(*argv: str) -> dict:
