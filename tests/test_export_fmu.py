@@ -10,11 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from archive_text import machine_paths, members_naming
 
 from orchestrator import Simulation
 from orchestrator.cli import main
 from orchestrator.errors import ScenarioError
 from orchestrator.scenario import load_scenario
+from orchestrator.userfiles import file_mode
 from wmr_experiments.export_fmu import (
     EXPORT_DIR,
     SampledRuntime,
@@ -237,6 +239,40 @@ def test_export_fmu_command_line(tmp_path, capsys):
     assert "--component" in err and "nobody" in err and len(err.strip().splitlines()) == 1
     assert main(["export-fmu", str(CASE1), "--component", "plant", "-o", str(out)]) == 2
     assert "is an FMU already" in capsys.readouterr().err
+
+
+def test_the_fmu_names_no_path_of_this_machine(probe):
+    """export.json named the scenario's absolute path (inside site-packages for a shipped
+    scenario); nothing in the FMU names the folders of the machine that built it."""
+    d, _t, _x, _scen, fmu = probe
+    assert members_naming(fmu, machine_paths(d)) == []
+
+
+def test_export_writes_through_no_link_and_over_no_input(probe, capsys):
+    """The temporary file is made exclusively in the target's folder: a symbolic link
+    planted at the old predictable OUT.tmp is not followed. -o onto the export's own
+    scenario, or onto a folder, is exit 2 and leaves nothing behind (the scenario was
+    destroyed with exit 0; a folder gave exit 1 and a .tmp)."""
+    d, _t, _x, scen, _fmu = probe
+    victim = d / "victim.txt"
+    victim.write_text("keep me\n")
+    out = d / "linked.fmu"
+    (d / "linked.fmu.tmp").symlink_to(victim)
+    assert main(["export-fmu", str(scen), "--component", "probe", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert victim.read_text() == "keep me\n" and validate_fmu_file(out) == []
+    assert out.stat().st_mode & 0o777 == file_mode()  # a plain new file's, not mkstemp's
+    before = scen.read_bytes()
+    assert main(["export-fmu", str(scen), "--component", "probe", "-o", str(scen)]) == 2
+    err = capsys.readouterr().err
+    assert "is an input of this export" in err and len(err.strip().splitlines()) == 1
+    assert scen.read_bytes() == before
+    folder = d / "a_folder"
+    folder.mkdir()
+    assert main(["export-fmu", str(scen), "--component", "probe", "-o", str(folder)]) == 2
+    assert "is a folder" in capsys.readouterr().err and list(folder.iterdir()) == []
+    assert not [p.name for p in d.iterdir() if p.name.endswith(".tmp")
+                and p.name != "linked.fmu.tmp"]
 
 
 def test_unknown_component_raises(tmp_path):

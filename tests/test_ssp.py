@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from archive_text import machine_paths, members_naming
 
 from orchestrator import Simulation
 from orchestrator.cli import main
@@ -468,6 +469,33 @@ def test_export_ssp_without_pythonfmu_names_itself(tmp_path, capsys, monkeypatch
     err = capsys.readouterr().err
     assert "export-ssp of a scenario with Python components needs PythonFMU" in err
     assert 'pip install "wmr-cosim[interop]"' in err and not out.exists()
+
+
+def test_exported_ssp_names_no_path_of_this_machine(schedule_ssp, wmr_fmu):
+    """Neither the SSD (its annotation named the plant FMU by its path here) nor the
+    FMUs inside name a folder of the machine that wrote it."""
+    scen, ssp = schedule_ssp
+    assert members_naming(ssp, machine_paths(scen.parent, wmr_fmu.parent)) == []
+
+
+def test_export_ssp_writes_through_no_link_and_over_no_input(schedule_ssp, capsys):
+    """As export-fmu: no planted link at OUT.tmp is followed; -o onto the scenario or
+    a folder is exit 2 with nothing left."""
+    scen, _ssp = schedule_ssp
+    d = scen.parent
+    victim = d / "victim.txt"
+    victim.write_text("keep me\n")
+    (d / "again.ssp.tmp").symlink_to(victim)
+    assert main(["export-ssp", str(scen), "-o", str(d / "again.ssp")]) == 0
+    capsys.readouterr()
+    assert victim.read_text() == "keep me\n" and zipfile.is_zipfile(d / "again.ssp")
+    before = scen.read_bytes()
+    assert main(["export-ssp", str(scen), "-o", str(scen)]) == 2
+    assert "is an input of this export" in capsys.readouterr().err
+    assert scen.read_bytes() == before
+    (d / "a_folder").mkdir()
+    assert main(["export-ssp", str(scen), "-o", str(d / "a_folder")]) == 2
+    assert "is a folder" in capsys.readouterr().err and list((d / "a_folder").iterdir()) == []
 
 
 def test_exported_ssp_validates_against_the_ssp_schemas(schedule_ssp):

@@ -33,6 +33,8 @@ DefaultExperiment. ``rates="single"`` gives every component the base step (what 
 single-rate master such as FMPy's SSP simulation does anyway); the exported components
 still sample on their own grids.
 
+The archive is written as :class:`~wmr_experiments.output_file.OutputFile` says (whole
+or not at all, never over an input) and names no path of the machine that wrote it.
 The SSD and SSVs are validated against the SSP 1.0 schemas before the archive is
 written (:func:`orchestrator.ssp.schema.validate`, the schemas the reader uses).
 """
@@ -93,6 +95,7 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
     from orchestrator.ssp.schema import validate
 
     from .export_fmu import builder, export_fmu
+    from .output_file import OutputFile
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, list(overrides))
     if any(spec.kind == "python" for spec in sc.components.values()):
@@ -103,7 +106,8 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
     if algorithm not in ALGORITHMS:
         raise ScenarioError("--algorithm", "", f"expected one of {list(ALGORITHMS)}")
     out = Path(out)
-    with tempfile.TemporaryDirectory(prefix="wmr-ssp-") as tmp:
+    with OutputFile(out, inputs=_inputs(sc)) as target, \
+            tempfile.TemporaryDirectory(prefix="wmr-ssp-") as tmp:
         res = Path(tmp) / "resources"
         res.mkdir()
         parts = _components(sc, res, export_fmu, allow_modules, rates)
@@ -116,14 +120,27 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
             ssv = _ssv(p, sc.name)
             validate(ssv, "ssv", f"{out}:resources/{p['ssv']}")
             files[f"resources/{p['ssv']}"] = _xml(ssv)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp_out = out.with_name(out.name + ".tmp")
-        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
+        with zipfile.ZipFile(target.file, "w", zipfile.ZIP_DEFLATED) as zf:
             for name, data in files.items():
                 zf.writestr(name, data)
             for f in sorted(res.glob("*.fmu")):
                 zf.write(f, f"resources/{f.name}")
-        tmp_out.replace(out)
+        return target.commit()
+
+
+def _inputs(sc) -> list[Path | str]:
+    """The files an export of ``sc`` reads: the scenario, its FMUs, the code its Python
+    components bundle."""
+    from orchestrator.fmi.builtins import resolve_fmu
+
+    from .export_fmu.bundle import bundle_files, source_root
+
+    out: list[Path | str] = [sc.source]
+    for spec in sc.components.values():
+        if spec.kind == "python":
+            out += [source_root(p) / p for p in bundle_files(spec.target.split(":")[0])]
+        else:
+            out.append(resolve_fmu(spec.target, sc.base_dir))
     return out
 
 
@@ -168,7 +185,8 @@ def _components(sc, res: Path, export_fmu, allow_modules, rates: str) -> dict[st
                                         "an array value has no SSP 1.0 form (parameter "
                                         "values are scalars)")
                 params[spec.map.get(k, k)] = v
-            info.update(kind="fmu", type=spec.target, parameters=params)
+            # The FMU's name, not where it was on this machine.
+            info.update(kind="fmu", type=Path(spec.target).name, parameters=params)
         used.setdefault(fmu.name, fmu.name)
         fi = read_fmu(fmu)
         info["fmu"] = fmu
