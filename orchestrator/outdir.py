@@ -7,6 +7,8 @@
   process, so a lock left by a killed run is simply taken.
 - :func:`write_json_atomic` replaces a file in one step (write a temporary file, then
   rename), so a reader never sees half a ``metrics.json``.
+- :func:`csv_text` and :func:`markdown_cell` write a text into a CSV cell that a
+  spreadsheet shows as text (never runs as a formula) and into a Markdown table's cell.
 - :func:`check_output_size` estimates what a run will write and keep before it starts,
   and refuses past its limits (:mod:`orchestrator.limits`: ``WMR_COSIM_MAX_CSV_MB``,
   ``WMR_COSIM_MAX_MEMORY_MB``, which a scenario's ``[limits]`` may lower).
@@ -28,8 +30,8 @@ from .limits import LIMITS, effective_mb
 from .userfiles import file_mode
 
 __all__ = ["LOCK_NAME", "OutputLock",
-           "check_output_size", "default_out_dir", "prepare_out_dir", "safe_name",
-           "write_json_atomic"]
+           "check_output_size", "csv_read", "csv_text", "default_out_dir", "markdown_cell",
+           "prepare_out_dir", "safe_name", "write_json_atomic"]
 
 LOCK_NAME = ".wmr-cosim.lock"
 #: Bytes per value in the CSV (17 significant digits, sign, exponent, separator) and in
@@ -282,3 +284,31 @@ def _refuse_above(scenario, key: str, mb: float, would: str, fewer: str) -> None
                             f"than the limit of {limit:,.0f} MB; shorten the run, {fewer} or "
                             f"raise the limit with the environment variable "
                             f"{LIMITS[key].env}")
+
+
+# -- text in tables ------------------------------------------------------------------
+#: First characters that make a spreadsheet read a CSV cell as a formula (or, with a
+#: tab or a carriage return first, that some strip before doing so).
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+#: A number as this project writes one (a spreadsheet reads it as a number).
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|nan)")
+
+
+def csv_text(text: str) -> str:
+    """``text`` as a CSV cell a spreadsheet shows as text: one that starts like a formula
+    (``=``, ``+``, ``-``, ``@``, a tab or a carriage return) and is not a number gets a
+    ``'`` in front, and so does one that starts with ``'`` (so :func:`csv_read` gives
+    every text back as it was)."""
+    if text.startswith(_FORMULA_START + ("'",)) and not _NUMBER.fullmatch(text):
+        return "'" + text
+    return text
+
+
+def csv_read(cell: str) -> str:
+    """The text a :func:`csv_text` cell holds."""
+    return cell[1:] if cell.startswith("'") else cell
+
+
+def markdown_cell(text: str) -> str:
+    """``text`` in one cell of a Markdown table: ``|`` escaped, line breaks as spaces."""
+    return " ".join(text.replace("\\", "\\\\").replace("|", "\\|").splitlines())

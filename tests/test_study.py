@@ -259,6 +259,8 @@ def test_resume_refuses_the_rows_of_another_study(tmp_path, capsys):
 
 # -- bad study files -----------------------------------------------------------------
 BASE = 'scenario = "paper_case1"\nsamples = 2\n'
+HOSTILE = 'components.e = { type = "os:system", step = 0.1 }'
+NOT_ALLOWED = "module 'os' is not allowed"
 BAD = {
     "unknown key": (BASE + "sample = 3\n", "sample: unknown key"),
     "no scenario": ("samples = 2\n", "scenario: missing"),
@@ -299,6 +301,35 @@ BAD = {
     "key_metrics": (BASE + 'key_metrics = ["mse_posture"]\n',
                     "key_metrics[0]: 'mse_posture' is not a metric"),
     "not TOML": ("scenario = \n", "is not valid TOML"),
+    "lognormal overflow": (BASE + '[vary]\n"components.plant.parameters.m_c" = '
+                           '{ lognormal = [1000.0, 1.0] }\n',
+                           'vary."components.plant.parameters.m_c".lognormal: mu = 1000.0 '
+                           "gives a median exp(mu) beyond the largest float"),
+    "uniform overflow": (BASE + '[vary]\n"components.plant.parameters.m_c" = '
+                         '{ uniform = [-1e308, 1e308] }\n',
+                         'vary."components.plant.parameters.m_c".uniform: high - low overflows'),
+    "too many runs": ('scenario = "paper_case1"\nsamples = 1000000\n',
+                      "samples: 1 grid points x 1000000 samples = 1000000 runs; expected at "
+                      "most 100000"),
+    # components no run could build: refused before anything runs, whichever key adds them
+    "set adds a type": (BASE + f"set = [{json.dumps(HOSTILE)}]\n",
+                        ("set[0]: grid point [all]: ", NOT_ALLOWED)),
+    "variant type": (BASE + '[variants.a]\n"components.controller.type" = "os:system"\n',
+                     ('variants.a."components.controller.type": grid point [a]: ',
+                      NOT_ALLOWED)),
+    "grid type": (BASE + '[grid]\n"components.controller.type" = ["os:system"]\n',
+                  ('grid."components.controller.type": grid point [', NOT_ALLOWED)),
+    "vary choice type": (BASE + '[vary]\n"components.controller.type" = { choice = '
+                         '["components.baseline:LQRBaseline", "os:system"] }\n',
+                         ('vary."components.controller.type".choice[1]: grid point [',
+                          NOT_ALLOWED)),
+    "grid FMU path": (BASE + '[grid]\n"components.plant.fmu" = ["wmr", "nope.fmu"]\n',
+                      ('grid."components.plant.fmu": grid point [fmu=nope.fmu]: ',
+                       "no such FMU file")),
+    "grid class": (BASE + '[grid]\n"components.controller.type" = '
+                   '["components.baseline:NoSuchClass"]\n',
+                   ('grid."components.controller.type": grid point [',
+                    "has no 'NoSuchClass'")),
 }
 
 
@@ -309,7 +340,8 @@ def test_bad_study_files_are_refused_naming_the_key(tmp_path, capsys, case):
     assert main(["sweep", str(study), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"error: {study}: ") and err.count("\n") == 1, err
-    assert expected in err, err
+    for words in expected if isinstance(expected, tuple) else (expected,):
+        assert words in err, err
     assert not (tmp_path / "out").exists()
 
 
@@ -394,3 +426,165 @@ def test_without_dask_the_sweep_is_refused_before_writing_anything(tmp_path, cap
     assert main(["sweep", str(study), "--out", str(out)]) == 2
     assert 'pip install "wmr-cosim[studies]"' in capsys.readouterr().err
     assert not out.exists()
+
+
+# -- the check of the drawn runs -------------------------------------------------------
+def test_parameter_draws_are_checked_once_per_choice_and_grid_point(tmp_path, monkeypatch):
+    """A drawn number cannot change a parameter's verdict: a study of parameter draws
+    parses each choice value once per grid point, not each run; each run keeps only its
+    draws and makes its scenario data when asked (the untouched tables shared)."""
+    import wmr_experiments.study as study_module
+
+    calls = []
+    real = study_module.parse_scenario
+    monkeypatch.setattr(study_module, "parse_scenario",
+                        lambda data, source: calls.append(1) or real(data, source))
+    study = load_study(write(tmp_path, SMALL.replace("samples = 3", "samples = 500")))
+    assert len(study.runs) == 1000 and all(r.invalid is None for r in study.runs)
+    points, choices = 2, 3
+    assert len(calls) <= points * (2 + choices)  # the grid points' checks and the choices'
+    run = study.runs[5]
+    data = run.data
+    assert data == run.data and data is not run.data
+    assert data["components"]["plant"]["parameters"]["m_c"] == run.drawn[
+        "components.plant.parameters.m_c"]
+    point = study.points[run.point].data
+    assert data["components"]["controller"] is point["components"]["controller"]
+
+
+def test_a_long_check_of_drawn_runs_shows_progress(tmp_path, capsys):
+    text = SMALL.replace("samples = 3", "samples = 50").replace(
+        '"components.plant.parameters.F_v_lin" = { choice = [4.0, 5.0, 6.0] }',
+        '"simulation.settle_time" = { uniform = [0.1, 0.3] }')
+    study = load_study(write(tmp_path, text), progress=True)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "small: checked 1 of 100 drawn runs", lines
+    assert lines[-1] == "small: checked 100 drawn runs", lines
+    assert len(study.runs) == 100
+
+
+def test_sigterm_during_the_check_is_an_interruption(tmp_path):
+    """SIGTERM while a large study is checked: exit 130, as during its runs, and
+    nothing written (the default action of SIGTERM gave 143)."""
+    import queue
+    import signal
+    import threading
+
+    from cli_runner import start_command
+
+    text = ('scenario = "paper_case1"\nsamples = 100000\n[vary]\n'
+            '"simulation.settle_time" = { uniform = [0.0, 5.0] }\n')
+    study = write(tmp_path, text)
+    out = tmp_path / "out"
+    proc = start_command("sweep", str(study), "--out", str(out))
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True).start()
+    try:
+        first = lines.get(timeout=90)  # the check's first progress line
+        assert "drawn runs" in first, first
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    rest = []
+    while not lines.empty():
+        rest.append(lines.get())
+    assert code == 130 and "interrupted" in "".join(rest), rest
+    assert not out.exists()
+
+
+# -- what the output files hold --------------------------------------------------------
+FORMULAS = ['=HYPERLINK("http://x", "y")', "+cmd", "-x|y", "@SUM(A1)"]
+
+
+def _tiny(tmp_path: Path) -> Path:
+    """A scenario of one voltage schedule (runs in moments)."""
+    from scenario_builder import schedule, write_scenario
+
+    return write_scenario(tmp_path, {"components": {"s": schedule(u=[1.0])}}, name="tiny",
+                          sim={"stop_time": 0.2, "base_step": 0.1})
+
+
+def _formula_study(tmp_path: Path) -> Path:
+    _tiny(tmp_path)
+    variants = "".join(f"[variants.{json.dumps(v)}]\n" for v in FORMULAS)
+    return write(tmp_path, 'scenario = "tiny.toml"\nplots = false\nkey_metrics = '
+                 '["end_time"]\n' + variants + '[grid]\n"description" = ["=1+2", "-3"]\n')
+
+
+def test_text_cells_never_reach_a_spreadsheet_as_formulas(tmp_path, client):
+    study = _formula_study(tmp_path)
+    out = tmp_path / "out"
+    run_study(study, out, client=client, progress=False)
+    rows = read_rows(out / "runs.csv")
+    assert [r["variant"] for r in rows] == ["'" + v for v in FORMULAS for _ in range(2)]
+    assert [r["description"] for r in rows] == ["'=1+2", "-3"] * len(FORMULAS)
+    assert all(r["status"] == "ok" for r in rows)
+    # A | in a name does not break summary.md's table: every row has its 6 columns.
+    for line in (out / "summary.md").read_text().splitlines():
+        if line.startswith("| ") and "description=" in line:
+            assert line.replace("\\|", "").count("|") == 7, line
+    assert "| -x\\|y, description=-3 |" in (out / "summary.md").read_text()
+    # A formula planted in a row that --resume keeps is written back as text; the study's
+    # own values read back as they were.
+    text = (out / "runs.csv").read_text()
+    head, first, *more = text.splitlines(keepends=True)
+    first = first.replace(",ok,", ',failed,"=HYPERLINK(""http://evil"")"', 1)
+    (out / "runs.csv").write_text(head + first + "".join(more))
+    summary = run_study(study, out, client=client, progress=False, resume=True)
+    assert summary["executed"] == 0
+    rows = read_rows(out / "runs.csv")
+    assert rows[0]["error"] == "'=HYPERLINK(\"http://evil\")" and rows[0]["status"] == "failed"
+    assert rows[0]["variant"] == "'" + FORMULAS[0]
+
+
+# -- bad input found while running: exit 2 naming the file or the address --------------
+@pytest.mark.parametrize("field, words", [
+    ("x" * 200_000, "runs.csv: line 2: cannot be read (field larger than field limit"),
+    ("x" * 3_000_000, "runs.csv: line 2 is longer than 1,048,576 characters"),
+], ids=["a field beyond csv's limit", "a line beyond the study's bound"])
+def test_resume_refuses_a_runs_csv_no_study_wrote(tmp_path, capsys, field, words):
+    study = write(tmp_path, SMALL.replace("samples = 3", "samples = 1"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "runs.csv").write_text(
+        "run,sample,variant,components.plant.parameters.m_c,components.plant.parameters.K1,"
+        f'components.plant.parameters.F_v_lin,status,error\n0,0,lqr,30.0,7.0,5.0,ok,"{field}"\n')
+    assert main(["sweep", str(study), "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1, err[:300]
+    assert sorted(p.name for p in out.iterdir()) == ["runs.csv"]  # nothing written
+
+
+def test_a_scheduler_that_answers_garbage_is_bad_input(tmp_path, capsys):
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def answer():
+        with server:
+            while True:
+                try:
+                    conn, _ = server.accept()
+                except OSError:
+                    return
+                with conn:
+                    conn.sendall(b"\xff" * 64 + b"HTTP/1.1 200 OK\r\n\r\nnot dask")
+
+    threading.Thread(target=answer, daemon=True).start()
+    _tiny(tmp_path)
+    study = write(tmp_path, 'scenario = "tiny.toml"\nplots = false\nkey_metrics = '
+                  '["end_time"]\n')
+    address = f"tcp://127.0.0.1:{port}"
+    try:
+        code = main(["sweep", str(study), "--out", str(tmp_path / "out"), "--scheduler",
+                     address])
+    finally:
+        server.close()
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith(f"error: --scheduler: {address}: cannot connect to the Dask "
+                          "scheduler") and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()

@@ -168,14 +168,15 @@ def _sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ScenarioError("--workers", str(args.workers), "expected a whole number >= 1")
-    study = load_study(args.study)
-    if not dask_available():  # refused before anything is written (exit 2: nothing ran)
-        raise MissingExtra("wmr-cosim sweep (parameter studies on Dask's distributed "
-                           "scheduler)", "dask.distributed", "studies")
-    # SIGTERM (a batch scheduler's time limit, `kill`) stops the study like Ctrl-C: the
-    # runs that finished are written, and --resume goes on from there.
+    # SIGTERM (a batch scheduler's time limit, `kill`) stops the study like Ctrl-C, from
+    # the check of the study file on: the runs that finished are written, and --resume
+    # goes on from there.
     previous = _on_sigterm()
     try:
+        study = load_study(args.study)
+        if not dask_available():  # refused before anything is written (exit 2: nothing ran)
+            raise MissingExtra("wmr-cosim sweep (parameter studies on Dask's distributed "
+                               "scheduler)", "dask.distributed", "studies")
         summary = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume)
     finally:

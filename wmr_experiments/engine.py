@@ -289,10 +289,11 @@ def cluster(workers: int | None = None, scheduler: str | None = None,
     if scheduler:
         try:
             client = Client(scheduler, timeout=f"{connect_timeout}s")
-        except (OSError, TimeoutError) as exc:
+        except Exception as exc:  # no answer, or one that is not a scheduler's (garbage)
             raise ScenarioError("--scheduler", scheduler, "cannot connect to the Dask "
-                                f"scheduler ({_one_line(exc)}); expected the address a "
-                                "`dask scheduler` prints, e.g. tcp://10.0.0.5:8786") from None
+                                f"scheduler ({type(exc).__name__}: {_one_line(exc)}); "
+                                "expected the address a `dask scheduler` prints, e.g. "
+                                "tcp://10.0.0.5:8786") from None
         try:
             try:
                 client.wait_for_workers(1, timeout=connect_timeout)

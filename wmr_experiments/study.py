@@ -86,6 +86,7 @@ number, after checking that their parameter values are this study's).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -95,14 +96,27 @@ import re
 import shutil
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from orchestrator.errors import ScenarioError
+from orchestrator.checks import (
+    bare_name,
+    boolean,
+    dotted,
+    number,
+    short,
+    strings,
+    text,
+    unknown_keys,
+    whole,
+)
+from orchestrator.errors import ScenarioError, one_line
 from orchestrator.metrics import jsonable
+from orchestrator.outdir import csv_read, csv_text, markdown_cell
 from orchestrator.scenario import TOP_KEYS, apply_overrides, find_scenario, parse_scenario
 
 from .engine import RunResult, RunTask, run_many
@@ -124,10 +138,16 @@ DISTRIBUTIONS = ("uniform", "normal", "lognormal", "choice")
 TIMING_METRICS = ("wall_time_s", "real_time_factor", "controller_step_ms_median",
                   "controller_step_ms_p99")
 DEFAULT_KEY_METRICS = ("mse_position", "mse_velocity", "max_position_error", "control_effort")
-#: Largest number of runs a study may define (a typo guard, like the engine's MAX_TICKS).
-MAX_RUNS = 1_000_000
+#: Most runs a study may define: each is held in memory, listed in study.json and a row
+#: of runs.csv (rewritten as runs finish); a larger study is split into several.
+MAX_RUNS = 100_000
 #: Seconds between rewrites of runs.csv while a study runs.
 CSV_INTERVAL = 5.0
+#: Longest error kept in a run's row (characters; the rest is cut).
+MAX_ERROR_CHARS = 4000
+#: Longest line of runs.csv or timings.csv that --resume reads (characters): a study's
+#: rows are far shorter, so a longer one is no study's (and is not read into memory).
+MAX_CSV_LINE = 2**20
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")
 _FIXED = ("run", "sample")
 
@@ -233,8 +253,17 @@ class StudyRun:
     point: int
     values: dict[str, Any]          # column -> value (grid and draws)
     overrides: list[str]            # every --set string, in the order applied
-    data: dict[str, Any] | None = None
+    base: dict[str, Any] | None = None   # its grid point's scenario data (shared)
+    drawn: dict[str, Any] = field(default_factory=dict)   # varied key -> drawn value
     invalid: str | None = None      # why the drawn scenario does not pass the check
+
+    @property
+    def data(self) -> dict[str, Any] | None:
+        """The run's scenario data (None for an invalid run), made when asked for: its
+        grid point's with the drawn values set (:func:`_with_values`)."""
+        if self.invalid is not None or self.base is None:
+            return None
+        return _with_values(self.base, self.drawn)
 
 
 @dataclass
@@ -317,21 +346,6 @@ def _check_path(source: str, where: str, key: str) -> list[str]:
     return parts
 
 
-def _int(source: str, key: str, value: Any, low: int, high: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low or \
-            (high is not None and value > high):
-        rng = f"from {low} to {high}" if high is not None else f">= {low}"
-        raise ScenarioError(source, key, f"expected a whole number {rng}, got {value!r}")
-    return value
-
-
-def _finite(source: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(float(value)):
-        raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
-    return float(value)
-
-
 def _flatten(source: str, prefix: str, table: dict[str, Any], is_leaf, path: str = ""
              ) -> dict[str, Any]:
     """``{dotted key: leaf}`` of a table whose bare dotted keys made nested tables."""
@@ -347,25 +361,35 @@ def _flatten(source: str, prefix: str, table: dict[str, Any], is_leaf, path: str
     return out
 
 
+#: Largest ``mu`` of a lognormal: its median exp(mu) must be a finite float.
+MAX_LOG_MEDIAN = math.log(sys.float_info.max)
+
+
 def _distribution(source: str, where: str, spec: Any) -> Distribution:
     if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
         raise ScenarioError(source, where, "expected one distribution as an inline table: "
                             "{ uniform = [low, high] }, { normal = [mean, sd] }, "
                             "{ lognormal = [mu, sigma] } or { choice = [values...] }, got "
-                            f"{spec!r}")
+                            f"{short(spec)}")
     kind, args = next(iter(spec.items()))
     key = f"{where}.{kind}"
     if not isinstance(args, list) or not args:
-        raise ScenarioError(source, key, f"expected a list, got {args!r}")
+        raise ScenarioError(source, key, f"expected a list, got {short(args)}")
     if kind == "choice":
         return Distribution(kind, list(args))
     if len(args) != 2:
         raise ScenarioError(source, key, f"expected two numbers, got {len(args)} values")
-    a, b = (_finite(source, key, x) for x in args)
+    a, b = (number(source, key, x) for x in args)
     if kind == "uniform" and not a < b:
         raise ScenarioError(source, key, f"expected low < high, got [{a}, {b}]")
+    if kind == "uniform" and not math.isfinite(b - a):
+        raise ScenarioError(source, key, f"high - low overflows, got [{a}, {b}]; expected "
+                            "a range whose width is a finite number")
     if kind in ("normal", "lognormal") and b < 0:
         raise ScenarioError(source, key, f"expected a spread >= 0, got {b}")
+    if kind == "lognormal" and a > MAX_LOG_MEDIAN:
+        raise ScenarioError(source, key, f"mu = {a} gives a median exp(mu) beyond the "
+                            f"largest float; expected mu <= {MAX_LOG_MEDIAN:.1f}")
     return Distribution(kind, [a, b])
 
 
@@ -378,8 +402,20 @@ def _blame(exc: ScenarioError, parts: list[tuple[str, str]]) -> str:
     return "scenario"
 
 
-def load_study(path: str | Path) -> Study:
+#: An axis of grid points: its column and, per value, (value, --set strings, blame).
+Axis = tuple[str, list[tuple[Any, list[str], list[tuple[str, str]]]]]
+
+
+def load_study(path: str | Path, progress: bool | None = None) -> Study:
     """Read and check a study file, draw its samples and check every run.
+
+    Parameters
+    ----------
+    path : str or Path
+        The study file, or a shipped study's name.
+    progress : bool, optional
+        Report the check of the drawn runs on stderr: True always, False never, None
+        (default) when it takes more than a few seconds.
 
     Raises
     ------
@@ -390,22 +426,49 @@ def load_study(path: str | Path) -> Study:
     path = find_study(path)
     source = str(path)
     raw = _read(path)
-    for k in raw:
-        if k not in STUDY_KEYS:
-            raise ScenarioError(source, _qkey("", k) if not _BARE.match(k) else k,
-                                f"unknown key; expected one of {sorted(STUDY_KEYS)}")
+    unknown_keys(source, "", raw, STUDY_KEYS)
+    name, description = _names(source, raw, path)
+    sc_source, base = _base_scenario(source, raw, path)
+    samples = whole(source, "samples", raw.get("samples", 1), 1)
+    seed = whole(source, "seed", raw.get("seed", 0), 0, 2**63 - 1)
+    keep = boolean(source, "keep_signals", raw.get("keep_signals", False))
+    plots = boolean(source, "plots", raw.get("plots", True))
+    common, blame, windows = _common_overrides(source, raw)
+    axes = _variant_axis(source, raw) + _grid_axes(source, raw)
+    grid_keys = [col for col, _ in axes if col != "variant"]
+    vary = _vary(source, raw, grid_keys)
+    _check_size(source, axes, samples)
+    study = Study(name=name, source=source, scenario=sc_source, samples=samples, seed=seed,
+                  keep_signals=keep, plots=plots,
+                  key_metrics=_key_metrics(source, raw, windows, base), common=common,
+                  columns=[c for c, _ in axes] + list(vary), vary_keys=list(vary), points=[],
+                  description=description)
+    blames = _grid_points(study, base, axes, vary, blame)
+    infos = _check_components(study, vary, blames)
+    _check_fmu_parameters(study, grid_keys + list(vary), infos)
+    study.runs = _draw_runs(study, vary, progress)
+    return study
+
+
+def _names(source: str, raw: dict[str, Any], path: Path) -> tuple[str, str]:
+    """``name`` (default: the file name) and ``description``."""
     name = raw.get("name", path.stem)
     if not isinstance(name, str) or not name.strip():
-        raise ScenarioError(source, "name", f"expected a non-empty string, got {name!r}")
+        raise ScenarioError(source, "name", f"expected a non-empty string, got {short(name)}")
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(source, "description", "expected a string")
+    return name, description
+
+
+def _base_scenario(source: str, raw: dict[str, Any], path: Path) -> tuple[str, dict[str, Any]]:
+    """The base scenario: its file (absolute) and its data, checked as a scenario."""
+    from orchestrator.scenario import load_scenario
+
     if "scenario" not in raw:
         raise ScenarioError(source, "scenario", "missing; expected the base scenario's file "
                             "(relative to the study file) or a shipped scenario's name")
-    target = raw["scenario"]
-    if not isinstance(target, str) or not target.strip():
-        raise ScenarioError(source, "scenario", f"expected a file name, got {target!r}")
+    target = text(source, "scenario", raw["scenario"], "a file name")
     sc_path = path.parent / target
     if not sc_path.exists():
         sc_path = find_scenario(target)
@@ -413,26 +476,16 @@ def load_study(path: str | Path) -> Study:
         raise ScenarioError(source, "scenario", f"{target!r}: no such scenario file next to "
                             "the study, nor a shipped scenario of that name")
     sc_source = str(sc_path.resolve())
-    from orchestrator.scenario import load_scenario
+    return sc_source, load_scenario(sc_source).data  # a bad one: its own file and key
 
-    base = load_scenario(sc_source).data  # a bad base scenario: its own file and key
 
-    vary_raw = raw.get("vary", {})
-    samples = _int(source, "samples", raw.get("samples", 1), 1)
-    seed = _int(source, "seed", raw.get("seed", 0), 0, 2**63 - 1)
-    keep = raw.get("keep_signals", False)
-    if not isinstance(keep, bool):
-        raise ScenarioError(source, "keep_signals", f"expected true or false, got {keep!r}")
-    plots = raw.get("plots", True)
-    if not isinstance(plots, bool):
-        raise ScenarioError(source, "plots", f"expected true or false, got {plots!r}")
-
-    # set, stop_time, metrics_from: one --set list for every run
+def _common_overrides(source: str, raw: dict[str, Any]
+                      ) -> tuple[list[str], list[tuple[str, str]], list[str]]:
+    """``set``, ``stop_time`` and ``metrics_from`` as one ``--set`` list for every run;
+    with the study key of each (for messages) and the window names."""
     common: list[str] = []
     blame: list[tuple[str, str]] = []
-    sets = raw.get("set", [])
-    if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
-        raise ScenarioError(source, "set", "expected a list of \"key=value\" strings")
+    sets = strings(source, "set", raw.get("set", []), "a list of \"key=value\" strings")
     for i, item in enumerate(sets):
         if "=" not in item:
             raise ScenarioError(source, f"set[{i}]", f"expected \"key=value\", got {item!r}")
@@ -441,7 +494,7 @@ def load_study(path: str | Path) -> Study:
         common.append(item)
         blame.append((f"set[{i}]", key))
     if "stop_time" in raw:
-        st = _finite(source, "stop_time", raw["stop_time"])
+        st = number(source, "stop_time", raw["stop_time"])
         if st <= 0:
             raise ScenarioError(source, "stop_time", f"expected a time > 0, got {st}")
         common.append(f"simulation.stop_time={toml_value(float(st))}")
@@ -451,58 +504,63 @@ def load_study(path: str | Path) -> Study:
         raise ScenarioError(source, "metrics_from", "expected a table of window name = "
                             "start time (s), e.g. { onset = 5.0 }")
     for w, t in windows.items():
-        wkey = f"metrics_from.{w}" if _BARE.match(w) else _qkey("metrics_from", w)
-        if not _BARE.match(w):
-            raise ScenarioError(source, wkey, "a window name is a bare key (letters, digits, "
-                                "_ and -): it becomes a suffix of the metric names")
-        t = _finite(source, wkey, t)
+        wkey = dotted("metrics_from", w)
+        bare_name(source, wkey, w, "a window name", "a suffix of the metric names")
+        t = number(source, wkey, t)
         if t < 0:
             raise ScenarioError(source, wkey, f"expected a time >= 0, got {t}")
         common.append(f"metrics.windows.{w}={toml_value(float(t))}")
         blame.append((wkey, f"metrics.windows.{w}"))
+    return common, blame, list(windows)
 
-    # variants
-    points_axes: list[tuple[str, list[tuple[Any, list[str], list[tuple[str, str]]]]]] = []
+
+def _variant_axis(source: str, raw: dict[str, Any]) -> list[Axis]:
+    """``[variants.NAME]``: one axis of named sets of overrides (none without them)."""
     variants = raw.get("variants")
-    if variants is not None:
-        if not isinstance(variants, dict) or not variants:
-            raise ScenarioError(source, "variants", "expected [variants.NAME] tables of "
-                                "\"dotted.key\" = value overrides")
-        axis = []
-        for vname, table in variants.items():
-            vkey = f"variants.{vname}" if _BARE.match(vname) else _qkey("variants", vname)
-            if not isinstance(table, dict):
-                raise ScenarioError(source, vkey, "expected a table of \"dotted.key\" = value")
-            ovs, bl = [], []
-            for k, v in table.items():
-                where = _qkey(vkey, k)
-                parts = _check_path(source, where, k)
-                if len(parts) == 1 and isinstance(v, dict):
-                    raise ScenarioError(source, where, f"would replace the whole [{k}] table; "
-                                        "write the dotted path in quotes, e.g. "
-                                        "\"components.controller.type\" = ...")
-                ovs.append(_override(source, where, k, v))
-                bl.append((where, k))
-            axis.append((vname, ovs, bl))
-        points_axes.append(("variant", axis))
+    if variants is None:
+        return []
+    if not isinstance(variants, dict) or not variants:
+        raise ScenarioError(source, "variants", "expected [variants.NAME] tables of "
+                            "\"dotted.key\" = value overrides")
+    axis = []
+    for vname, overrides in variants.items():
+        vkey = dotted("variants", vname)
+        if not isinstance(overrides, dict):
+            raise ScenarioError(source, vkey, "expected a table of \"dotted.key\" = value")
+        ovs, bl = [], []
+        for k, v in overrides.items():
+            where = _qkey(vkey, k)
+            parts = _check_path(source, where, k)
+            if len(parts) == 1 and isinstance(v, dict):
+                raise ScenarioError(source, where, f"would replace the whole [{k}] table; "
+                                    "write the dotted path in quotes, e.g. "
+                                    "\"components.controller.type\" = ...")
+            ovs.append(_override(source, where, k, v))
+            bl.append((where, k))
+        axis.append((vname, ovs, bl))
+    return [("variant", axis)]
 
-    # grid
+
+def _grid_axes(source: str, raw: dict[str, Any]) -> list[Axis]:
+    """``[grid]``: one axis per key, a grid point per value."""
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise ScenarioError(source, "grid", "expected a table of \"dotted.key\" = [values]")
-    grid = _flatten(source, "grid", grid_raw, lambda v: isinstance(v, list))
-    for k, values in grid.items():
+    axes = []
+    for k, values in _flatten(source, "grid", grid_raw, lambda v: isinstance(v, list)).items():
         where = _qkey("grid", k)
         _check_path(source, where, k)
         if not isinstance(values, list) or not values:
             raise ScenarioError(source, where, f"expected a non-empty list of values, got "
-                                f"{values!r}")
-        axis = []
-        for j, v in enumerate(values):
-            axis.append((v, [_override(source, f"{where}[{j}]", k, v)], [(where, k)]))
-        points_axes.append((k, axis))
+                                f"{short(values)}")
+        axes.append((k, [(v, [_override(source, f"{where}[{j}]", k, v)], [(where, k)])
+                         for j, v in enumerate(values)]))
+    return axes
 
-    # vary
+
+def _vary(source: str, raw: dict[str, Any], grid_keys: list[str]) -> dict[str, Distribution]:
+    """``[vary]``: a distribution per key, in file order."""
+    vary_raw = raw.get("vary", {})
     if not isinstance(vary_raw, dict):
         raise ScenarioError(source, "vary", "expected a table of \"dotted.key\" = "
                             "{ distribution = [...] }")
@@ -512,82 +570,184 @@ def load_study(path: str | Path) -> Study:
     for k, spec in vary_flat.items():
         where = _qkey("vary", k)
         _check_path(source, where, k)
-        if k in grid:
+        if k in grid_keys:
             raise ScenarioError(source, where, "is in [grid] too; a key is gridded or varied, "
                                 "not both")
         vary[k] = _distribution(source, where, spec)
         if vary[k].kind == "choice":
             for j, v in enumerate(vary[k].args):
                 _override(source, f"{where}.choice[{j}]", k, v)
+    return vary
 
-    n_points = math.prod(len(axis) for _, axis in points_axes) if points_axes else 1
+
+def _check_size(source: str, axes: list[Axis], samples: int) -> None:
+    """At most :data:`MAX_RUNS` runs."""
+    n_points = math.prod(len(axis) for _, axis in axes)
     if n_points * samples > MAX_RUNS:
         raise ScenarioError(source, "samples", f"{n_points} grid points x {samples} samples "
-                            f"= {n_points * samples} runs; expected at most {MAX_RUNS}")
+                            f"= {n_points * samples} runs; expected at most {MAX_RUNS} (split "
+                            "the study into several)")
 
+
+def _key_metrics(source: str, raw: dict[str, Any], windows: list[str],
+                 base: dict[str, Any]) -> list[str]:
+    """``key_metrics``: metrics these runs have (default: :data:`DEFAULT_KEY_METRICS`
+    and the position MSE of each window)."""
     key_metrics = raw.get("key_metrics")
     known = {f"{k}{s}" for k in TRACKING_KEYS
              for s in [""] + [f"_{w}" for w in windows]
              + [f"_{w}" for w in _scenario_windows(base)]}
     known |= {"max_abs_u", "end_time", "simulated_time_s", "rejected_steps"}
     if key_metrics is None:
-        key_metrics = list(DEFAULT_KEY_METRICS) + [f"mse_position_{w}" for w in windows]
-    elif not isinstance(key_metrics, list) or not key_metrics or \
+        return list(DEFAULT_KEY_METRICS) + [f"mse_position_{w}" for w in windows]
+    if not isinstance(key_metrics, list) or not key_metrics or \
             not all(isinstance(m, str) for m in key_metrics):
         raise ScenarioError(source, "key_metrics", "expected a non-empty list of metric names")
     for i, m in enumerate(key_metrics):
         if m not in known:
             raise ScenarioError(source, f"key_metrics[{i}]", f"{m!r} is not a metric of these "
                                 f"runs; expected one of {sorted(known)}")
+    return list(key_metrics)
 
-    columns = [c for c, _ in points_axes] + list(vary)
-    study = Study(name=name, source=source, scenario=sc_source, samples=samples, seed=seed,
-                  keep_signals=keep, plots=plots, key_metrics=list(key_metrics),
-                  common=common, columns=columns, vary_keys=list(vary), points=[],
-                  description=description)
 
-    # grid points: each checked with the varied keys at the centres of their distributions
+def _grid_points(study: Study, base: dict[str, Any], axes: list[Axis],
+                 vary: dict[str, Distribution], blame: list[tuple[str, str]]
+                 ) -> list[list[tuple[str, str]]]:
+    """Make ``study.points``, each checked as a scenario with the varied keys at the
+    centres of their distributions; the study keys behind each point's overrides."""
     centres = [f"{k}={toml_value(d.centre())}" for k, d in vary.items()]
     centre_blame = [(_qkey("vary", k), k) for k in vary]
-    combos = itertools.product(*(axis for _, axis in points_axes)) if points_axes else [()]
-    for index, combo in enumerate(combos):
+    blames = []
+    for index, combo in enumerate(itertools.product(*(axis for _, axis in axes))):
         values, ovs, bl = {}, [], []
         label = []
-        for (col, _), (v, o, b) in zip(points_axes, combo):
+        for (col, _), (v, o, b) in zip(axes, combo):
             values[col] = v
             ovs += o
             bl += b
             label.append(str(v) if col == "variant" else f"{col.split('.')[-1]}={_short(v)}")
         point = GridPoint(index=index, label=", ".join(label) or "all", values=values,
                           overrides=ovs)
-        every = common + ovs
-        data = _apply(source, base, every, blame + bl)
-        _check(source, data, sc_source, centres, blame + bl + centre_blame, point.label)
+        data = _apply(study.source, base, study.common + ovs, blame + bl)
+        _check(study.source, data, study.scenario, centres, blame + bl + centre_blame,
+               point.label)
         point.data = data
-        point.resolved = _resolved(data, sc_source, vary)
+        point.resolved = _resolved(data, study.scenario, vary)
         study.points.append(point)
-    _check_fmu_parameters(study, list(grid) + list(vary))
+        blames.append(blame + bl + centre_blame)
+    return blames
 
-    # the draws: sample by sample, key by key, from one generator
-    rng = np.random.Generator(np.random.PCG64(seed))
-    draws = [[d.draw(rng) for d in vary.values()] for _ in range(samples)]
-    G = len(study.points)
-    for s in range(samples):
-        drawn = dict(zip(vary, draws[s]))
+
+def _is_parameter(key: str) -> bool:
+    """Whether ``key`` is a component parameter's (``components.NAME.parameters.P...``):
+    the scenario check reads a parameter's value only for integers beyond 64 bits, so a
+    drawn number cannot change its verdict."""
+    parts = key.split(".")
+    return len(parts) >= 4 and parts[0] == "components" and parts[2] == "parameters"
+
+
+def _draw_runs(study: Study, vary: dict[str, Distribution], progress: bool | None
+               ) -> list[StudyRun]:
+    """Draw every sample (from one generator, sample by sample, key by key, before
+    anything runs) and check each run's scenario (see :class:`_RunCheck`)."""
+    rng = np.random.Generator(np.random.PCG64(study.seed))
+    draws = [[d.draw(rng) for d in vary.values()] for _ in range(study.samples)]
+    check = _RunCheck(study, vary, progress)
+    runs = []
+    for s, sample in enumerate(draws):
+        drawn = dict(zip(vary, sample))
         dov = [f"{k}={toml_value(v)}" for k, v in drawn.items()]
         for p in study.points:
-            run = StudyRun(run=s * G + p.index, sample=s, point=p.index,
-                           values={**p.values, **drawn},
-                           overrides=common + p.overrides + dov)
-            try:
-                data = apply_overrides(p.data, dov)
-                parse_scenario(_with_resolved(data, p.resolved), sc_source)
-                run.data = data
-            except ScenarioError as exc:
-                run.invalid = f"the drawn scenario is invalid: {exc}"
-            study.runs.append(run)
-    study.runs.sort(key=lambda r: r.run)
-    return study
+            runs.append(StudyRun(run=s * len(study.points) + p.index, sample=s,
+                                 point=p.index, values={**p.values, **drawn},
+                                 overrides=study.common + p.overrides + dov, base=p.data,
+                                 drawn=drawn, invalid=check.verdict(p, drawn)))
+    check.done()
+    return runs
+
+
+class _RunCheck:
+    """Why a drawn run's scenario is invalid (None: it is valid).
+
+    A run is its grid point with the drawn values; the grid point passed the check with
+    the varied keys at their centres. When a varied key is not a component parameter,
+    each run is checked as a scenario. Otherwise a number drawn for a parameter cannot
+    change the verdict (:func:`_is_parameter`), and the values a ``choice`` can draw
+    are each checked once per grid point: so a study of a million parameter draws is
+    checked in moments, and in memory a run holds only its draws.
+    """
+
+    #: Seconds of checking before the first progress line (``progress=None``).
+    QUIET_S = 2.0
+    #: Seconds between progress lines.
+    EVERY_S = 5.0
+
+    def __init__(self, study: Study, vary: dict[str, Distribution], progress: bool | None
+                 ) -> None:
+        self.study = study
+        self.each_run = not all(_is_parameter(k) for k in vary)
+        self.choices = {k: d.args for k, d in vary.items() if d.kind == "choice"}
+        self.known: dict[tuple[int, str, int], str | None] = {}
+        self.progress = progress
+        self.total = study.samples * len(study.points)
+        self.count = 0
+        self.start = self.last = time.monotonic()
+        self.shown = False
+
+    def verdict(self, point: GridPoint, drawn: dict[str, Any]) -> str | None:
+        """Why the run of ``point`` with the ``drawn`` values is invalid, or None."""
+        if self.each_run:
+            self.count += 1
+            self._report()
+            return self._parse(point, drawn)
+        for key, args in self.choices.items():
+            j = next(i for i, a in enumerate(args) if a is drawn[key])
+            if (point.index, key, j) not in self.known:
+                self.known[point.index, key, j] = self._parse(point, {key: args[j]})
+            why = self.known[point.index, key, j]
+            if why is not None:
+                return why
+        return None
+
+    def _parse(self, point: GridPoint, values: dict[str, Any]) -> str | None:
+        data = _with_resolved(_with_values(point.data, values), point.resolved)
+        try:
+            parse_scenario(data, self.study.scenario)
+        except ScenarioError as exc:
+            return f"the drawn scenario is invalid: {exc}"
+        return None
+
+    def _report(self) -> None:
+        if self.progress is False:
+            return
+        now = time.monotonic()
+        if (self.progress or now - self.start > self.QUIET_S) and \
+                (not self.shown or now - self.last > self.EVERY_S):
+            print(f"{self.study.name}: checked {self.count:,} of {self.total:,} drawn runs",
+                  file=sys.stderr, flush=True)
+            self.shown, self.last = True, now
+
+    def done(self) -> None:
+        """The last progress line, when there were others."""
+        if self.shown:
+            print(f"{self.study.name}: checked {self.total:,} drawn runs", file=sys.stderr,
+                  flush=True)
+
+
+def _with_values(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with each dotted key of ``values`` set to its value (as
+    :func:`~orchestrator.scenario.apply_overrides` would set it): the tables on the way
+    are new, everything else is shared with ``data``."""
+    out = dict(data)
+    for key, value in values.items():
+        node = out
+        *path, last = key.split(".")
+        for part in path:
+            child = node.get(part)
+            node[part] = dict(child) if isinstance(child, dict) else {}
+            node = node[part]
+        node[last] = value
+    return out
 
 
 def _resolved(data: dict[str, Any], sc_source: str, vary: dict[str, Any]) -> dict[str, Any]:
@@ -597,7 +757,7 @@ def _resolved(data: dict[str, Any], sc_source: str, vary: dict[str, Any]) -> dic
     The check of a scenario reads the FMU's model description for each such time; with
     these values stated, the check of each drawn run gives the same verdict without it.
     """
-    if any(k.startswith("simulation.") or k.endswith(".fmu") or ".fmu." in k for k in vary):
+    if any(_changes_times(k) for k in vary):
         return {}
     sim = data.get("simulation")
     if not isinstance(sim, dict) or all(k in sim for k in ("start_time", "stop_time",
@@ -606,6 +766,17 @@ def _resolved(data: dict[str, Any], sc_source: str, vary: dict[str, Any]) -> dic
     sc = parse_scenario(data, sc_source)
     return {k: v for k, v in (("start_time", sc.start_time), ("stop_time", sc.stop_time),
                               ("base_step", sc.base_step)) if k not in sim}
+
+
+def _changes_times(key: str) -> bool:
+    """Whether a value drawn for ``key`` can change what the scenario leaves to an FMU's
+    DefaultExperiment: a time, the simulation table, a component's FMU."""
+    parts = key.split(".")
+    if parts[0] == "simulation":
+        return len(parts) == 1 or parts[1] in ("start_time", "stop_time", "base_step")
+    if parts[0] == "components":
+        return len(parts) <= 2 or parts[2] == "fmu"
+    return False
 
 
 def _with_resolved(data: dict[str, Any], resolved: dict[str, Any]) -> dict[str, Any]:
@@ -653,13 +824,73 @@ def _check(source: str, data: dict[str, Any], sc_source: str, extra: list[str],
                             f"at their centres is not a valid scenario: {exc}") from None
 
 
-def _check_fmu_parameters(study: Study, keys: list[str]) -> None:
-    """Varied or gridded FMU parameters must be variables of the FMU (checked on the
-    model description; nothing is loaded)."""
+def _check_components(study: Study, vary: dict[str, Distribution],
+                      blames: list[list[tuple[str, str]]]) -> dict[str, Any]:
+    """Refuse a component that no run could build: a Python component's ``type`` must
+    name a class the engine would load (an allowed module, a class with the component
+    interface; resolved, not called), an FMU must be an FMU file (its archive and model
+    description; nothing of it runs). Checked for each grid point and each value a
+    ``choice`` can draw into a component, so that a ``set`` item, a variant, a grid
+    value or a choice naming something that cannot run is refused before anything runs,
+    as the base scenario's own components are.
+
+    Returns
+    -------
+    dict
+        The model description of each FMU, by the scenario's ``fmu`` value.
+    """
+    choices = [(k, d.args) for k, d in vary.items()
+               if d.kind == "choice" and k.startswith("components.")]
+    infos: dict[str, Any] = {}
+    problems: dict[tuple[str, str, str], ScenarioError | None] = {}
+    for point, blame in zip(study.points, blames):
+        cases = [(point.data, blame)]
+        for key, args in choices:
+            cases += [(_with_values(point.data, {key: v}),
+                       [(f"{_qkey('vary', key)}.choice[{j}]", key)] + blame)
+                      for j, v in enumerate(args)]
+        for data, why in cases:
+            for cname, comp in data.get("components", {}).items():
+                for kind in ("type", "fmu"):
+                    target = comp.get(kind) if isinstance(comp, dict) else None
+                    if not isinstance(target, str):
+                        continue
+                    if (kind, target, cname) not in problems:
+                        problems[kind, target, cname] = _component_problem(
+                            study, data, kind, target, cname, infos)
+                    exc = problems[kind, target, cname]
+                    if exc is not None:
+                        raise ScenarioError(study.source, _blame(exc, why), f"grid point "
+                                            f"[{point.label}]: {exc}") from None
+    return infos
+
+
+def _component_problem(study: Study, data: dict[str, Any], kind: str, target: str,
+                       cname: str, infos: dict[str, Any]) -> ScenarioError | None:
+    """Why component ``cname`` (``type`` or ``fmu`` ``target``) cannot be built, or None."""
+    if kind == "type":
+        from orchestrator.python_component import resolve_class
+
+        try:
+            resolve_class(target, cname, study.scenario)
+        except ScenarioError as exc:
+            return exc
+        return None
     from orchestrator.fmi.builtins import resolve_fmu
     from orchestrator.fmi.description import FmuFileError, read_fmu
 
-    infos: dict[str, Any] = {}
+    limit = (data.get("limits") or {}).get("fmu_extract_mb")
+    try:
+        infos[target] = read_fmu(resolve_fmu(target, Path(study.scenario).parent),
+                                 None if limit is None else int(limit * 2**20))
+    except (FmuFileError, OSError, RuntimeError) as exc:
+        return ScenarioError(study.scenario, f"components.{cname}.fmu", one_line(exc))
+    return None
+
+
+def _check_fmu_parameters(study: Study, keys: list[str], infos: dict[str, Any]) -> None:
+    """Varied or gridded FMU parameters must be variables of the FMU (checked on the
+    model descriptions ``infos`` that :func:`_check_components` read)."""
     for key in keys:
         parts = key.split(".")
         if len(parts) != 4 or parts[0] != "components" or parts[2] != "parameters":
@@ -670,12 +901,7 @@ def _check_fmu_parameters(study: Study, keys: list[str]) -> None:
             if not isinstance(comp, dict) or not isinstance(comp.get("fmu"), str):
                 continue
             target = comp["fmu"]
-            if target not in infos:
-                try:
-                    infos[target] = read_fmu(resolve_fmu(target, Path(study.scenario).parent))
-                except (FmuFileError, OSError, RuntimeError):
-                    infos[target] = None  # the run reports an unusable FMU itself
-            info = infos[target]
+            info = infos.get(target)
             if info is None:
                 continue
             own = (comp.get("map") or {}).get(pname, pname)
@@ -691,9 +917,9 @@ def _row(study: Study, run: StudyRun, res: RunResult | None) -> dict[str, Any]:
     for c in study.columns:
         row[c] = run.values.get(c)
     if res is None:
-        row["status"], row["error"] = "failed", run.invalid
+        row["status"], row["error"] = "failed", _capped(run.invalid)
         return row
-    row["status"], row["error"] = res.status, res.error
+    row["status"], row["error"] = res.status, _capped(res.error)
     for k, v in res.metrics.items():
         if k in TIMING_METRICS or k in row:
             continue
@@ -701,6 +927,13 @@ def _row(study: Study, run: StudyRun, res: RunResult | None) -> dict[str, Any]:
         if num is not None or v is None and k in _NUMERIC_OR_NONE:
             row[k] = num
     return row
+
+
+def _capped(error: str | None) -> str | None:
+    """An error for its runs.csv cell: at most :data:`MAX_ERROR_CHARS` characters."""
+    if error is None or len(error) <= MAX_ERROR_CHARS:
+        return error
+    return error[:MAX_ERROR_CHARS - 3] + "..."
 
 
 #: Metrics that may be None (no samples in the window) yet are columns of numbers.
@@ -759,11 +992,17 @@ def run_study(study: Study | str | Path, out: str | Path | None = None,
     if not isinstance(study, Study):
         study = load_study(study)
     out = Path(out) if out is not None else default_out_dir(study.name)
-    prepare_out_dir(out)
+    made = prepare_out_dir(out)
     lock = OutputLock(out)
     lock.acquire()
     try:
         return _run_locked(study, out, workers, scheduler, resume, progress, client)
+    except ScenarioError:  # refused before anything was written: no folder left either
+        lock.release()
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     finally:
         lock.release()
 
@@ -774,17 +1013,29 @@ def _run_locked(study: Study, out: Path, workers, scheduler, resume, progress,
     timings: dict[int, dict[str, Any]] = {}
     if resume:
         rows, timings = _read_previous(study, out)
-    else:
-        _clear(out)
-    _write_study_json(study, out)
-    by_run = {r.run: r for r in study.runs}
     for r in study.runs:  # runs whose drawn scenario is invalid: failed rows, not run
         if r.invalid is not None and r.run not in rows:
             rows[r.run] = _row(study, r, None)
             timings[r.run] = _timing(None, r)
     todo = [r for r in study.runs if r.run not in rows]
-    if todo:
-        _build_fmus(study)
+    with contextlib.ExitStack() as stack:
+        if todo:
+            _build_fmus(study)
+            if client is None:
+                from .engine import cluster
+
+                # A scheduler that cannot be used is refused before anything is written.
+                client = stack.enter_context(cluster(workers, scheduler))
+        if not resume:
+            _clear(out)
+        _write_study_json(study, out)
+        return _run_todo(study, out, todo, rows, timings, progress, client)
+
+
+def _run_todo(study: Study, out: Path, todo: list[StudyRun], rows: dict[int, dict],
+              timings: dict[int, dict], progress, client) -> dict[str, Any]:
+    """Run ``todo`` on ``client``, adding to ``rows`` and ``timings``; write everything."""
+    by_run = {r.run: r for r in study.runs}
     tasks = []
     for r in todo:
         run_dir = str((out / "runs" / str(r.run)).resolve()) if study.keep_signals else None
@@ -801,20 +1052,11 @@ def _run_locked(study: Study, out: Path, workers, scheduler, resume, progress,
             state["last"] = time.monotonic()
 
     start = time.perf_counter()
-    n_workers = None
+    n_workers = len(client.nthreads()) if tasks else None
     try:
         if tasks:
-            if client is not None:
-                run_many(tasks, client=client, progress=progress, desc=study.name,
-                         on_result=on_result)
-                n_workers = len(client.nthreads())
-            else:
-                from .engine import cluster
-
-                with cluster(workers, scheduler) as cl:
-                    n_workers = len(cl.nthreads())
-                    run_many(tasks, client=cl, progress=progress, desc=study.name,
-                             on_result=on_result)
+            run_many(tasks, client=client, progress=progress, desc=study.name,
+                     on_result=on_result)
     except BaseException:
         if rows:  # the runs that finished are written all the same
             _write_outputs(study, out, rows, timings, elapsed=time.perf_counter() - start,
@@ -843,55 +1085,99 @@ def _clear(out: Path) -> None:
 
 
 def _read_previous(study: Study, out: Path) -> tuple[dict[int, dict], dict[int, dict]]:
-    """Rows of ``out/runs.csv`` (and their timings) that belong to this study."""
+    """Rows of ``out/runs.csv`` (and their timings) that belong to this study.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, when it is not one this study wrote (another study's, or a
+        file that is not a study's runs.csv at all).
+    """
     path = out / "runs.csv"
     if not path.is_file():
         return {}, {}
     by_run = {r.run: r for r in study.runs}
-    rows, timings = {}, {}
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        header = reader.fieldnames or []
-        missing = [c for c in (*_FIXED, *study.columns, "status", "error") if c not in header]
-        if missing:
-            raise ScenarioError(str(path), "", f"was written by another study (no column "
-                                f"{missing[0]!r}); run without --resume or choose another "
-                                "--out")
-        metric_cols = header[header.index("error") + 1:]
-        for line in reader:
+    rows = {}
+    lines = _csv_rows(path)
+    header = next(lines)
+    missing = [c for c in (*_FIXED, *study.columns, "status", "error") if c not in header]
+    if missing:
+        raise ScenarioError(str(path), "", f"was written by another study (no column "
+                            f"{missing[0]!r}); run without --resume or choose another "
+                            "--out")
+    metric_cols = header[header.index("error") + 1:]
+    for line in lines:
+        try:
+            run_id = int(line["run"])
+        except (TypeError, ValueError):
+            continue
+        run = by_run.get(run_id)
+        if run is None:
+            continue  # not a run of this study (fewer samples now): dropped
+        for c in study.columns:
+            if csv_read(line[c] or "") != _cell(run.values.get(c)):
+                raise ScenarioError(str(path), c, f"run {run_id} has {short(line[c])} here "
+                                    f"and {_cell(run.values.get(c))!r} in the study; it was "
+                                    "written by another study (or seed): run without "
+                                    "--resume or choose another --out")
+        row = _row(study, run, RunResult(key=run_id, ok=line["status"] == "ok",
+                                         error=csv_read(line["error"] or "") or None))
+        for c in metric_cols:
+            row[c] = _parse_number(line.get(c))
+        rows[run_id] = row
+    return rows, _read_timings(out / "timings.csv", rows)
+
+
+def _read_timings(path: Path, rows: dict[int, dict]) -> dict[int, dict]:
+    """The rows of ``timings.csv`` of the runs in ``rows``."""
+    timings = {}
+    if path.is_file():
+        lines = _csv_rows(path)
+        next(lines)
+        for line in lines:
             try:
                 run_id = int(line["run"])
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, KeyError):
                 continue
-            run = by_run.get(run_id)
-            if run is None:
-                continue  # not a run of this study (fewer samples now): dropped
-            for c in study.columns:
-                if line[c] != _cell(run.values.get(c)):
-                    raise ScenarioError(str(path), c, f"run {run_id} has {line[c]!r} here and "
-                                        f"{_cell(run.values.get(c))!r} in the study; it was "
-                                        "written by another study (or seed): run without "
-                                        "--resume or choose another --out")
-            row = _row(study, run, RunResult(key=run_id, ok=line["status"] == "ok",
-                                             error=line["error"] or None))
-            for c in metric_cols:
-                row[c] = _parse_number(line.get(c))
-            rows[run_id] = row
-    tpath = out / "timings.csv"
-    if tpath.is_file():
-        with open(tpath, newline="", encoding="utf-8") as f:
-            for line in csv.DictReader(f):
-                try:
-                    run_id = int(line["run"])
-                except (TypeError, ValueError, KeyError):
-                    continue
-                if run_id in rows:
-                    timings[run_id] = {k: (v if k == "worker" else _float_or_none(v))
-                                       for k, v in line.items()}
-                    timings[run_id]["run"] = run_id
+            if run_id in rows:
+                timings[run_id] = {k: (csv_read(v or "") if k == "worker"
+                                       else _float_or_none(v)) for k, v in line.items()}
+                timings[run_id]["run"] = run_id
     for run_id in rows:
         timings.setdefault(run_id, {"run": run_id, "worker": "", "seconds": None})
-    return rows, timings
+    return timings
+
+
+def _csv_rows(path: Path) -> Iterator[Any]:
+    """The header of a CSV file this module wrote (first), then its rows one by one,
+    each line read with a bound (:data:`MAX_CSV_LINE`).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the line, when a line is too long or is not CSV.
+    """
+    def bounded(f):
+        while True:
+            line = f.readline(MAX_CSV_LINE + 1)
+            if not line:
+                return
+            if len(line) > MAX_CSV_LINE:
+                raise ScenarioError(str(path), "", f"line {reader.line_num + 1} is longer "
+                                    f"than {MAX_CSV_LINE:,} characters; expected a file a "
+                                    "study wrote: run without --resume or choose another "
+                                    "--out")
+            yield line
+
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(bounded(f))
+        try:
+            yield list(reader.fieldnames or [])
+            yield from reader
+        except (csv.Error, UnicodeDecodeError) as exc:
+            raise ScenarioError(str(path), "", f"line {reader.line_num + 1}: cannot be read "
+                                f"({one_line(exc)}); expected a file a study wrote: run "
+                                "without --resume or choose another --out") from None
 
 
 def _parse_number(v: str | None) -> float | int | None:
@@ -934,11 +1220,13 @@ def _columns(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _csv_text(v: Any) -> str:
+    """A value as its CSV cell: numbers as Python writes them, texts as
+    :func:`~orchestrator.outdir.csv_text` (never a formula)."""
     if v is None:
         return ""
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else str(v)
-    return _cell(v)
+    return csv_text(_cell(v))
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str] | None = None
@@ -1086,7 +1374,7 @@ def _fmt(v: Any) -> str:
 
 def markdown(summary: dict[str, Any]) -> str:
     """``summary.md``: per key metric a table of the grid points; the failure reasons."""
-    lines = [f"# Study {summary['study']}", ""]
+    lines = [f"# Study {markdown_cell(summary['study'])}", ""]
     if summary.get("description"):
         lines += [summary["description"], ""]
     lines.append(f"{summary['finished']} of {summary['runs']} runs finished, "
@@ -1098,15 +1386,14 @@ def markdown(summary: dict[str, Any]) -> str:
                   "|---|---:|---:|---:|---:|---:|"]
         for p in summary["grid_points"]:
             s = p["metrics"].get(m, {})
-            lines.append(f"| {p['label']} | {p['runs']} | {p['failures']} | "
+            lines.append(f"| {markdown_cell(p['label'])} | {p['runs']} | {p['failures']} | "
                          f"{_fmt(s.get('median'))} | {_fmt(s.get('p90'))} | "
                          f"{_fmt(s.get('max'))} |")
         lines.append("")
     if summary["failure_reasons"]:
         lines += ["## Failures", "", "| runs | reason |", "|---:|---|"]
         for f in summary["failure_reasons"][:20]:
-            reason = f["error"].replace("|", "\\|")
-            lines.append(f"| {f['count']} | {reason} |")
+            lines.append(f"| {f['count']} | {markdown_cell(f['error'])} |")
         lines.append("")
     for n in summary.get("notes", []):
         lines.append(f"Note: {n}")
