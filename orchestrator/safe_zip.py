@@ -142,7 +142,7 @@ def open_zip(path: Path, what: str) -> zipfile.ZipFile:
 
 
 def check_members(infos: Iterable[zipfile.ZipInfo], where: str, what: str,
-                  limit_bytes: int | None = None, raise_hint: str = "") -> None:
+                  limit_bytes: int | None = None, note: str = "") -> None:
     """Refuse the archive ``where`` of kind ``what`` unless its members are safe to
     extract (module docstring).
 
@@ -156,9 +156,8 @@ def check_members(infos: Iterable[zipfile.ZipInfo], where: str, what: str,
         ``"FMU"`` or ``"SSP"``, for messages.
     limit_bytes : int, optional
         Largest total uncompressed size (bytes); default :func:`extract_limit_bytes`.
-    raise_hint : str
-        Another way to raise the size limit, named in its message before the
-        environment variable (``"[limits] fmu_extract_mb in the scenario"``).
+    note : str
+        Said after the message on the size limit (who else may change it).
 
     Raises
     ------
@@ -183,11 +182,9 @@ def check_members(infos: Iterable[zipfile.ZipInfo], where: str, what: str,
                          "stay inside the folder it is extracted to")
     total = sum(i.file_size for i in infos)
     if total > limit:
-        how = f"{raise_hint} or the environment variable" if raise_hint else \
-            "the environment variable"
         raise refuse(f"expands to {total / 2**20:.1f} MB, more than the limit of "
-                     f"{limit / 2**20:.1f} MB; raise it with {how} {LIMIT_ENV} if you "
-                     f"trust this {what}")
+                     f"{limit / 2**20:.1f} MB; raise it with the environment variable "
+                     f"{LIMIT_ENV} if you trust this {what}{note}")
 
 
 def extract_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, target: Path) -> None:

@@ -5,8 +5,9 @@ is checked: it must be a zip file with a ``modelDescription.xml`` at its top lev
 the checks of :mod:`orchestrator.safe_zip` must pass (no member may leave the
 extraction folder or be a symbolic link; the number of members and their total
 uncompressed size are bounded by limits that the environment variables
-``WMR_COSIM_MAX_FMU_MEMBERS`` and ``WMR_COSIM_MAX_FMU_MB`` raise; the scenario's
-``[limits] fmu_extract_mb`` sets the size limit of its FMUs).
+``WMR_COSIM_MAX_FMU_MEMBERS`` and ``WMR_COSIM_MAX_FMU_MB`` raise; a scenario's
+``[limits] fmu_extract_mb`` may only lower the size limit of its FMUs, see
+:mod:`orchestrator.limits`).
 
 :func:`extract` unpacks each file once per process and hands the same folder to every
 instance (the folders live until the process ends; the least recently used ones beyond
@@ -74,7 +75,7 @@ def check_archive(path: Path, limit_bytes: int | None = None) -> list[str]:
     with open_zip(path, "FMU") as z:
         infos = z.infolist()
     check_members(infos, where, "FMU", limit_bytes,
-                  raise_hint="[limits] fmu_extract_mb in the scenario")
+                  note=" (a scenario's [limits] fmu_extract_mb may only lower it)")
     names = [i.filename for i in infos]
     if "modelDescription.xml" not in names:
         raise ArchiveError(f"{where!r} is not an FMU (no modelDescription.xml at the top "
