@@ -53,8 +53,9 @@ from pathlib import Path
 
 from .fmi.protocol import HEAD, MAX_PAYLOAD, REPLIES
 
-__all__ = ["ChildProcess", "FORK_SERVER_ENV", "POLL", "STOP", "how_it_ended",
-           "kill_children", "parent_death_signal", "watch_parent"]
+__all__ = ["ChildProcess", "FORK_SERVER_ENV", "MAX_PROCESSES_ENV", "POLL", "STOP",
+           "check_process_count", "default_process_limit", "how_it_ended", "kill_children",
+           "parent_death_signal", "process_limit", "set_process_limit", "watch_parent"]
 
 #: Set (by the run's signal handler) to make waiting calls give up.
 STOP = threading.Event()
@@ -74,6 +75,19 @@ FORK_SERVER_ENV = "WMR_COSIM_FORK_SERVER"
 READ_CHUNK = 1 << 16
 #: The parent ends of the children of this process that may still run.
 _RUNNING: weakref.WeakSet = weakref.WeakSet()
+#: The most child processes one system may start (a whole number >= 1); ``wmr-cosim run
+#: --max-processes N`` sets it for its run. Never a scenario key: a scenario is the very
+#: input the bound protects the machine from.
+MAX_PROCESSES_ENV = "WMR_COSIM_MAX_PROCESSES"
+#: An upper estimate of the memory one child takes of its own (MB), by kind: an isolated
+#: FMU's process besides what its FMU allocates, and a Python component's with its
+#: module's imports (docs/bench.md has what was measured).
+CHILD_MB = {"fmu": 16, "python": 64}
+#: The default bound: children per usable core (they mostly wait, but each spins a while
+#: for its next request, and each costs the master a wait), the share of the available
+#: memory they may take, and the descriptors the owner keeps for itself beside the two
+#: pipe ends per child.
+PER_CORE, MEMORY_SHARE, OWN_FDS = 32, 0.5, 256
 
 
 def parent_death_signal(sig: int) -> bool:
@@ -326,6 +340,167 @@ class ChildProcess:
         except subprocess.TimeoutExpired:
             self.kill()
         _RUNNING.discard(self)
+
+
+# -- how many children a system may start -------------------------------------------------
+def default_process_limit() -> int:
+    """The most child processes one system may start unless :data:`MAX_PROCESSES_ENV`
+    says otherwise: :data:`PER_CORE` per usable core, as many as :data:`MEMORY_SHARE` of
+    the available memory holds at :data:`CHILD_MB` each, and as many as the open-file
+    limit leaves pipe ends for, whichever is least; at least 1."""
+    from .cores import usable_cores
+
+    bounds = [PER_CORE * usable_cores()]
+    memory = _available_mb()
+    if memory is not None:
+        bounds.append(int(memory * MEMORY_SHARE / CHILD_MB["fmu"]))
+    try:
+        import resource
+
+        files = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+        if files != resource.RLIM_INFINITY:
+            bounds.append((files - OWN_FDS) // 2)
+    except (ImportError, OSError, ValueError):
+        pass
+    return max(1, min(bounds))
+
+
+def _available_mb() -> float | None:
+    """Memory available to this process now (MB): the system's (``MemAvailable``), or
+    less where a control group bounds it; None where neither can be read."""
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append(int(line.split()[1]) / 1024)
+        group = Path("/proc/self/cgroup").read_text().splitlines()[0].split("::", 1)[1]
+        folder = Path("/sys/fs/cgroup") / group.strip().lstrip("/")
+        top = (folder / "memory.max").read_text().strip()
+        if top != "max":
+            used = int((folder / "memory.current").read_text())
+            found.append((int(top) - used) / 2**20)
+    except (OSError, IndexError, ValueError):
+        pass
+    return min(found) if found else None
+
+
+def process_limit() -> tuple[int, str]:
+    """The most child processes one system may start, and where that comes from.
+
+    Raises
+    ------
+    ScenarioError
+        Naming :data:`MAX_PROCESSES_ENV`, when it is set to anything but a whole number
+        >= 1.
+    """
+    from .errors import ScenarioError
+
+    raw = os.environ.get(MAX_PROCESSES_ENV, "").strip()
+    if not raw:
+        return default_process_limit(), (f"the default for this machine's cores and "
+                                         f"memory; {MAX_PROCESSES_ENV} is not set")
+    if not raw.isdigit() or int(raw) < 1:
+        raise ScenarioError(MAX_PROCESSES_ENV, "", "expected a whole number >= 1 (the most "
+                            f"processes one system may start), got {raw!r}")
+    return int(raw), f"set by {MAX_PROCESSES_ENV} or --max-processes"
+
+
+def set_process_limit(n: int | None) -> Callable[[], None]:
+    """Set :data:`MAX_PROCESSES_ENV` to ``n`` (the command line's ``--max-processes``;
+    None: leave it); returns what puts the previous value back.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``--max-processes``, when ``n`` is below 1.
+    """
+    from .errors import ScenarioError
+
+    if n is None:
+        return lambda: None
+    if n < 1:
+        raise ScenarioError("--max-processes", "", f"expected a whole number >= 1, got {n}")
+    previous = os.environ.get(MAX_PROCESSES_ENV)
+    os.environ[MAX_PROCESSES_ENV] = str(n)
+
+    def restore() -> None:
+        if previous is None:
+            os.environ.pop(MAX_PROCESSES_ENV, None)
+        else:
+            os.environ[MAX_PROCESSES_ENV] = previous
+
+    return restore
+
+
+def check_process_count(scenario) -> None:
+    """Refuse a system that would start more child processes than :func:`process_limit`
+    allows, before any starts.
+
+    Parameters
+    ----------
+    scenario : orchestrator.scenario.Scenario
+
+    Raises
+    ------
+    ScenarioError
+        Naming the count, the components, the memory they would take, the bound, where
+        it comes from and how to raise it.
+    """
+    from .errors import ScenarioError
+
+    kinds, unsure = _children(scenario)
+    limit, origin = process_limit()
+    if len(kinds) > limit:  # an FMU named without an interface may be model exchange only
+        for name in unsure:
+            if not _offers_co_simulation(scenario, name):
+                del kinds[name]
+    n = len(kinds)
+    if n <= limit:
+        return
+    names = list(kinds)
+    shown = ", ".join(names[:3]) + (f" and {n - 3} more" if n > 3 else "")
+    mb = sum(CHILD_MB[k] for k in kinds.values())
+    raise ScenarioError(scenario.source, "components", f"{n} components would each run "
+                        f"in a process of its own ({shown}), about {mb:,} MB of memory, more "
+                        f"than the {limit} processes one system may start here ({origin}); "
+                        f"raise the bound with `wmr-cosim run --max-processes {n}` or "
+                        f"{MAX_PROCESSES_ENV}={n}, or run some of them in the master's "
+                        "process (isolation = \"none\")")
+
+
+def _children(scenario) -> tuple[dict[str, str], list[str]]:
+    """The components of ``scenario`` that get a process of their own (name -> ``fmu``
+    or ``python``), as the system builder decides, and those of them whose FMU's
+    interfaces decide it (named without an interface)."""
+    from .fmi.builtins import is_builtin
+
+    kinds, unsure = {}, []
+    for name in scenario.order:
+        spec = scenario.components[name]
+        kind = "fmu" if spec.kind == "fmu" else "python"
+        if spec.isolation == "process":
+            kinds[name] = kind
+        elif spec.isolation is None and kind == "fmu" and \
+                spec.interface != "model-exchange" and not is_builtin(spec.target):
+            kinds[name] = kind
+            if spec.interface is None:
+                unsure.append(name)
+    return kinds, unsure
+
+
+def _offers_co_simulation(scenario, name: str) -> bool:
+    """Whether the FMU of component ``name`` offers co-simulation (an FMU that cannot be
+    read counts as none: building the system says why)."""
+    from .fmi.builtins import resolve_fmu
+    from .fmi.description import read_fmu
+
+    spec = scenario.components[name]
+    try:
+        info = read_fmu(resolve_fmu(spec.target, scenario.base_dir),
+                        scenario.extract_limit_bytes)
+        return "co-simulation" in info.interfaces()
+    except Exception:
+        return False
 
 
 # -- starting children ---------------------------------------------------------------------

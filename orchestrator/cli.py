@@ -53,6 +53,9 @@ def _register_run(sub) -> None:
                    type=Path, metavar="PATH",
                    help="a folder whose Python modules the scenario's type keys may name "
                         "(repeatable; the project's own components are always allowed)")
+    r.add_argument("--max-processes", type=int, default=None, metavar="N",
+                   help="the most processes of its own the system may start (isolated "
+                        "components; default: sized to this machine)")
     r.set_defaults(handler=_run)
 
 
@@ -191,10 +194,12 @@ def _run(args: argparse.Namespace) -> int:
 
 def run_command(args: argparse.Namespace, on_ready=None, progress_stream=None) -> int:
     """``wmr-cosim run`` in this process: run, print the summary, return the exit status."""
+    from .child import set_process_limit
     from .simulation import run_scenario
 
     # SIGTERM (a batch scheduler's time limit, `kill`) stops the run like Ctrl-C: the
     # master catches it, and the rows so far, metrics.json and the plots are written.
+    restore = set_process_limit(getattr(args, "max_processes", None))
     previous = _on_sigterm(_raise_interrupt)
     try:
         res = run_scenario(args.scenario, args.out, args.overrides,
@@ -203,6 +208,7 @@ def run_command(args: argparse.Namespace, on_ready=None, progress_stream=None) -
                            progress_stream=progress_stream)
     finally:
         _on_sigterm(previous)
+        restore()
     m = res.metrics
     for key in res.summary:  # the analyses' keys, or the engine's own
         value = m.get(key)

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from . import blas
-from .child import ChildProcess
+from .child import START_TIMEOUT_S, ChildProcess
 from .errors import ComponentError, ScenarioError
 from .fmi.protocol import CALL, ERR, STEP, STEPPED, WRITE
 from .python_component import allowed_folders, resolve_class
@@ -39,8 +39,6 @@ from .python_host_child import fact_key
 __all__ = ["ProcessComponent", "ComponentProcessDied"]
 
 _PACK_TH = struct.Struct("<dd").pack
-#: Longest wait (s) for calls other than a step when a step timeout is set.
-_CALL_TIMEOUT_MIN = 60.0
 
 
 class ComponentProcessDied(RuntimeError):
@@ -83,7 +81,10 @@ class ProcessComponent:
     shared : mapping, optional
         The scenario's ``[shared]`` table.
     timeout_s : float, optional
-        Longest wall time of one step (s); past it the child is killed and the run ends.
+        Longest wall time of any call (s): initialising, each step, reading outputs,
+        terminating, and the receiving of each reply; past it the child is killed and
+        the run ends. Building the component (importing its module) may take
+        :data:`orchestrator.child.START_TIMEOUT_S` if that is longer.
 
     Raises
     ------
@@ -124,7 +125,7 @@ class ProcessComponent:
         # One BLAS thread in the child too (orchestrator.blas says why).
         self._child = ChildProcess("orchestrator.python_host_child",
                                    f"the process of component {name!r}", ComponentProcessDied,
-                                   env=blas.child_environment(os.environ))
+                                   env=blas.child_environment(os.environ), timeout=timeout_s)
         # Sent now, answered in ready(): components of a system are built in parallel.
         self._child.send(CALL, json.dumps({"m": "open", "a": [
             type_path, params, name, source, folders, shared_values]}).encode())
@@ -143,8 +144,10 @@ class ProcessComponent:
         if not self._opening:
             return self
         self._opening = False
+        timeout = self.timeout_s
         try:
-            code, payload = self._child.recv("building the component", self._timeout(False))
+            code, payload = self._child.recv("building the component", None if timeout is
+                                             None else max(timeout, START_TIMEOUT_S))
             if code == ERR:
                 self._raise(payload, "building the component")
             desc = json.loads(payload)["result"]
@@ -171,11 +174,6 @@ class ProcessComponent:
         self.time = 0.0
 
     # -- transport -----------------------------------------------------------------------
-    def _timeout(self, step: bool) -> float | None:
-        if self.timeout_s is None:
-            return None
-        return self.timeout_s if step else max(self.timeout_s, _CALL_TIMEOUT_MIN)
-
     def _raise(self, payload: bytes, what: str):
         err = json.loads(payload)["error"]
         if "key" in err:
@@ -197,7 +195,7 @@ class ProcessComponent:
         self._cached = None
         what = what or method
         self._child.send(CALL, json.dumps({"m": method, "a": list(args)}).encode())
-        code, payload = self._child.recv(what, self._timeout(False))
+        code, payload = self._child.recv(what, self.timeout_s)
         if code == ERR:
             self._raise(payload, what)
         return json.loads(payload)["result"]
@@ -246,7 +244,7 @@ class ProcessComponent:
         t, h = self._step
         self._in_flight = False
         try:
-            code, payload = self._child.recv("do_step", self._timeout(True))
+            code, payload = self._child.recv("do_step", self.timeout_s)
         except ComponentProcessDied as exc:
             self._died(t, exc)
         if code == ERR:
@@ -269,7 +267,7 @@ class ProcessComponent:
             return self._cached
         self._child.send(CALL, json.dumps({"m": "get_outputs", "a": []}).encode())
         try:
-            code, payload = self._child.recv("get_outputs", self._timeout(False))
+            code, payload = self._child.recv("get_outputs", self.timeout_s)
         except ComponentProcessDied as exc:
             self._died(self.time, exc)
         if code == ERR:

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .child import check_process_count
 from .component import Capabilities, capabilities, join
 from .errors import ScenarioError
 from .fmi.builtins import is_builtin, resolve_fmu
@@ -148,8 +149,9 @@ def build_system(scenario: Scenario, allow_modules=()) -> System:
     ScenarioError
         Unknown variables, connections between wrong causalities or kinds, unconnected
         inputs of Python components, bad parameters, files that are not FMUs, modules
-        that are not allowed.
+        that are not allowed, more processes than one system may start.
     """
+    check_process_count(scenario)  # before any component's process starts
     src = scenario.source
     built: dict[str, Any] = {}
     paths: dict[str, Path] = {}  # target -> file: a built-in is checked for rebuild once

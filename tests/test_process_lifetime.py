@@ -18,6 +18,7 @@ at its end, passed or failed (tests/support/process_tree.py), and every wait is 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import subprocess
 import sys
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import pytest
 from process_tree import Tracked, descendants
-from test_isolation import command, faults
+from test_isolation import command, faults, finished
 
 from orchestrator import Simulation
 
@@ -83,6 +84,21 @@ def close(proc: subprocess.Popen) -> None:
         proc.wait(timeout=10)
     for stream in (proc.stdout, proc.stderr):
         stream.close()
+
+
+def run(path: Path, out: Path, *extra: str, env: dict | None = None,
+        timeout: float = 60.0) -> tuple[int, str, str]:
+    """The command on ``path``: ``(exit status, stdout, stderr)``; past ``timeout`` s it
+    is killed with everything it started, and the test fails."""
+    proc = command(path, out, *extra, env=env)
+    with Tracked() as tracked:
+        try:
+            return finished(proc, timeout)
+        except subprocess.TimeoutExpired:
+            tracked.add_tree(proc.pid)
+            raise AssertionError(f"the command did not end within {timeout} s") from None
+        finally:
+            close(proc)
 
 
 def cmdline(pid: int) -> bytes:
@@ -166,3 +182,142 @@ def test_a_killed_sweep_leaves_no_process(tmp_path, test_fmu):
         finally:
             close(proc)
         assert not left, f"still running {GONE_S} s after the command: {left}"
+
+
+# -- 2. how many processes a system starts is bounded, and they start fast -----------------
+def many(tmp_path: Path, fmu: Path, n: int, isolation: str = "") -> Path:
+    """A scenario of ``n`` instances of ``fmu`` (with ``isolation``, TOML, when given)."""
+    lines = ['name = "many"', "[simulation]", "stop_time = 0.2", "base_step = 0.1"]
+    for i in range(n):
+        lines += [f"[components.f{i}]", f'fmu = "{fmu}"', "step = 0.1", isolation]
+    p = tmp_path / f"many{n}.toml"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_more_processes_than_the_bound_are_refused_before_any_starts(tmp_path, test_fmu):
+    """Four isolated FMUs (by default: FMU files run in processes of their own) against a
+    bound of three: exit 2 with the count, the memory estimate, the bound and how to
+    raise it; no FMU was loaded anywhere, nothing was written. The command line raises
+    the bound; a scenario cannot."""
+    marker = tmp_path / "loaded"
+    env = dict(os.environ, WMR_COSIM_MAX_PROCESSES="3", WMR_TEST_CONSTRUCTOR_MARKER=str(marker))
+    path, out = many(tmp_path, test_fmu("Faults2"), 4), tmp_path / "out"
+    code, _, err = run(path, out, env=env)
+    assert code == 2, err
+    assert "4 components would each run in a process of its own (f0, f1, f2 and 1 more)" \
+        in err and "about 64 MB" in err and "more than the 3 processes" in err, err
+    assert "--max-processes 4" in err and "WMR_COSIM_MAX_PROCESSES=4" in err
+    assert not marker.exists() and not (out / "signals.csv").exists()
+    code, _, err = run(path, out, "--max-processes", "4", env=env)
+    assert code == 0, err
+    assert len(marker.read_text().splitlines()) == 4  # one load in each FMU's process
+    code, _, err = run(path, tmp_path / "o2", "--set", "limits.max_processes=10", env=env)
+    assert code == 2 and "limits" in err, err
+
+
+@pytest.mark.parametrize("value", ["0", "many", "-3"])
+def test_a_bad_bound_is_bad_input(tmp_path, test_fmu, value):
+    env = dict(os.environ, WMR_COSIM_MAX_PROCESSES=value)
+    code, _, err = run(many(tmp_path, test_fmu("Faults2"), 1), tmp_path / "out", env=env)
+    assert code == 2 and "WMR_COSIM_MAX_PROCESSES" in err and repr(value) in err, err
+
+
+def test_the_bound_counts_only_what_gets_a_process(tmp_path, test_fmu, monkeypatch):
+    """FMUs in the master's process, and model-exchange FMUs named without an interface
+    (which run in-process), start no process."""
+    from orchestrator import load_scenario
+    from orchestrator.child import check_process_count
+
+    monkeypatch.setenv("WMR_COSIM_MAX_PROCESSES", "1")
+    check_process_count(load_scenario(many(tmp_path, test_fmu("Faults2"), 3,
+                                           'isolation = "none"')))
+    check_process_count(load_scenario(many(tmp_path, test_fmu("BouncingBall2"), 3)))
+    with pytest.raises(ValueError, match="2 components would each run"):
+        check_process_count(load_scenario(many(tmp_path, test_fmu("Faults2"), 2)))
+
+
+def test_the_default_bound_follows_the_cores_and_the_memory(monkeypatch):
+    import orchestrator.cores
+    from orchestrator import child
+
+    monkeypatch.setattr(orchestrator.cores, "usable_cores", lambda: 2)
+    monkeypatch.setattr(child, "_available_mb", lambda: None)
+    assert child.default_process_limit() == 2 * child.PER_CORE
+    monkeypatch.setattr(child, "_available_mb", lambda: 1024.0)
+    assert child.default_process_limit() == int(1024 * child.MEMORY_SHARE /
+                                                child.CHILD_MB["fmu"])
+    monkeypatch.delenv("WMR_COSIM_MAX_PROCESSES", raising=False)
+    assert child.process_limit()[0] == child.default_process_limit()
+
+
+def test_isolated_fmus_are_forked_from_one_fork_server(tmp_path, test_fmu):
+    """Eight isolated FMUs are children of one fork server (not of this process), and
+    start in less time than four interpreters with the host's imports would."""
+    sim = Simulation.from_file(many(tmp_path, test_fmu("Faults2"), 8), plots=False)
+    try:
+        start = time.monotonic()
+        sim.initialize()
+        took = time.monotonic() - start
+        parents = {int(Path(f"/proc/{c._backend.pid}/stat").read_text().rsplit(")", 1)[1]
+                       .split()[1]) for c in sim.system.components.values()}
+    finally:
+        sim.close()
+    assert len(parents) == 1 and os.getpid() not in parents
+    start = time.monotonic()
+    subprocess.run([sys.executable, "-c", "import orchestrator.fmi.host_child, "
+                    "orchestrator.fmi.fmi2, orchestrator.fmi.fmi3"], check=True, timeout=60)
+    assert took < 4 * (time.monotonic() - start), took
+
+
+# -- 3. timeout_s bounds every call and the receiving of its reply -------------------------
+@pytest.mark.parametrize("mode, words", [
+    (4, "instantiate did not return within timeout_s = 2 s"),  # asleep for 60 s
+    (10, "instantiate did not return within timeout_s = 2 s"),  # 400 bytes in 40 s
+    (11, "what is not a reply (code b'o', length 1073741824) during instantiate"),
+], ids=["asleep", "trickle", "1GiB"])
+def test_timeout_s_bounds_instantiation_and_receiving(tmp_path, test_fmu, mode, words):
+    out = tmp_path / "out"
+    env = dict(os.environ, WMR_TEST_FAULT_IN_INSTANTIATE=str(mode),
+               WMR_TEST_FAULT_SECONDS="60")
+    start = time.monotonic()
+    code, _, err = run(faults(tmp_path, test_fmu("Faults2"), 0, "process",
+                              extra="timeout_s = 2.0"), out, env=env, timeout=45)
+    assert time.monotonic() - start < 20
+    assert code == 1 and words in err and "'f'" in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and words in m["error"]
+
+
+def test_garbage_during_initialisation_is_a_failed_run(tmp_path, test_fmu):
+    """A well-formed reply whose payload is junk, written by the FMU during instantiate:
+    a failed run (exit 1, metrics.json), as a crash there is, not bad input."""
+    out = tmp_path / "out"
+    env = dict(os.environ, WMR_TEST_FAULT_IN_INSTANTIATE="12")
+    code, _, err = run(faults(tmp_path, test_fmu("Faults2"), 0, "process"), out, env=env)
+    assert code == 1, err
+    assert "answered instantiate with what is not a reply" in err and "'f'" in err, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "not a reply" in m["error"]
+
+
+def test_a_long_reply_costs_time_in_proportion(tmp_path):
+    """Receiving a reply takes time in proportion to its length: one twelve times as
+    long takes far less than 144 times as long (it was copied at every chunk)."""
+    from orchestrator.child import ChildProcess
+    from orchestrator.fmi.protocol import CALL, ERR
+
+    child = ChildProcess("orchestrator.fmi.host_child", "the test's child", RuntimeError)
+    took = []
+    try:
+        for mb in (4, 48):
+            name = "x" * (mb << 20)  # echoed in the error's message
+            start = time.monotonic()
+            child.send(CALL, json.dumps({"m": name, "a": []}).encode())
+            code, payload = child.recv("a long reply", 60)
+            took.append(time.monotonic() - start)
+            assert code == ERR and len(payload) > mb << 20
+    finally:
+        child.kill()
+        child.close()
+    assert took[1] < 40 * took[0], took

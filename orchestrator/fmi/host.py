@@ -54,12 +54,13 @@ from . import logs
 from . import protocol as p
 from .backend import ERROR, FmiError, IoGroup, StepOutcome
 from .description import FmuInfo
-from .protocol import CALL, ERR, OUTCOME, READ, STEP, STEPPED, WRITE
+from .protocol import CALL, ERR, OK, OUTCOME, READ, STEP, STEPPED, WRITE
 
 __all__ = ["HostDied", "ProcessBackend", "STOP"]
 
-#: Longest wait for calls other than a step when a step timeout is set (s).
-_CALL_TIMEOUT_MIN = 60.0
+#: What reading a reply that is not one raises (what the child sends may come from
+#: misbehaving native code).
+_GARBAGE = (ValueError, KeyError, TypeError, IndexError, AttributeError, struct.error)
 #: Set (to anything but ``0``) to keep the steps on the pipe.
 NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 #: Set to ``off`` (or ``auto``, the default) to choose the placement of ``_SPIN["place"]``.
@@ -139,7 +140,9 @@ class ProcessBackend:
     instance_name : str
     logging_on : bool
     timeout_s : float, optional
-        Longest wall time of one step (s); past it the child is killed.
+        Longest wall time of any call (s): loading the FMU, instantiating, initialising,
+        each step, terminating, and the receiving of each reply; past it the child is
+        killed.
     structural : dict, optional
         Structural parameter values the shapes were resolved with.
     """
@@ -171,35 +174,50 @@ class ProcessBackend:
         self.child_spin_s = 0.0
         self._waits: dict[str, int] | None = None
         self._child = ChildProcess("orchestrator.fmi.host_child", "the FMU's process",
-                                   HostDied)
+                                   HostDied, timeout=timeout_s)
         self._send, self._recv = self._child.send, self._child.recv
         _LIVE.add(self)
         self._call("open", str(info.path), interface, str(folder), instance_name,
                    bool(logging_on), info.fmi_version, dict(structural or {}))
 
     # -- transport (orchestrator.child) ---------------------------------------------
-    def _timeout(self, step: bool) -> float | None:
-        if self.timeout_s is None:
-            return None
-        return self.timeout_s if step else max(self.timeout_s, _CALL_TIMEOUT_MIN)
+    def _reply(self, what: str, timeout: float | None, decode) -> Any:
+        """The next reply to ``what``, read by ``decode(code, payload)``; an error reply
+        raises its :class:`FmiError`, and a reply that cannot be read ends the child as
+        a crash would."""
+        code, payload = self._recv(what, timeout)
+        try:
+            if code == ERR:
+                raise self._failure(payload)
+            return decode(code, payload)
+        except _GARBAGE as exc:
+            child = self._child
+            child.kill()
+            raise HostDied(f"{child.label} answered {what} with what is not a reply "
+                           f"({type(exc).__name__}: {exc}); {child.label} was killed") \
+                from None
 
-    def _error(self, payload: bytes):
+    def _failure(self, payload: bytes) -> FmiError:
+        """The error an ``ERR`` reply carries."""
         body = json.loads(payload)
         self.log.extend(body.get("log", ()))
         err = body["error"]
         if err["type"] == "FmiError":
-            raise FmiError(err["function"], err["status"], err["detail"])
-        raise FmiError(err["type"], ERROR, err["detail"])
+            return FmiError(err["function"], err["status"], err["detail"])
+        return FmiError(err["type"], ERROR, err["detail"])
 
-    def _call(self, method: str, *args, step: bool = False) -> Any:
-        self._cached = None
-        self._send(CALL, json.dumps({"m": method, "a": [_enc(a) for a in args]}).encode())
-        code, payload = self._recv(method, self._timeout(step))
-        if code == ERR:
-            self._error(payload)
+    def _result(self, code: bytes, payload: bytes) -> Any:
+        """A call's result from its reply."""
+        if code != OK:
+            raise ValueError(f"reply code {code!r} to a call")
         body = json.loads(payload)
         self.log.extend(body.get("log", ()))
         return _dec(body["result"])
+
+    def _call(self, method: str, *args) -> Any:
+        self._cached = None
+        self._send(CALL, json.dumps({"m": method, "a": [_enc(a) for a in args]}).encode())
+        return self._reply(method, self.timeout_s, self._result)
 
     # -- the backend interface ----------------------------------------------------------
     def instantiate(self) -> None:
@@ -279,11 +297,8 @@ class ProcessBackend:
                 if fast is not None:
                     return self._fast_read()
             self._send(READ, prefix)
-            code, payload = self._recv("reading outputs", self._timeout(False))
-            if code == ERR:
-                self._error(payload)
-            vals = list(struct.unpack(f"<{n_out}d", payload)) if packed else \
-                json.loads(payload)
+            vals = self._reply("reading outputs", self.timeout_s,
+                               lambda code, payload: _values(code, payload, packed, n_out))
             if for_step:
                 self._keep(vals)
             return vals
@@ -291,7 +306,7 @@ class ProcessBackend:
         return write, read
 
     def do_step(self, t: float, h: float, rollback: bool = False) -> StepOutcome:
-        out = self._call("do_step", t, h, rollback, step=True)
+        out = self._call("do_step", t, h, rollback)
         return StepOutcome(out["status"], out["time"])
 
     def step_function(self):
@@ -308,13 +323,12 @@ class ProcessBackend:
             self._close_region(old)
             self._fast, self._send, self.ipc = None, self._child.send, "pipe"
         pack = struct.Struct("<dd").pack
-        send, recv = self._send, self._recv
+        send, reply = self._send, self._reply
         what = "fmi2DoStep" if self.fmi_version == 2 else "fmi3DoStep"
 
         def step(t: float, h: float) -> bool:
             send(STEP, pack(t, h))
-            code, payload = recv(what, self.timeout_s)
-            return self._step_reply(code, payload)
+            return reply(what, self.timeout_s, self._step_reply)
 
         return step
 
@@ -322,15 +336,15 @@ class ProcessBackend:
         """A step's reply from the pipe: True when the step reached ``t + h``."""
         if code == STEPPED:
             if self._step_io is not None:
-                self._keep(list(struct.unpack(f"<{len(payload) // 8}d", payload))
-                           if self._step_packed else json.loads(payload))
+                self._keep(_values(code, payload, self._step_packed, self._step_n_out,
+                                   STEPPED))
             return True
         self._cached = None
-        if code == OUTCOME:
-            out = json.loads(payload)
-            self._pending = StepOutcome(out["status"], out["time"])
-            return False
-        self._error(payload)
+        if code != OUTCOME:
+            raise ValueError(f"reply code {code!r} to a step")
+        out = json.loads(payload)
+        self._pending = StepOutcome(out["status"], out["time"])
+        return False
 
     # -- the shared-memory channel (protocol.py, host_loop.c) ------------------------------
     def _open_region(self) -> bool:
@@ -449,7 +463,7 @@ class ProcessBackend:
         step's copy stale): the inputs waiting in the slot are set, then read."""
         fast = self._fast
         rc = fast.request(fast.link_addr, p.OP_READ, 0.0, 0.0)
-        return self._fast_finish(rc, p.OP_READ, "reading outputs", self._timeout(False))
+        return self._fast_finish(rc, p.OP_READ, "reading outputs", self.timeout_s)
 
     def _fast_finish(self, rc: int, op: int, what: str, timeout: float | None):
         """Wait on for the last request posted (``rc``: how its first wait in C ended),
@@ -470,13 +484,10 @@ class ProcessBackend:
                 return True if op == p.OP_STEP else vals
             if rc == p.WAIT_PIPE:
                 self._answered += 1
-                code, payload = self._recv(what, timeout)
                 if op == p.OP_STEP:
-                    return self._step_reply(code, payload)
-                if code == ERR:
-                    self._error(payload)
-                vals = list(struct.unpack(f"<{fast.n_out}d", payload)) \
-                    if self._step_packed else json.loads(payload)
+                    return self._reply(what, timeout, self._step_reply)
+                vals = self._reply(what, timeout, lambda code, payload: _values(
+                    code, payload, self._step_packed, fast.n_out))
                 self._keep(vals)
                 return vals
             if rc == p.WAIT_DEAD:
@@ -637,6 +648,19 @@ class _Region:
             self.link.r = None  # a batch job still holding the link finds it closed
             self.lib.wmr_ipc_unmap(self.addr, self.size)
             self.addr = 0
+
+
+def _values(code: bytes, payload: bytes, packed: bool, n: int, expected: bytes = OK) -> list:
+    """The ``n`` output values of a reply of code ``expected`` (packed doubles or
+    JSON)."""
+    if code != expected:
+        raise ValueError(f"reply code {code!r} where {expected!r} was expected")
+    if packed:
+        return list(struct.unpack(f"<{n}d", payload))
+    vals = json.loads(payload)
+    if not isinstance(vals, list) or len(vals) != n:
+        raise ValueError(f"{n} values expected")
+    return vals
 
 
 def _enc(value: Any) -> Any:
