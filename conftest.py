@@ -2,8 +2,9 @@
 
 Tests marked ``slow`` (the full 60 s paper scenarios, long runs) are skipped in a plain
 ``python -m pytest`` on a developer's machine and run when ``CI`` is set (as ``.ci/run``
-does) or with ``--run-slow``; ``-m slow`` selects only them. Run by several pytest-xdist
-workers, the slow tests go first, dealt out between the workers.
+does) or with ``--run-slow``; ``-m slow`` selects only them. Run by pytest-xdist with
+``--dist loadgroup`` (as ``.ci/run`` does), the tests are grouped and ordered for the
+workers (:func:`order_for_workers`).
 """
 
 import os
@@ -40,36 +41,37 @@ def pytest_xdist_auto_num_workers(config):
 
 def pytest_collection_modifyitems(config, items):
     ci = os.environ.get("CI", "").lower() in ("1", "true", "yes")
-    if ci or config.getoption("--run-slow") or "slow" in (config.getoption("-m") or ""):
-        workers = getattr(config, "workerinput", {}).get("workercount", 1)
-        if workers > 1:
-            items[:] = deal_slow_first(items, workers)
-        return
-    skip = pytest.mark.skip(reason="slow: runs in CI, or with --run-slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    if not (ci or config.getoption("--run-slow") or "slow" in (config.getoption("-m") or "")):
+        skip = pytest.mark.skip(reason="slow: runs in CI, or with --run-slow")
+        for item in items:
+            if "slow" in item.keywords:
+                item.add_marker(skip)
+    if hasattr(config, "workerinput") and config.getoption("dist", None) == "loadgroup":
+        items[:] = order_for_workers(items)
 
 
-def deal_slow_first(items: list, workers: int) -> list:
-    """The tests reordered for ``workers`` pytest-xdist workers under ``--dist worksteal``.
+def _shares_a_module_fixture(item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)
+    return info is not None and any(
+        defs and defs[-1].scope in ("module", "class")
+        for defs in info.name2fixturedefs.values())
 
-    Worksteal hands each worker one contiguous share of the collection (the first
-    ``len // workers`` tests to the first, and so on) and lets an idle worker take over
-    the end of a busy one's queue. Each share here starts with its turn of the slow
-    tests (dealt in collection order), so that every slow test starts early on some
-    worker instead of ending the run alone; the other tests keep their order, so the
-    tests of a module stay together (module fixtures are made once per worker).
+
+def order_for_workers(items: list) -> list:
+    """The tests grouped and ordered for pytest-xdist's ``--dist loadgroup``.
+
+    Loadgroup hands out work units, the tests of one ``xdist_group`` together and any
+    other test alone, in the order of the collection, one more to each worker that runs
+    low. The tests of a module with a module- or class-scoped fixture (a Dask cluster,
+    FMU misuse cases run all at once) become one group, so that the fixture is made
+    once; then the slow tests go first (with their groups), the groups next, and the
+    single tests last, where they fill the gaps, so that no long test starts at the end.
     """
+    grouped = {item.path for item in items if _shares_a_module_fixture(item)}
+    for item in items:
+        if item.path in grouped:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
     slow = [it for it in items if "slow" in it.keywords]
-    rest = [it for it in items if "slow" not in it.keywords]
-    order: list = []
-    left = len(items)
-    for w in range(workers):
-        size = left // (workers - w)  # the share worksteal sends this worker first
-        mine = slow[w::workers]
-        take = max(0, size - len(mine))
-        order += mine + rest[:take]
-        rest = rest[take:]
-        left -= size
-    return order + rest
+    groups = [it for it in items if it.path in grouped and "slow" not in it.keywords]
+    single = [it for it in items if it.path not in grouped and "slow" not in it.keywords]
+    return slow + groups + single
