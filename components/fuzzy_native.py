@@ -1,9 +1,9 @@
 """The fuzzy predictor's per-sample work in C (``fuzzy_native.c``), with its numpy twin.
 
 What one controller sample of the adaptive fuzzy NMPC costs in numpy is the number of
-numpy calls on 45-rule arrays, not their arithmetic (case 1: about 0.5 ms per
-prediction, 0.6 ms for the reference input's fixed points, 0.3 ms for the adaptation on
-this project's 2-core machine). :class:`NativePair` does each of them in one call into
+numpy calls on 45-rule arrays, not their arithmetic (the prediction, the reference
+input's fixed points and the adaptation each take many small calls; docs/bench.md has
+the figures). :class:`NativePair` does each of them in one call into
 ``fuzzy_native.c``: the multi-step prediction with its Jacobian, the fixed points of both
 systems in their voltage inputs, and one step of the gradient law of both. The numpy paths
 (:class:`~components.fuzzy_system.GaussianFuzzySystem`,

@@ -3,10 +3,11 @@
 When an FMPy loader (``FMU2Slave``, ``FMU2Model``, ``FMU3Slave``, ``FMU3Model``) is
 created it declares the argument and result types of every FMI function of the loaded
 library from the annotations of its Python wrappers, found with ``inspect.getmembers``
-and ``inspect.signature``: about 5 ms for FMI 2's 34 functions, paid by the first
-instance of every FMU of a run and by every isolated FMU's child process. The wrappers
-are the same for every library, so :func:`api_table` reads the table once per class,
-from the wrappers' code objects and annotations (tens of microseconds), and
+and ``inspect.signature``, which is slow next to an FMU's set-up and is paid by the
+first instance of every FMU of a run and by every isolated FMU's child process
+(docs/bench.md has the figures). The wrappers are the same for every library, so
+:func:`api_table` reads the table once per class, from the wrappers' code objects and
+annotations, and
 :func:`fast_loader` gives a subclass that applies it as FMPy does. Anything in a
 wrapper this reading does not understand (a missing or string annotation, ``*args``, a
 decorated wrapper) leaves the class to FMPy's own declaration. A test
