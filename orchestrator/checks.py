@@ -9,8 +9,9 @@ expected. So every reader refuses the same mistakes with the same words:
 
 - keys: :func:`dotted` (a key for messages), :func:`unknown_keys`, :func:`is_bare`,
   :func:`bare_name` (a name that becomes part of another name: bare-key characters);
-- numbers: :func:`number` (finite; optionally ``> 0`` or ``>= 0``), :func:`whole`
-  (an integer in a range), :func:`fits_64_bits` (every integer in a value);
+- numbers: :func:`number` (finite; optionally ``> 0`` or ``>= 0``), :func:`number_text`
+  (the same, written as text), :func:`whole` (an integer in a range),
+  :func:`fits_64_bits` (every integer in a value);
 - types: :func:`table`, :func:`text`, :func:`boolean`, :func:`strings`, :func:`one_of`;
 - messages: :func:`short` (a value cut to a readable length).
 
@@ -29,8 +30,8 @@ from typing import Any
 from .errors import ScenarioError
 
 __all__ = ["BARE_KEY", "bare_name", "boolean", "dotted", "fits_64_bits", "is_bare",
-           "number", "one_of", "short", "strings", "table", "text", "unknown_keys",
-           "walk", "whole"]
+           "number", "number_text", "one_of", "short", "strings", "table", "text",
+           "unknown_keys", "walk", "whole"]
 
 #: A TOML bare key: letters, digits, ``_`` and ``-``.
 BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -121,6 +122,23 @@ def number(source: str, key: str, value: Any, *, positive: bool = False,
     return value
 
 
+def number_text(source: str, key: str, text: str | None, what: str) -> float:
+    """A finite number written as text (an XML attribute, e.g. an SSP's ``factor``).
+
+    Parameters
+    ----------
+    what : str
+        The text's name in the message (``"factor"``: ``factor = 'x' is not a number``).
+    """
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise ScenarioError(source, key, f"{what} = {short(text)} is not a number") from None
+    if not math.isfinite(value):
+        raise ScenarioError(source, key, f"{what} = {short(text)} is not finite")
+    return value
+
+
 def whole(source: str, key: str, value: Any, low: int, high: int | None = None) -> int:
     """An integer (not a boolean, not a float) from ``low`` to ``high`` (inclusive; no
     upper bound when ``high`` is None)."""
@@ -134,11 +152,25 @@ def whole(source: str, key: str, value: Any, low: int, high: int | None = None) 
 def fits_64_bits(source: str, key: str, value: Any) -> None:
     """Refuse an integer in ``value`` (a number, or a table or list of them) that no FMI
     type or numpy array holds (beyond 64 bits), naming its own key."""
+    todo = [value]
+    while todo:  # a first pass without the keys: most values have no such integer
+        node = todo.pop()
+        if isinstance(node, dict):
+            todo.extend(node.values())
+        elif isinstance(node, list):
+            todo.extend(node)
+        elif _beyond_64_bits(node):
+            break
+    else:
+        return
     for where, node, _ in walk(value, key):
-        if isinstance(node, int) and not isinstance(node, bool) and \
-                not -2**63 <= node < 2**64:
+        if _beyond_64_bits(node):
             raise ScenarioError(source, where, f"expected a number that fits in 64 bits, got "
                                 f"an integer of {len(str(abs(node)))} digits")
+
+
+def _beyond_64_bits(node: Any) -> bool:
+    return isinstance(node, int) and not isinstance(node, bool) and not -2**63 <= node < 2**64
 
 
 def text(source: str, key: str, value: Any, what: str = "a non-empty string") -> str:

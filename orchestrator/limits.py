@@ -32,7 +32,7 @@ from typing import Any
 
 from .checks import number, unknown_keys
 from .errors import ScenarioError
-from .fmi.archive import DEFAULT_EXTRACT_LIMIT_MB, LIMIT_ENV
+from .safe_zip import DEFAULT_EXTRACT_LIMIT_MB, LIMIT_ENV
 
 __all__ = ["LIMITS", "Limit", "ceiling_mb", "effective_mb", "scenario_limits"]
 
@@ -50,8 +50,8 @@ class Limit:
 
 #: The limits a scenario may lower, by ``[limits]`` key.
 LIMITS = {limit.key: limit for limit in (
-    # The archive module's own: an FMU read outside any scenario (an isolated FMU's
-    # host process, validate) is held to the same ceiling.
+    # The archives' own (orchestrator.safe_zip): an FMU read outside any scenario (an
+    # isolated FMU's host process, validate) is held to the same ceiling.
     Limit("fmu_extract_mb", LIMIT_ENV, DEFAULT_EXTRACT_LIMIT_MB,
           "the uncompressed size of an FMU archive"),
     Limit("max_csv_mb", "WMR_COSIM_MAX_CSV_MB", 10_240.0, "the estimated signals.csv"),

@@ -279,3 +279,25 @@ def test_a_scenario_with_python_components_needs_pythonfmu(tmp_path, capsys, mon
     assert err.count("crosscheck of a scenario with Python components needs PythonFMU") == 1
     assert 'pip install "wmr-cosim[interop]"' in err
     assert not out.exists()
+
+
+def test_the_report_files_hold_texts_as_texts(tmp_path):
+    """A reason or a signal that starts like a spreadsheet formula is text in
+    crosscheck.csv, and a | in one does not break crosscheck.md's tables."""
+    ref = _run("ours-jacobi", [0, 1], **{"p.x|y": [0, 1]})
+    other = _run("libcosim", [0, 1], **{"p.x|y": [0, 1]})
+    other.reason = '=HYPERLINK("http://x")'
+    rep = xc._compare({"ours-jacobi": ref, "libcosim": other}, 1e-9, {}, 0.0, 1.0, 1, 1.0, 1,
+                      0.0)
+    rep.update({"system": "s", "ssp": "s.ssp", "tolerance": 1e-9, "start_time": 0.0,
+                "stop_time": 1.0, "base_step": 1.0, "metric_sample_step": 1.0,
+                "settle_time": 0.0, "rates": "single", "notes": []})
+    xc._write(rep, tmp_path)
+    rows = list(csv.DictReader((tmp_path / "crosscheck.csv").open()))
+    assert [r["reason"] for r in rows] == ["", "'" + other.reason]
+    assert [r["signal"] for r in rows] == ["", "p.x|y"]  # the reference: no differences
+    md = (tmp_path / "crosscheck.md").read_text()
+    assert "| p.x\\|y | 0 |" in md
+    for line in md.splitlines():
+        if line.startswith("| libcosim"):
+            assert line.replace("\\|", "").count("|") == 7, line

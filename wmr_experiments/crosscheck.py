@@ -43,12 +43,13 @@ For a scenario with Python components, ``ours-sampled-jacobi`` and
 plant at its sample instant, an exported one's one communication step later (see
 ``wmr_experiments/INTEROP.md``).
 
-Each foreign master runs in a child process (a crash there costs only its row). The
+Each foreign master runs in a child process (:mod:`wmr_experiments.foreign_masters`; a
+crash there costs only its row). The
 table gives, for each master, the largest absolute difference of each recorded signal
 (every output connector of the SSP) from ``ours-jacobi`` over the communication points
 both recorded (FMPy and libcosim record after each step, not at the start time), the
 position MSE computed from that master's own recorded values with the definition of
-:mod:`orchestrator.metrics` (controller sample instants with ``t >= settle_time``), the
+:mod:`wmr_experiments.tracking` (controller sample instants with ``t >= settle_time``), the
 wall time of the whole run inside the master (loading, initialisation, simulation) and
 a verdict: ``pass`` when every difference is within ``tolerance`` (default 1e-9),
 ``differs`` otherwise, ``expected`` where a documented difference explains it (named in
@@ -63,6 +64,7 @@ Written as ``crosscheck.md``, ``crosscheck.csv`` (one row per master and signal)
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import math
@@ -76,6 +78,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from orchestrator.errors import ScenarioError
 
 __all__ = ["MASTERS", "REFERENCE", "Run", "crosscheck"]
 
@@ -149,12 +153,32 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
     dict
         What ``crosscheck.json`` holds.
     """
-    from orchestrator.errors import ScenarioError
-    from orchestrator.scenario import find_scenario, load_scenario
-    from orchestrator.ssp import parse_ssp
+    chosen = _chosen_masters(masters, tolerance)
+    source = _Source.read(system, overrides, stop_time)
+    out_dir = Path(out) if out is not None else Path("results") / "crosscheck" / source.name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "runs").mkdir(exist_ok=True)
+    ssp, notes = _the_ssp(source, out_dir, rates, allow_modules)
+    case = _Case.read(ssp, out_dir, stop_time)
+    runs = _run_masters(chosen, case, out_dir, timeout)
+    if source.has_python:
+        runs.update(_run_sampled(chosen, source, case, overrides, allow_modules))
+    _save_runs(runs, out_dir)
+    roles, k, settle = _metric_sampling(case)
+    feedthrough = _feedthrough(case.sys_)
+    report = _compare(runs, tolerance, roles, case.start, case.stop, case.n_ticks, case.base,
+                      k, settle, feedthrough, _expected(case, runs, feedthrough))
+    report.update({"system": str(system), "ssp": str(ssp), "tolerance": tolerance,
+                   "start_time": case.start, "stop_time": case.stop, "base_step": case.base,
+                   "metric_sample_step": k * case.base, "settle_time": settle,
+                   "rates": rates if not source.is_ssp else "as in the SSP", "notes": notes,
+                   "out_dir": str(out_dir)})
+    _write(report, out_dir)
+    return report
 
-    from .ssp import describe_ssp, export_ssp
 
+def _chosen_masters(masters, tolerance: float) -> list[str]:
+    """The masters to run, the reference first (and ``tolerance`` checked)."""
     if not (tolerance >= 0 and math.isfinite(tolerance)):
         raise ScenarioError("--tolerance", "", f"expected a number >= 0, got {tolerance!r}")
     chosen = list(MASTERS) if not masters else list(dict.fromkeys(masters))
@@ -164,111 +188,202 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
                             f"{list(MASTERS)}")
     if REFERENCE not in chosen:
         chosen.insert(0, REFERENCE)
-    path = find_scenario(system)
-    is_ssp = Path(path).suffix.lower() == ".ssp"
-    scenario = None
-    if is_ssp:
-        if overrides:
-            raise ScenarioError("--set", overrides[0], "applies to a scenario; an SSP runs as "
-                                "it is in every master (--stop-time shortens every run)")
-        name = Path(path).stem
-    else:
-        ovs = list(overrides) + ([f"simulation.stop_time={stop_time!r}"] if stop_time else [])
-        scenario = load_scenario(path, ovs)
-        name = scenario.name
-    if scenario is not None and any(s.kind == "python" for s in scenario.components.values()):
-        from .export_fmu import builder
+    return chosen
 
-        # Its Python components become FMUs: refused before any folder is made.
-        builder(2, "crosscheck of a scenario with Python components")
-    out_dir = Path(out) if out is not None else Path("results") / "crosscheck" / name
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "runs").mkdir(exist_ok=True)
-    notes: list[str] = []
-    if is_ssp:
-        ssp = Path(path)
-    else:
-        ssp = out_dir / f"{name}.ssp"
-        print(f"crosscheck: writing {ssp} (every component an FMU, rates={rates})",
-              file=sys.stderr, flush=True)
-        export_ssp(scenario, ssp, rates=rates, algorithm="jacobi",
-                   allow_modules=allow_modules)
-        if any(s.kind == "python" for s in scenario.components.values()):
-            notes.append("The scenario's Python components were exported as FMUs for every "
-                         "master; ours-sampled-* run them in-process (sampled) for "
-                         "information only.")
-    sys_ = parse_ssp(ssp, out_dir / "extracted")
-    info = describe_ssp(ssp)
-    start = sys_.start_time or 0.0
-    stop = stop_time if stop_time is not None else sys_.stop_time
-    if stop is None:
-        raise ScenarioError(str(ssp), "DefaultExperiment", "no stopTime; give --stop-time")
-    ssp_scenario = load_scenario(ssp, [f"simulation.stop_time={stop!r}"])
-    base = ssp_scenario.base_step
-    n_ticks = ssp_scenario.n_ticks
-    names = {c.path: c.name for c in sys_.components}
+
+@dataclass
+class _Source:
+    """What ``crosscheck`` was given: an SSP, or a scenario (loaded, with the
+    overrides)."""
+
+    path: Path
+    name: str
+    scenario: Any = None    #: orchestrator.scenario.Scenario, None for an SSP
+
+    @property
+    def is_ssp(self) -> bool:
+        return self.scenario is None
+
+    @property
+    def has_python(self) -> bool:
+        """A scenario with Python components (exported as FMUs, and also run sampled)."""
+        return self.scenario is not None and any(
+            s.kind == "python" for s in self.scenario.components.values())
+
+    @classmethod
+    def read(cls, system: str | Path, overrides, stop_time: float | None) -> _Source:
+        from orchestrator.scenario import find_scenario, load_scenario
+
+        path = Path(find_scenario(system))
+        if path.suffix.lower() == ".ssp":
+            if overrides:
+                raise ScenarioError("--set", overrides[0], "applies to a scenario; an SSP runs "
+                                    "as it is in every master (--stop-time shortens every run)")
+            return cls(path, path.stem)
+        ovs = list(overrides) + ([f"simulation.stop_time={stop_time!r}"] if stop_time else [])
+        source = cls(path, "", load_scenario(path, ovs))
+        source.name = source.scenario.name
+        if source.has_python:
+            from .export_fmu import builder
+
+            # Its Python components become FMUs: refused before any folder is made.
+            builder(2, "crosscheck of a scenario with Python components")
+        return source
+
+
+def _the_ssp(source: _Source, out_dir: Path, rates: str, allow_modules) -> tuple[Path, list]:
+    """The SSP every master runs (a scenario is exported into ``out_dir`` first) and the
+    notes the report gets about it."""
+    if source.is_ssp:
+        return source.path, []
+    from .ssp import export_ssp
+
+    ssp = out_dir / f"{source.name}.ssp"
+    print(f"crosscheck: writing {ssp} (every component an FMU, rates={rates})",
+          file=sys.stderr, flush=True)
+    export_ssp(source.scenario, ssp, rates=rates, algorithm="jacobi",
+               allow_modules=allow_modules)
+    if not source.has_python:
+        return ssp, []
+    return ssp, ["The scenario's Python components were exported as FMUs for every master; "
+                 "ours-sampled-* run them in-process (sampled) for information only."]
+
+
+@dataclass
+class _Case:
+    """The SSP as every master sees it: the parsed system, its description, its scenario
+    in our master, the run's times (s) and the job spec of a foreign master."""
+
+    ssp: Path
+    sys_: Any
+    info: dict
+    scenario: Any
+    start: float
+    stop: float
+    spec: dict
+
+    @property
+    def base(self) -> float:
+        return self.scenario.base_step
+
+    @property
+    def n_ticks(self) -> int:
+        return self.scenario.n_ticks
+
+    @property
+    def names(self) -> dict[str, str]:
+        """SSP component path -> component name."""
+        return {c.path: c.name for c in self.sys_.components}
+
+    @classmethod
+    def read(cls, ssp: Path, out_dir: Path, stop_time: float | None) -> _Case:
+        from orchestrator.scenario import load_scenario
+        from orchestrator.ssp import parse_ssp
+
+        from .ssp import describe_ssp
+
+        sys_ = parse_ssp(ssp, out_dir / "extracted")
+        info = describe_ssp(ssp)
+        start = sys_.start_time or 0.0
+        stop = stop_time if stop_time is not None else sys_.stop_time
+        if stop is None:
+            raise ScenarioError(str(ssp), "DefaultExperiment", "no stopTime; give --stop-time")
+        scenario = load_scenario(ssp, [f"simulation.stop_time={stop!r}"])
+        case = cls(ssp, sys_, info, scenario, start, stop, {})
+        case.spec = _foreign_spec(case)
+        return case
+
+
+def _foreign_spec(case: _Case) -> dict:
+    """What a foreign master's child process needs
+    (:func:`wmr_experiments.foreign_masters.run_master`): plain data."""
+    sys_ = case.sys_
     outputs = {c.path: [k for k, kind in c.connectors.items() if kind == "output"
                         and _var(c.info, k).kind in ("real", "integer", "boolean")]
                for c in sys_.components}
-    spec = {"ssp": str(ssp.resolve()), "start": start, "stop": stop, "base_step": base,
-            "n_steps": n_ticks, "outputs": outputs, "names": names,
+    return {"ssp": str(case.ssp.resolve()), "start": case.start, "stop": case.stop,
+            "base_step": case.base, "n_steps": case.n_ticks, "outputs": outputs,
+            "names": case.names,
             "parameters": {c.path: {k: [_var(c.info, k).kind, v]
                                     for k, v in c.parameters.items()}
                            for c in sys_.components},
-            "osp_base_step": sys_.osp_base_step, "set_names": _set_names(ssp)}
-    feedthrough = _feedthrough(sys_)
-    in_process = []
-    from orchestrator.scenario import COMPONENT_KEYS
+            "osp_base_step": sys_.osp_base_step, "set_names": _set_names(case.ssp)}
 
-    if "isolation" in COMPONENT_KEYS:
-        # Every foreign master runs the FMUs in its own process; so does ours here.
-        in_process = [f"components.{c.name}.isolation=none" for c in sys_.components]
+
+def _run_masters(chosen: list[str], case: _Case, out_dir: Path, timeout: float
+                 ) -> dict[str, Run]:
+    """Each chosen master's run of the SSP (a foreign one that cannot run it: skipped)."""
+    # Every foreign master runs the FMUs in its own process; so does ours here.
+    in_process = [f"components.{c.name}.isolation=none" for c in case.sys_.components]
     runs: dict[str, Run] = {}
     for master in chosen:
         print(f"crosscheck: {master} ...", file=sys.stderr, flush=True)
         if master.startswith("ours-"):
             algorithm = master.removeprefix("ours-")
-            runs[master] = _run_ours(master, ssp, [f"simulation.stop_time={stop!r}",
-                                                   f"simulation.algorithm={algorithm}",
-                                                   *in_process], base, start)
+            runs[master] = _run_ours(master, case.ssp, [f"simulation.stop_time={case.stop!r}",
+                                                        f"simulation.algorithm={algorithm}",
+                                                        *in_process], case.base, case.start)
+            continue
+        reason = _cannot(master, case.sys_, case.scenario)
+        if reason:
+            runs[master] = Run(master, "skipped", reason, SETTINGS[master])
         else:
-            reason = _cannot(master, sys_, ssp_scenario)
-            if reason:
-                runs[master] = Run(master, "skipped", reason, SETTINGS[master])
-            else:
-                runs[master] = _run_child(master, spec, out_dir, timeout)
-    if scenario is not None and any(s.kind == "python" for s in scenario.components.values()):
-        for master in SAMPLED:
-            if master.removeprefix("ours-sampled-") not in {m.removeprefix("ours-")
-                                                            for m in chosen if
-                                                            m.startswith("ours-")}:
-                continue
-            print(f"crosscheck: {master} ...", file=sys.stderr, flush=True)
-            algorithm = master.removeprefix("ours-sampled-")
-            runs[master] = _run_ours(master, Path(path), list(overrides) + [
-                f"simulation.stop_time={stop!r}", f"simulation.algorithm={algorithm}"],
-                base, start, allow_modules=allow_modules)
+            runs[master] = _run_child(master, case.spec, out_dir, timeout)
+    return runs
+
+
+def _run_sampled(chosen: list[str], source: _Source, case: _Case, overrides, allow_modules
+                 ) -> dict[str, Run]:
+    """The scenario itself, its Python components in-process, with each algorithm of an
+    ``ours-*`` master chosen (for information)."""
+    algorithms = {m.removeprefix("ours-") for m in chosen if m.startswith("ours-")}
+    runs = {}
+    for master in SAMPLED:
+        algorithm = master.removeprefix("ours-sampled-")
+        if algorithm not in algorithms:
+            continue
+        print(f"crosscheck: {master} ...", file=sys.stderr, flush=True)
+        runs[master] = _run_ours(master, source.path, list(overrides) + [
+            f"simulation.stop_time={case.stop!r}", f"simulation.algorithm={algorithm}"],
+            case.base, case.start, allow_modules=allow_modules)
+    return runs
+
+
+def _save_runs(runs: dict[str, Run], out_dir: Path) -> None:
+    """Each run's values in ``runs/<master>.npz``."""
     for run in runs.values():
         if run.status == "ok":
             np.savez_compressed(out_dir / "runs" / f"{run.master}.npz", ticks=run.ticks,
                                 **{k.replace("/", "_"): v for k, v in run.signals.items()})
-    roles = {r: names[p] for r, p in sys_.metrics.items() if p in names}
+
+
+def _metric_sampling(case: _Case) -> tuple[dict[str, str], int, float]:
+    """The metric roles (role -> component), the controller's sample in base steps and
+    the settle time (s) the position MSE uses."""
+    names = case.names
+    roles = {r: names[p] for r, p in case.sys_.metrics.items() if p in names}
     ctrl = roles.get("controller")
     ctrl_path = next((p for p, n in names.items() if n == ctrl), None)
-    sample = (info["components"].get(ctrl_path, {}).get("sample_step")
-              or info["components"].get(ctrl_path, {}).get("step")
-              or (ssp_scenario.components[ctrl].step if ctrl in ssp_scenario.components
-                  else base))
-    k = max(1, round(sample / base))
-    settle = sys_.settle_time if sys_.settle_time is not None else ssp_scenario.settle_time
+    described = case.info["components"].get(ctrl_path, {})
+    sample = (described.get("sample_step") or described.get("step")
+              or (case.scenario.components[ctrl].step if ctrl in case.scenario.components
+                  else case.base))
+    settle = case.sys_.settle_time if case.sys_.settle_time is not None \
+        else case.scenario.settle_time
+    return roles, max(1, round(sample / case.base)), settle
+
+
+def _expected(case: _Case, runs: dict[str, Run], feedthrough: set[str]) -> dict[str, str]:
+    """The documented differences of this system: master -> the reason."""
     expected = {}
-    zero_start = _zero_start_issues(sys_, info, runs.get(REFERENCE))
+    zero_start = _zero_start_issues(case.sys_, case.info, runs.get(REFERENCE))
     if zero_start:
         expected["fmpy"] = ("expected: FMPy's SSP simulation starts every connector at 0.0 "
                             "(it exchanges nothing during initialisation), and here connected "
                             "outputs are not 0 at the start time (" + ", ".join(zero_start)
                             + "), so its first step differs")
-    chained = sorted({f"{names[c.source[0]]}.{c.source[1]}" for c in sys_.connections
+    names = case.names
+    chained = sorted({f"{names[c.source[0]]}.{c.source[1]}" for c in case.sys_.connections
                       if c.transformed or f"{names[c.source[0]]}.{c.source[1]}" in feedthrough})
     if chained:
         expected["ours-gauss-seidel"] = (
@@ -276,15 +391,7 @@ def crosscheck(system: str | Path, masters=None, out: str | Path | None = None,
             + ", ".join(chained[:4]) + (", ..." if len(chained) > 4 else "")
             + "; a LinearTransformation is a gain component here), which Gauss-Seidel "
             "passes on at once and Jacobi one step later")
-    report = _compare(runs, tolerance, roles, start, stop, n_ticks, base, k, settle,
-                      feedthrough, expected)
-    report.update({"system": str(system), "ssp": str(ssp), "tolerance": tolerance,
-                   "start_time": start, "stop_time": stop, "base_step": base,
-                   "metric_sample_step": k * base, "settle_time": settle,
-                   "rates": rates if not is_ssp else "as in the SSP", "notes": notes,
-                   "out_dir": str(out_dir)})
-    _write(report, out_dir)
-    return report
+    return expected
 
 
 def _var(info, name: str):
@@ -413,7 +520,6 @@ def _cannot(master: str, sys_, scenario) -> str | None:
 
 def _run_ours(master: str, path: Path, overrides: list[str], base: float, start: float,
               allow_modules=()) -> Run:
-    from orchestrator.errors import ScenarioError
     from orchestrator.scenario import load_scenario
     from orchestrator.simulation import Simulation
 
@@ -435,13 +541,14 @@ def _run_ours(master: str, path: Path, overrides: list[str], base: float, start:
 
 
 def _run_child(master: str, spec: dict, out_dir: Path, timeout: float) -> Run:
-    """Run a foreign master in a child process (:func:`_worker`)."""
+    """Run a foreign master in a child process
+    (:func:`wmr_experiments.foreign_masters.run_master`)."""
     run = Run(master, settings=SETTINGS[master])
     with tempfile.TemporaryDirectory(prefix="wmr-xcheck-") as tmp:
         spec_path = Path(tmp) / "spec.json"
         data_path = Path(tmp) / "data.npz"
         spec_path.write_text(json.dumps({**spec, "master": master, "out": str(data_path)}))
-        cmd = [sys.executable, "-m", "wmr_experiments.crosscheck", str(spec_path)]
+        cmd = [sys.executable, "-m", "wmr_experiments.foreign_masters", str(spec_path)]
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         try:
@@ -475,162 +582,10 @@ def _run_child(master: str, spec: dict, out_dir: Path, timeout: float) -> Run:
     return run
 
 
-# -- the child side --------------------------------------------------------------------
-def _worker(spec: dict) -> dict:
-    """Run ``spec["master"]`` on the SSP; write the values; return the status."""
-    runner = {"libcosim": _libcosim, "fmpy": _fmpy, "ecospy": _ecospy}[spec["master"]]
-    try:
-        result = runner(spec)
-    except _Skip as exc:
-        return {"status": "skipped", "reason": str(exc)}
-    except Exception as exc:  # noqa: BLE001 - reported as the master's failure
-        return {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
-    ticks, signals, wall, version = result
-    np.savez(spec["out"], __ticks__=np.asarray(ticks, dtype=int),
-             **{k: np.asarray(v, dtype=float) for k, v in signals.items()})
-    return {"status": "ok", "wall_time_s": wall, "version": version}
-
-
-class _Skip(Exception):
-    """The master cannot run here (an import that fails, a library that will not load)."""
-
-
-def _libcosim(spec: dict):
-    try:
-        from libcosimpy.CosimEnums import CosimVariableType
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
-    except (ImportError, OSError) as exc:
-        raise _Skip(f"libcosimpy cannot be loaded: {exc}") from None
-    from importlib import metadata
-
-    version = f"libcosimpy {metadata.version('libcosimpy')}"
-    log_output_level(CosimLogLevel.ERROR)
-    n = int(spec["n_steps"])
-    t0 = time.perf_counter()
-    if spec["osp_base_step"]:
-        ex = CosimExecution.from_ssp_file(spec["ssp"])
-    else:
-        ex = CosimExecution.from_ssp_file(spec["ssp"], step_size=round(spec["base_step"] * 1e9))
-    idx = {i.name.decode(): i.index for i in ex.slave_infos()}
-    obs = CosimObserver.create_time_series(buffer_size=n + 16)
-    ex.add_observer(obs)
-    cols = []
-    for comp, names in spec["outputs"].items():
-        if comp not in idx:
-            raise RuntimeError(f"libcosim has no slave {comp!r} (it has {sorted(idx)})")
-        i = idx[comp]
-        variables = {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(i)}
-        for var in names:
-            ref, typ = variables[var]
-            kind = {CosimVariableType.REAL.value: CosimVariableType.REAL,
-                    CosimVariableType.INTEGER.value: CosimVariableType.INTEGER}.get(typ)
-            if kind is None:
-                continue
-            obs.start_time_series(i, ref, kind)
-            cols.append((f"{spec['names'][comp]}.{var}", i, ref, kind))
-    stop_ns = round(spec["stop"] * 1e9)
-    if not ex.simulate_until(stop_ns):
-        from libcosimpy._internal import get_last_error_message
-
-        raise RuntimeError(f"simulate_until failed: {get_last_error_message()}")
-    wall = time.perf_counter() - t0
-    # A slave stepped every k base steps (osp:StepSizeHint) is sampled at its own steps;
-    # its outputs hold in between, so they are carried forward onto every base step.
-    ticks = np.arange(1, n + 1)
-    signals = {}
-    for key, i, ref, kind in cols:
-        if kind == CosimVariableType.REAL:
-            t, steps, vals = obs.time_series_real_samples(i, ref, from_step=1, sample_count=n)
-        else:
-            t, steps, vals = obs.time_series_integer_samples(i, ref, from_step=1,
-                                                             sample_count=n)
-        signals[key] = _hold(np.asarray(steps, dtype=int), np.asarray(vals, dtype=float),
-                             ticks)
-    return ticks, signals, wall, version
-
-
-def _hold(steps: np.ndarray, values: np.ndarray, ticks: np.ndarray) -> np.ndarray:
-    """``values`` recorded at ``steps``, held onto ``ticks`` (NaN before the first)."""
-    out = np.full(len(ticks), np.nan)
-    if len(steps):
-        pos = np.searchsorted(steps, ticks, side="right") - 1
-        ok = pos >= 0
-        out[ok] = values[pos[ok]]
-    return out
-
-
-def _fmpy(spec: dict):
-    import fmpy
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
-    version = f"FMPy {fmpy.__version__}"
-    ps = ParameterSet(name="wmr-cosim")
-    for comp, params in spec["parameters"].items():
-        for var, (kind, value) in params.items():
-            if kind in ("string", "binary"):
-                continue  # at its start value (checked by the parent)
-            typ = {"real": "Real", "integer": "Integer", "boolean": "Boolean"}[kind]
-            ps.parameters.append(Parameter(name=f"{comp}.{var}", type=typ, value=value))
-    h, n = spec["base_step"], int(spec["n_steps"])
-    t0 = time.perf_counter()
-    res = simulate_ssp(spec["ssp"], start_time=spec["start"],
-                       stop_time=spec["start"] + (n - 0.5) * h, step_size=h, parameter_set=ps)
-    wall = time.perf_counter() - t0
-    # Row k holds the connector values after the step from t_k: those of t_{k+1}.
-    ticks = np.arange(1, len(res) + 1)
-    signals = {}
-    for comp, names in spec["outputs"].items():
-        for var in names:
-            signals[f"{spec['names'][comp]}.{var}"] = np.asarray(res[f"{comp}.{var}"],
-                                                                dtype=float)
-    return ticks, signals, wall, version
-
-
-def _ecospy(spec: dict):
-    try:
-        from ecospy import EcosLib, EcosSimulation, SimulationListener
-    except (ImportError, OSError) as exc:
-        raise _Skip(f"ecospy cannot be loaded: {exc}") from None
-    from importlib import metadata
-
-    version = f"ecospy {metadata.version('ecospy')}"
-    EcosLib.set_log_level("err")
-    h, n = spec["base_step"], int(spec["n_steps"])
-    ids = [(f"{spec['names'][comp]}.{var}", f"{comp}::{var}")
-           for comp, names in spec["outputs"].items() for var in names]
-    rows = np.empty((n, len(ids)))
-    t0 = time.perf_counter()
-    sim = EcosSimulation(step_size=h, ssp_path=spec["ssp"])
-    get = sim.get_real
-    count = [0]
-
-    class Recorder(SimulationListener):
-        def post(self, info):
-            k = count[0]
-            if k < n:
-                rows[k] = [get(i) for _, i in ids]
-            count[0] = k + 1
-
-    recorder = Recorder()
-    sim.add_listener("wmr-cosim", recorder)
-    set_names = spec.get("set_names") or []
-    if not sim.init(spec["start"], set_names[0] if set_names else None):
-        raise RuntimeError(f"init failed: {EcosLib.get_last_error()}")
-    sim.step(n)
-    wall = time.perf_counter() - t0
-    sim.terminate()
-    ticks = np.arange(1, min(count[0], n) + 1)
-    signals = {key: rows[:len(ticks), j].copy() for j, (key, _) in enumerate(ids)}
-    return ticks, signals, wall, version
-
-
 # -- comparing and writing ---------------------------------------------------------------
 def _mse(run: Run, roles: dict, start: float, stop: float, n_ticks: int, k: int,
          settle: float) -> float | None:
-    """The position MSE from a run's recorded values (orchestrator.metrics' definition)."""
+    """The position MSE from a run's recorded values (the tracking metrics' definition)."""
     from .tracking import TrackingMetrics
 
     if not roles or run.status != "ok" or not run.signals:
@@ -651,8 +606,10 @@ def _compare(runs: dict[str, Run], tol: float, roles: dict, start: float, stop: 
              n_ticks: int, base: float, k: int, settle: float,
              feedthrough: set[str] = frozenset(),
              expected: dict[str, str] | None = None) -> dict[str, Any]:
+    """Each master's entry of the report (its differences from the reference and its
+    verdict), and whether they all pass."""
     ref = runs[REFERENCE]
-    ref_pos = {int(n): i for i, n in enumerate(ref.ticks)}
+    ref_mse = _mse(ref, roles, start, stop, n_ticks, k, settle)
     masters = []
     for name, run in runs.items():
         entry: dict[str, Any] = {"master": name, "status": run.status, "reason": run.reason,
@@ -660,49 +617,7 @@ def _compare(runs: dict[str, Run], tol: float, roles: dict, start: float, stop: 
                                  "mse_position": _mse(run, roles, start, stop, n_ticks, k,
                                                       settle),
                                  "signals": {}, "compared_samples": 0}
-        if name == REFERENCE:
-            entry["verdict"] = "reference" if run.status == "ok" else "failed"
-        elif run.status == "skipped":
-            entry["verdict"] = "skipped"
-        elif run.status != "ok" or ref.status != "ok":
-            entry["verdict"] = "failed"
-        else:
-            rows_run, rows_ref = [], []
-            for i, n in enumerate(run.ticks):
-                j = ref_pos.get(int(n))
-                if j is not None:
-                    rows_run.append(i)
-                    rows_ref.append(j)
-            entry["compared_samples"] = len(rows_run)
-            worst = 0.0
-            for sig, values in run.signals.items():
-                if sig not in ref.signals or not rows_run:
-                    continue
-                a = values[rows_run]
-                b = ref.signals[sig][rows_ref]
-                both = ~(np.isnan(a) | np.isnan(b))
-                d = float(np.max(np.abs(a[both] - b[both]))) if both.any() else 0.0
-                if not math.isfinite(d):
-                    d = math.inf
-                entry["signals"][sig] = d
-                if sig not in feedthrough:
-                    worst = max(worst, d)
-            entry["max_abs_diff"] = worst if entry["signals"] else None
-            entry["max_abs_diff_feedthrough"] = max(
-                [d for sig, d in entry["signals"].items() if sig in feedthrough], default=None)
-            if name in SAMPLED:
-                entry["verdict"] = "info"
-            elif not entry["signals"]:
-                entry["verdict"] = "failed"
-                entry["reason"] = "no signal in common with ours-jacobi"
-            elif worst <= tol:
-                entry["verdict"] = "pass"
-            elif expected and name in expected:
-                entry["verdict"] = "expected"
-                entry["reason"] = expected[name]
-            else:
-                entry["verdict"] = "differs"
-        ref_mse = _mse(ref, roles, start, stop, n_ticks, k, settle)
+        _judge(entry, run, ref, tol, feedthrough, expected or {})
         if entry["mse_position"] is not None and ref_mse is not None:
             entry["mse_position_diff"] = abs(entry["mse_position"] - ref_mse)
         masters.append(entry)
@@ -712,6 +627,61 @@ def _compare(runs: dict[str, Run], tol: float, roles: dict, start: float, stop: 
     return {"masters": masters, "ok": ok,
             "signals": sorted({s for m in masters for s in m["signals"]}),
             "feedthrough_signals": sorted(feedthrough)}
+
+
+def _judge(entry: dict[str, Any], run: Run, ref: Run, tol: float, feedthrough: set[str],
+           expected: dict[str, str]) -> None:
+    """Fill in ``entry``'s differences and verdict for ``run`` against ``ref``."""
+    name = run.master
+    if name == REFERENCE:
+        entry["verdict"] = "reference" if run.status == "ok" else "failed"
+        return
+    if run.status == "skipped":
+        entry["verdict"] = "skipped"
+        return
+    if run.status != "ok" or ref.status != "ok":
+        entry["verdict"] = "failed"
+        return
+    entry["signals"], entry["compared_samples"] = _differences(run, ref)
+    judged = [d for sig, d in entry["signals"].items() if sig not in feedthrough]
+    worst = max(judged, default=0.0)
+    entry["max_abs_diff"] = worst if entry["signals"] else None
+    entry["max_abs_diff_feedthrough"] = max(
+        [d for sig, d in entry["signals"].items() if sig in feedthrough], default=None)
+    if name in SAMPLED:
+        entry["verdict"] = "info"
+    elif not entry["signals"]:
+        entry["verdict"] = "failed"
+        entry["reason"] = "no signal in common with ours-jacobi"
+    elif worst <= tol:
+        entry["verdict"] = "pass"
+    elif name in expected:
+        entry["verdict"] = "expected"
+        entry["reason"] = expected[name]
+    else:
+        entry["verdict"] = "differs"
+
+
+def _differences(run: Run, ref: Run) -> tuple[dict[str, float], int]:
+    """The largest absolute difference of each signal ``run`` and ``ref`` both recorded,
+    over the base steps both recorded (NaN samples left out), and how many those are."""
+    ref_pos = {int(n): i for i, n in enumerate(ref.ticks)}
+    rows_run, rows_ref = [], []
+    for i, n in enumerate(run.ticks):
+        j = ref_pos.get(int(n))
+        if j is not None:
+            rows_run.append(i)
+            rows_ref.append(j)
+    out = {}
+    for sig, values in run.signals.items():
+        if sig not in ref.signals or not rows_run:
+            continue
+        a = values[rows_run]
+        b = ref.signals[sig][rows_ref]
+        both = ~(np.isnan(a) | np.isnan(b))
+        d = float(np.max(np.abs(a[both] - b[both]))) if both.any() else 0.0
+        out[sig] = d if math.isfinite(d) else math.inf
+    return out, len(rows_run)
 
 
 def _fmt(v) -> str:
@@ -727,21 +697,35 @@ def _fmt(v) -> str:
 
 
 def _write(report: dict, out: Path) -> None:
-    masters = report["masters"]
+    """``crosscheck.json``, ``crosscheck.csv`` and ``crosscheck.md``."""
     (out / "crosscheck.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
-    lines = ["master,status,verdict,signal,max_abs_diff,compared_samples,wall_time_s,"
-             "mse_position,reason"]
-    for m in masters:
-        base = [m["master"], m["status"], m["verdict"]]
-        tail = [str(m["compared_samples"]), _fmt(m["wall_time_s"]), _fmt(m["mse_position"]),
-                '"' + m["reason"].replace('"', "'") + '"']
-        if m["signals"]:
-            for sig, d in m["signals"].items():
-                lines.append(",".join(base + [sig, repr(d)] + tail))
-        else:
-            lines.append(",".join(base + ["", ""] + tail))
-    (out / "crosscheck.csv").write_text("\n".join(lines) + "\n")
-    md = [f"# Cross-check: {report['system']}", "",
+    _write_csv(report, out / "crosscheck.csv")
+    (out / "crosscheck.md").write_text(_markdown(report))
+
+
+def _write_csv(report: dict, path: Path) -> None:
+    """One row per master and signal (a master without signals: one row); text cells as
+    :func:`~orchestrator.outdir.csv_text` writes them (never a spreadsheet formula)."""
+    from orchestrator.outdir import csv_text
+
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["master", "status", "verdict", "signal", "max_abs_diff",
+                    "compared_samples", "wall_time_s", "mse_position", "reason"])
+        for m in report["masters"]:
+            head = [csv_text(m["master"]), m["status"], m["verdict"]]
+            tail = [str(m["compared_samples"]), _fmt(m["wall_time_s"]),
+                    _fmt(m["mse_position"]), csv_text(m["reason"])]
+            for sig, d in (m["signals"] or {"": None}).items():
+                w.writerow(head + [csv_text(sig), "" if d is None else repr(d)] + tail)
+
+
+def _markdown(report: dict) -> str:
+    """``crosscheck.md``: the masters' table, the differences per signal, the notes."""
+    from orchestrator.outdir import markdown_cell as cell
+
+    masters = report["masters"]
+    md = [f"# Cross-check: {cell(report['system'])}", "",
           f"SSP: `{report['ssp']}`; {report['start_time']:g} to {report['stop_time']:g} s, "
           f"base step {report['base_step']:g} s, rates: {report['rates']}; tolerance "
           f"{report['tolerance']:g}; reference: ours-jacobi. Position MSE from each "
@@ -751,8 +735,9 @@ def _write(report: dict, out: Path) -> None:
           "|---|---|---:|---:|---:|---|"]
     for m in masters:
         verdict = m["verdict"] + (f": {m['reason']}" if m["reason"] else "")
-        md.append(f"| {m['master']} | {verdict} | {_fmt(m.get('max_abs_diff'))} | "
-                  f"{_fmt(m['mse_position'])} | {_fmt(m['wall_time_s'])} | {m['settings']} |")
+        md.append(f"| {m['master']} | {cell(verdict)} | {_fmt(m.get('max_abs_diff'))} | "
+                  f"{_fmt(m['mse_position'])} | {_fmt(m['wall_time_s'])} | "
+                  f"{cell(m['settings'])} |")
     shown = [m for m in masters if m["signals"]]
     if shown:
         md += ["", "Largest absolute difference from ours-jacobi, per signal:", "",
@@ -760,8 +745,8 @@ def _write(report: dict, out: Path) -> None:
                "|---|" + "---:|" * len(shown)]
         for sig in report["signals"]:
             mark = " (*)" if sig in report["feedthrough_signals"] else ""
-            md.append(f"| {sig}{mark} | " + " | ".join(_fmt(m["signals"].get(sig))
-                                                       for m in shown) + " |")
+            md.append(f"| {cell(sig)}{mark} | " + " | ".join(_fmt(m["signals"].get(sig))
+                                                             for m in shown) + " |")
         if report["feedthrough_signals"]:
             md += ["", "(*) Outputs with direct feedthrough from a connected input (the "
                    "FMU's ModelStructure): libcosim and FMPy record them right after doStep, "
@@ -771,14 +756,4 @@ def _write(report: dict, out: Path) -> None:
         md += [""] + [f"- {n}" for n in report["notes"]]
     md += ["", "Overall: " + ("every master that ran agrees within the tolerance"
                               if report["ok"] else "some master differs or failed")]
-    (out / "crosscheck.md").write_text("\n".join(md) + "\n")
-
-
-def _main() -> int:
-    spec = json.loads(Path(sys.argv[1]).read_text())
-    print(json.dumps(_worker(spec)), flush=True)
-    return 0
-
-
-if __name__ == "__main__":  # the child process of _run_child
-    sys.exit(_main())
+    return "\n".join(md) + "\n"
