@@ -31,6 +31,7 @@ from pathlib import Path, PurePosixPath
 
 __all__ = ["ArchiveError", "DEFAULT_EXTRACT_LIMIT_MB", "LIMIT_ENV", "MAX_MEMBERS",
            "MEMBERS_ENV", "check_members", "extract_limit_bytes", "extract_member",
+           "whole_from_env",
            "max_members", "open_zip", "unsafe_name"]
 
 #: Largest total uncompressed size of an archive's members (MB) unless overridden.
@@ -91,15 +92,27 @@ def max_members() -> int:
     ArchiveError
         When the environment variable is not a positive whole number.
     """
-    raw = os.environ.get(MEMBERS_ENV)
+    return whole_from_env(MEMBERS_ENV, MAX_MEMBERS, "members")
+
+
+def whole_from_env(env: str, default: int, what: str) -> int:
+    """A count the user sets in the environment variable ``env`` (``default`` when unset).
+
+    Raises
+    ------
+    ArchiveError
+        When the variable is not a whole number > 0 (the message names it and ``what``
+        it counts).
+    """
+    raw = os.environ.get(env)
     if raw is None:
-        return MAX_MEMBERS
+        return default
     try:
         value = int(raw)
     except ValueError:
         value = 0
     if value <= 0:
-        raise ArchiveError(f"{MEMBERS_ENV}={raw!r}: expected a whole number of members > 0")
+        raise ArchiveError(f"{env}={raw!r}: expected a whole number of {what} > 0")
     return value
 
 

@@ -36,6 +36,7 @@ from typing import Any
 
 from orchestrator.fmi.platform import binary_folder, binary_path
 
+from ..safe_zip import whole_from_env
 from .archive import ArchiveError, check_archive
 
 __all__ = ["FmuFileError", "FmuInfo", "INTERFACES", "Variable", "element_names", "read_fmu"]
@@ -335,11 +336,70 @@ def read_fmu(path: Path | str, limit_bytes: int | None = None) -> FmuInfo:
     return info
 
 
+#: The most variables a model description may declare unless the user says more.
+MAX_VARIABLES = 100_000
+#: Environment variable that raises (or lowers) :data:`MAX_VARIABLES`.
+VARIABLES_ENV = "WMR_COSIM_MAX_FMU_VARIABLES"
+
+
+#: The elements that declare a model variable: FMI 2.0's, and FMI 3.0's (whose type
+#: definitions are named ``...Type``, so these tags mean variables only).
+_VARIABLE_TAGS = {2: ("ScalarVariable",),
+                  3: ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+                      "UInt32", "Int64", "UInt64", "Boolean", "String", "Binary", "Clock",
+                      "Enumeration")}
+
+
+def count_variables(path: Path, limit: int) -> int:
+    """The number of model variables ``path``'s ``modelDescription.xml`` declares,
+    counted by a streaming parse that keeps no element, and stopped past ``limit``.
+
+    Raises
+    ------
+    FmuFileError
+        When there are more than ``limit`` (the message names the limit and
+        :data:`VARIABLES_ENV`), or the XML cannot be read.
+    """
+    import zipfile
+
+    from lxml import etree
+
+    count = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            with zf.open("modelDescription.xml") as f:
+                head = f.read(4096).decode("utf-8", "replace")
+            m = re.search(r'fmiVersion\s*=\s*["\'](\d)', head)
+            tags = _VARIABLE_TAGS.get(int(m.group(1)) if m else 2, _VARIABLE_TAGS[2])
+            with zf.open("modelDescription.xml") as f:
+                for _, el in etree.iterparse(f, events=("end",), tag=tags,
+                                             resolve_entities=False, no_network=True,
+                                             load_dtd=False):
+                    count += 1
+                    if count > limit:
+                        raise FmuFileError(
+                            f"{path.name} declares more than {limit} model variables; "
+                            f"reading them would take minutes and gigabytes. If you trust "
+                            f"this FMU, raise the limit with the environment variable "
+                            f"{VARIABLES_ENV}")
+                    # keep no element: memory stays flat however many there are
+                    el.clear()
+                    parent = el.getparent()
+                    while parent is not None and el.getprevious() is not None:
+                        del parent[0]
+    except (KeyError, OSError, zipfile.BadZipFile, etree.XMLSyntaxError) as exc:
+        raise FmuFileError(f"{str(path)!r}: cannot read modelDescription.xml ({exc})") \
+            from None
+    return count
+
+
 def _read_fmu(path: Path, limit_bytes: int | None) -> FmuInfo:
     try:
         members = check_archive(path, limit_bytes)
+        max_variables = whole_from_env(VARIABLES_ENV, MAX_VARIABLES, "model variables")
     except ArchiveError as exc:
         raise FmuFileError(str(exc)) from None
+    count_variables(path, max_variables)
     from fmpy import read_model_description
 
     try:
