@@ -18,10 +18,10 @@ an exception of :func:`run_many`:
   the first time its worker dies (``allowed-failures = 0``); the nanny starts a fresh
   worker process and the other runs go on. (An existing cluster keeps its own
   ``allowed-failures``, 3 by default: a crashing run is tried that many more times.)
-  The price is one round trip to the scheduler between two runs of a worker, about
-  25 ms. FMU files named by path run in a child process of their own by default
-  (``isolation = "process"``), where a crash is already contained by the engine and
-  reported as a failed run without losing a worker.
+  The price is one round trip to the scheduler between two runs of a worker, small
+  beside a run (docs/bench.md). FMU files named by path run in a child process of their
+  own by default (``isolation = "process"``), where a crash is already contained by the
+  engine and reported as a failed run without losing a worker.
 
 Workers are processes (``LocalCluster(processes=True, threads_per_worker=1)``), one per
 CPU by default, or the workers of an existing cluster (``scheduler="tcp://host:8786"``).
@@ -32,7 +32,7 @@ nanny gives each worker one BLAS/OpenMP thread, and the engine its share of the 
 (``WMR_COSIM_CORES``, :mod:`orchestrator.cores`: what its master's threads and its
 isolated FMUs' spinning may count on); :data:`CLUSTER_CONFIG` also turns the
 worker's own housekeeping down (its statistical profiler alone samples the running
-run's stack every 10 ms). An existing cluster takes these settings from its own
+run's stack many times a second). An existing cluster takes these settings from its own
 configuration, e.g. ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0 dask scheduler``
 and ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False dask worker ADDRESS --nthreads 1``.
 
@@ -74,9 +74,10 @@ CLUSTER_CONFIG = {
     "distributed.scheduler.worker-saturation": 1.0,
     # Runs are seconds long; do not let work stealing move runs around.
     "distributed.scheduler.work-stealing": False,
-    # A worker's own housekeeping, which would take ~10 % of a core from the runs: the
-    # statistical profiler (a stack sample every 10 ms), the GIL monitor, the system and
-    # memory monitors and the event-loop health check, at long intervals or off.
+    # A worker's own housekeeping, which takes a share of a core from the runs: the
+    # statistical profiler (stack samples at short intervals), the GIL monitor, the
+    # system and memory monitors and the event-loop health check, at long intervals or
+    # off.
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.gil.enabled": False,
     "distributed.admin.system-monitor.interval": "2s",
@@ -84,8 +85,8 @@ CLUSTER_CONFIG = {
     "distributed.admin.tick.interval": "500ms",
     # The environment of the worker processes: one BLAS/OpenMP thread each, and not the
     # MALLOC_TRIM_THRESHOLD_=65536 Dask sets by default (it returns freed memory to the
-    # system at once, so the NMPC's many small numpy arrays cost a page fault each: a
-    # run of case 1 took 15-30 % longer in a worker than in a plain process).
+    # system at once, so the NMPC's many small numpy arrays cost a page fault each, and
+    # a run of case 1 in a worker was slower than in a plain process; docs/bench.md).
     "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
                                             "OPENBLAS_NUM_THREADS": 1},
 }

@@ -15,7 +15,7 @@ map, the child's C loop, spinning for a while after each step and then asleep on
 futex, sets the inputs, steps, gets the outputs and answers in the region; the parent
 waits in C too (spinning, then asleep on a futex in slices, watching the child's end of
 the reply pipe, so that a dead child, a timeout or a stop request is seen as with the
-pipe). A few microseconds per step instead of a pipe round trip; and no Python either
+pipe). A step costs far less than a pipe round trip (docs/bench.md); and no Python either
 when the master's C batch stepper (:mod:`.native`) steps the FMU, as it does FMUs in
 this process: it posts the requests of all its isolated FMUs, steps the others, then
 collects the answers (:meth:`ProcessBackend.batch_job`). Whatever is not a plain
@@ -67,9 +67,9 @@ NO_FAST_ENV = "WMR_COSIM_NO_FAST_IPC"
 PLACE_ENV = "WMR_COSIM_PLACE"
 #: The adaptive spinning of the two ends (``host_loop.c``'s ``wmr_spin``): how long the
 #: parent spins for a step's answer and the child for the next request before sleeping
-#: (s; a small FMU's step, and the master's own work between two steps: in case 1 on a
-#: slow 2-core machine 80-100 us of reference, recording and bookkeeping per tick, so the
-#: child's budget is a few times that), the child's budget when every isolated FMU of the
+#: (s; the parent's about a small FMU's step; the child's a few times the master's own
+#: work between two steps, its reference, recording and bookkeeping, so that the next
+#: request usually comes while it spins), the child's budget when every isolated FMU of the
 #: process can have a core of its own beside the master (see :func:`_child_spin_s`), how
 #: late a spinner may see an answer before it counts as having been descheduled (s),
 #: the spin turns per yield of the CPU (a pause instruction at the others), the longest
@@ -91,9 +91,9 @@ _LIVE: weakref.WeakSet = weakref.WeakSet()
 def _child_spin_s() -> float:
     """How long a child spins for its next request (s): ``child_long_s`` when this
     process's isolated FMUs number fewer than its cores, so that each can spin on a core
-    of its own beside the master and the wait through a controller's sample (0.3-0.9 ms
-    in case 1) ends without a wake-up, which costs tens of microseconds on a virtual
-    machine; ``child_s`` otherwise, so that more children than spare cores do not crowd
+    of its own beside the master and the wait through a controller's sample ends without
+    a wake-up, which on a virtual machine costs more than the spin (docs/bench.md);
+    ``child_s`` otherwise, so that more children than spare cores do not crowd
     the master."""
     return _SPIN["child_long_s"] if len(_LIVE) < usable_cores() else _SPIN["child_s"]
 

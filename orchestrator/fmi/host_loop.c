@@ -129,7 +129,7 @@ typedef struct {
 typedef struct {
     double spin_s;     /* longest spin (s) */
     double late_s;     /* an answer seen later than this after its time stamp (s) is late:
-                        * a spinner on its CPU sees it within a microsecond */
+                        * a spinner on its CPU sees it at once */
     uint32_t pauses;   /* spin turns per yield of the CPU (a pause instruction at the others) */
     uint32_t skip;     /* waits left without spinning */
     uint32_t backoff;  /* waits to skip after the next miss */
@@ -213,7 +213,7 @@ static double now_s(void) {
  * CPU is yielded, so that a spinner never keeps the other side (or anyone) from a CPU
  * for long: on a loaded machine the two processes may well share one. Not at every
  * turn: a loop of system calls on one core slowed the master's controller on the
- * other by a tenth and more (measured on a 2-core virtual machine). */
+ * other (docs/bench.md). */
 static inline void relax(const wmr_spin *s, unsigned k) {
     if (s->pauses == 0 || k % s->pauses == 0) {
         sched_yield();
@@ -402,19 +402,19 @@ typedef struct {
 size_t wmr_ipc_link_size(void) { return sizeof(wmr_ipc_link); }
 
 /* -- placement: one CPU for both while the channel sleeps anyway ------------------------ *
- * When spinning pays, the two ends run on CPUs of their own and a request costs about a
- * microsecond. When it does not (the parent sleeps for a good part of the answers: the
- * machine is loaded, or a virtual machine's host is slow to run a woken virtual CPU),
+ * When spinning pays, the two ends run on CPUs of their own and a request costs little
+ * more than the step. When it does not (the parent sleeps for a good part of the answers:
+ * the machine is loaded, or a virtual machine's host is slow to run a woken virtual CPU),
  * each request costs two wake-ups of a sleeping process on another CPU, which on a
- * virtual machine can take 50-200 us each. Then the parent's thread and the child are
+ * virtual machine can cost many times a step. Then the parent's thread and the child are
  * pinned to the CPU the parent runs on, and neither spins: a wake-up is a switch between
- * two processes on one CPU (5-15 us measured on the same machine). "For a good part":
- * more than a quarter of the answers of two windows of `window` requests in a row. After
- * `hold_now` requests together they go apart again for one window, the parent's spin
- * policy starting afresh: if it still sleeps they go back together for twice as long (up
- * to `hold_max`), else the hold is `hold` again. Never while other FMUs step beside this
- * one (OP_SHARED: their steps would no longer overlap), and for one channel of the
- * process at a time. */
+ * two processes on one CPU, several times cheaper there (docs/bench.md). "For a good
+ * part": more than a quarter of the answers of two windows of `window` requests in a
+ * row. After `hold_now` requests together they go apart again for one window, the
+ * parent's spin policy starting afresh: if it still sleeps they go back together for
+ * twice as long (up to `hold_max`), else the hold is `hold` again. Never while other
+ * FMUs step beside this one (OP_SHARED: their steps would no longer overlap), and for
+ * one channel of the process at a time. */
 #define PLACE_OFF 0
 #define PLACE_AUTO 1
 #define PLACE_ALWAYS 2 /* together from the first request on (tests) */
