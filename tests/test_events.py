@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from scenario_builder import write_scenario
 
 from components.robot_model import RobotParameters, integrate
 from orchestrator import Simulation
@@ -23,15 +24,16 @@ parameters = {{ times = [0.0], u_r = [6.0], u_l = [5.0] }}
 [components.p]
 fmu = "{fmu}"
 step = 0.02
+isolation = "none"
 parameters = {{ h_max = 0.001 }}
 {events}
 '''
 
 
 def write(tmp_path, fmu, events="", name="s"):
-    p = tmp_path / f"{name}.toml"
-    p.write_text(BASE.format(fmu=fmu, events=events))
-    return p
+    """The scenario with ``events``; the plant runs in this process (events through an
+    isolated FMU are tested in tests/test_isolation_fast.py)."""
+    return write_scenario(tmp_path, BASE.format(fmu=fmu, events=events), name=name)
 
 
 def test_a_payload_change_at_a_time(tmp_path, wmr_fmu):

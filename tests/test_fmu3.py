@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from child_cases import run_cases
+from scenario_builder import write_scenario
 from test_orchestrator_fmu import OUTPUTS, PARAMS, SCHEDULE, open_loop
 
 REPO = Path(__file__).resolve().parents[1]
@@ -418,12 +419,12 @@ def test_validate_fmu_file_refuses_fmi3_binary_in_fmi2_folder(wmr3_fmu, tmp_path
 
 
 def _run(tmp_path: Path, text: str, name: str):
-    """Run a scenario; a refusal or failure of the FMI 3 plant fails with the reason."""
+    """Run a scenario, its FMUs in this process; a refusal or failure of the FMI 3 plant
+    fails with the reason."""
     from orchestrator import Simulation
     from orchestrator.errors import ScenarioError
 
-    p = tmp_path / name
-    p.write_text(text)
+    p = write_scenario(tmp_path, text, name=Path(name).stem, isolation="none")
     try:
         sim = Simulation.from_file(p)
     except ScenarioError as exc:

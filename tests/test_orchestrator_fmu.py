@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenario_builder import write_scenario
 
 from orchestrator import Simulation
 from orchestrator.cli import main
@@ -52,8 +53,9 @@ parameters = {{ {ptxt} }}
 
 
 def run_text(tmp_path: Path, text: str, name: str = "s.toml"):
-    p = tmp_path / name
-    p.write_text(text)
+    """Run the scenario ``text`` through the API, its FMUs in this process (the tests of
+    retries below keep the default, an FMU file in a process of its own)."""
+    p = write_scenario(tmp_path, text, name=Path(name).stem, isolation="none")
     sim = Simulation.from_file(p)
     return sim, sim.run(progress=False)
 
