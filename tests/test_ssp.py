@@ -575,3 +575,41 @@ def test_exported_ssp_runs_in_libcosim(schedule_ssp):
     for n in ("x", "y"):
         np.testing.assert_allclose(cosim[n], ours[f"plant.{n}"][1:101], rtol=0, atol=1e-9)
     assert abs(ours["plant.x"][-1] - 1.0) > 0.1
+
+
+def _annotation(inner: str):
+    from lxml import etree
+
+    from orchestrator.ssp.schema import NS, WMR_ANNOTATION, WMR_NS
+
+    return etree.fromstring(f'<ssc:Annotation xmlns:ssc="{NS["ssc"]}" '
+                            f'xmlns:wmr="{WMR_NS}" type="{WMR_ANNOTATION}">'
+                            f"{inner}</ssc:Annotation>")
+
+
+def test_analysis_tables_travel_through_the_annotation_as_they_are():
+    """A scenario's [metrics] (any analysis table) is written as JSON and read back whole,
+    its component references renamed to the scenario's names; an older <wmr:Metrics>
+    element is read as the table of its attributes."""
+    from orchestrator.ssp.reader import _tables
+    from orchestrator.ssp.to_scenario import _renamed
+
+    table = {"plant": "robot plant", "u_limit": 12.0, "windows": {"onset": 5.0}}
+    tables = _tables(_annotation(f'<wmr:Table name="metrics">{json.dumps(table)}</wmr:Table>'),
+                     "s.ssd")
+    assert tables == {"metrics": table}
+    assert _renamed(tables["metrics"], {"robot plant": "robot_plant"})["plant"] == "robot_plant"
+    old = _tables(_annotation('<wmr:Metrics plant="p" controller="c"/>'), "s.ssd")
+    assert old == {"metrics": {"plant": "p", "controller": "c"}}
+
+
+@pytest.mark.parametrize("inner, words", [
+    ('<wmr:Table name="metrics">{not json</wmr:Table>', "is not JSON"),
+    ('<wmr:Table name="metrics">[1, 2]</wmr:Table>', "expected a JSON object"),
+    ('<wmr:Table name="a b">{}</wmr:Table>', "expected a table name"),
+])
+def test_a_bad_analysis_table_is_bad_input(inner, words):
+    from orchestrator.ssp.reader import _tables
+
+    with pytest.raises(ScenarioError, match=words):
+        _tables(_annotation(inner), "s.ssd")

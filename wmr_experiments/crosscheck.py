@@ -81,6 +81,8 @@ import numpy as np
 
 from orchestrator.errors import ScenarioError
 
+from .tracking import roles_of
+
 __all__ = ["MASTERS", "REFERENCE", "Run", "crosscheck"]
 
 MASTERS = ("ours-jacobi", "ours-gauss-seidel", "libcosim", "fmpy", "ecospy")
@@ -361,7 +363,8 @@ def _metric_sampling(case: _Case) -> tuple[dict[str, str], int, float]:
     """The metric roles (role -> component), the controller's sample in base steps and
     the settle time (s) the position MSE uses."""
     names = case.names
-    roles = {r: names[p] for r, p in case.sys_.metrics.items() if p in names}
+    roles = {r: c for r, c in roles_of(case.scenario).items()
+             if c in case.scenario.components}
     ctrl = roles.get("controller")
     ctrl_path = next((p for p, n in names.items() if n == ctrl), None)
     described = case.info["components"].get(ctrl_path, {})

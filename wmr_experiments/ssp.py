@@ -43,13 +43,12 @@ from __future__ import annotations
 
 import copy
 import datetime
+import json
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
-
-from .tracking import roles_of
 
 __all__ = ["RATES", "describe_ssp", "export_ssp"]
 
@@ -240,8 +239,7 @@ def _all_fmu_data(sc, parts: dict[str, dict]) -> dict[str, Any]:
     return {"name": sc.name, "simulation": {
         "start_time": sc.start_time, "stop_time": sc.stop_time, "base_step": sc.base_step,
         "algorithm": sc.algorithm, "settle_time": sc.settle_time, "order": list(sc.order)},
-        "components": comps, "connections": conns,
-        "metrics": {r: c for r, c in roles_of(sc).items() if c in sc.components}}
+        "components": comps, "connections": conns, **copy.deepcopy(sc.analyses)}
 
 
 def _var_unit(md, var_name: str) -> str | None:
@@ -338,10 +336,11 @@ def _ssd(sc, parts: dict[str, dict], algorithm: str):
             etree.SubElement(cs, f"{ssd}Connection", startElement=fc,
                              startConnector=parts[fc]["map"].get(fv, fv), endElement=tc,
                              endConnector=parts[tc]["map"].get(tv, tv))
-    anns = etree.SubElement(system, f"{ssd}Annotations")
-    a = etree.SubElement(anns, f"{ssc}Annotation", type=WMR_ANNOTATION)
-    roles = {r: c for r, c in roles_of(sc).items() if c in sc.components}
-    etree.SubElement(a, f"{wmr}Metrics", roles)
+    if sc.analyses:
+        anns = etree.SubElement(system, f"{ssd}Annotations")
+        a = etree.SubElement(anns, f"{ssc}Annotation", type=WMR_ANNOTATION)
+        for name, table in sc.analyses.items():  # component names are element names
+            etree.SubElement(a, f"{wmr}Table", name=name).text = json.dumps(table)
     if used_units:
         us = etree.SubElement(root, f"{ssd}Units")
         for u in sorted(used_units):
@@ -408,13 +407,13 @@ def _xml(root) -> bytes:
 
 def describe_ssp(path: str | Path) -> dict[str, Any]:
     """What this project's annotations in an SSP say: ``components`` (name -> ``step``,
-    ``sample_step``, ``type``, ``kind``), ``metrics`` roles, ``base_step``,
+    ``sample_step``, ``type``, ``kind``), ``tables`` (the analyses'), ``base_step``,
     ``algorithm``, ``settle_time``; empty entries for an SSP from another tool."""
     from orchestrator.ssp.schema import NS, SSD_NAME, WMR_ANNOTATION, WMR_NS, parse_xml
 
     with zipfile.ZipFile(path) as zf:
         root = parse_xml(zf.read(SSD_NAME), f"{path}:{SSD_NAME}")
-    out: dict[str, Any] = {"components": {}, "metrics": {}}
+    out: dict[str, Any] = {"components": {}, "tables": {}}
     q = f"ssc:Annotation[@type='{WMR_ANNOTATION}']"
     for comp in root.iterfind(".//ssd:Component", NS):
         for el in comp.iterfind(f"ssd:Annotations/{q}/wmr:Component",
@@ -424,9 +423,9 @@ def describe_ssp(path: str | Path) -> dict[str, Any]:
                 if el.get(attr) is not None:
                     entry[key] = float(el.get(attr))
             out["components"][comp.get("name")] = entry
-    for el in root.iterfind(f"ssd:System/ssd:Annotations/{q}/wmr:Metrics",
+    for el in root.iterfind(f"ssd:System/ssd:Annotations/{q}/wmr:Table",
                             {**NS, "wmr": WMR_NS}):
-        out["metrics"] = dict(el.attrib)
+        out["tables"][el.get("name")] = json.loads(el.text or "{}")
     for el in root.iterfind(f"ssd:DefaultExperiment/ssd:Annotations/{q}/wmr:Simulation",
                             {**NS, "wmr": WMR_NS}):
         for attr, key in (("baseStep", "base_step"), ("settleTime", "settle_time")):

@@ -85,8 +85,10 @@ class SspSystem:
     connections : list of SspConnection
     start_time, stop_time, base_step, settle_time : float or None
     algorithm : str or None
-    metrics : dict of str to str
-        Metric roles -> SSP component paths.
+    tables : dict of str to dict
+        Tables for installed analyses (the scenario's ``[metrics]``...), as this
+        project's annotation gives them; a string in them that is an SSP component's
+        path names that component.
     folder : Path
         Where the FMUs were extracted.
     nested : bool
@@ -109,7 +111,7 @@ class SspSystem:
     base_step: float | None = None
     settle_time: float | None = None
     algorithm: str | None = None
-    metrics: dict[str, str] = field(default_factory=dict)
+    tables: dict[str, Any] = field(default_factory=dict)
     nested: bool = False
     system_bindings: bool = False
     osp_base_step: float | None = None

@@ -10,6 +10,7 @@ element.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import urllib.parse
@@ -92,15 +93,37 @@ def parse_ssp(path: str | Path, extract_to: str | Path | None = None) -> SspSyst
                 v = _double(el.get("baseStepSize"), src, element_path(el), "baseStepSize")
                 sys_.osp_base_step = v
     for ann in annotations(system_el, WMR_ANNOTATION):
-        for el in ann.findall(f"{{{WMR_NS}}}Metrics"):
-            for role in ("plant", "reference", "controller"):
-                if el.get(role):
-                    sys_.metrics[role] = el.get(role)
+        sys_.tables.update(_tables(ann, src))
     if sys_.base_step is None:
         sys_.base_step = sys_.osp_base_step
     for w in sys_.warnings:
         warnings.warn(w, SspWarning, stacklevel=3)
     return sys_
+
+
+def _tables(ann, source: str) -> dict[str, Any]:
+    """The analysis tables of a system's annotation: ``<wmr:Table name="metrics">`` with
+    the table as JSON; an older ``<wmr:Metrics a="b" ...>`` element is the table
+    ``metrics`` of its attributes."""
+    out: dict[str, Any] = {}
+    for el in ann.findall(f"{{{WMR_NS}}}Metrics"):
+        out["metrics"] = dict(el.attrib)
+    for el in ann.findall(f"{{{WMR_NS}}}Table"):
+        name = el.get("name") or ""
+        where = element_path(el)
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*", name):
+            raise ScenarioError(source, where, f"name = {name!r}: expected a table name "
+                                "(letters, digits, _ and -)")
+        try:
+            table = json.loads(el.text or "")
+        except ValueError as exc:
+            raise ScenarioError(source, where, f"the table {name!r} is not JSON ({exc})") \
+                from None
+        if not isinstance(table, dict):
+            raise ScenarioError(source, where, f"the table {name!r} is a "
+                                f"{type(table).__name__}; expected a JSON object")
+        out[name] = table
+    return out
 
 
 def _double(text: str | None, source: str, where: str, attr: str) -> float:

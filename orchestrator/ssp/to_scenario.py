@@ -100,10 +100,21 @@ def scenario_data(system: SspSystem) -> dict[str, Any]:
                             "connections": connections}
     if system.description:
         data["description"] = system.description
-    metrics = {role: names[p] for role, p in system.metrics.items() if p in names}
-    if metrics:
-        data["metrics"] = metrics
+    for table, values in system.tables.items():
+        data[table] = _renamed(values, names)
     return data
+
+
+def _renamed(value: Any, names: dict[str, str]) -> Any:
+    """``value`` with every string that is an SSP component's path replaced by that
+    component's name in the scenario."""
+    if isinstance(value, dict):
+        return {k: _renamed(v, names) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_renamed(v, names) for v in value]
+    if isinstance(value, str):
+        return names.get(value, value)
+    return value
 
 
 def _base_step(system: SspSystem, sim: dict[str, Any]) -> float | None:
