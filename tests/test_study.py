@@ -23,6 +23,7 @@ pytest.importorskip("distributed")
 
 from orchestrator import Simulation  # noqa: E402
 from orchestrator.cli import main  # noqa: E402
+from orchestrator.errors import ScenarioError  # noqa: E402
 from wmr_experiments.engine import CLUSTER_CONFIG, RunTask, cluster, run_many  # noqa: E402
 from wmr_experiments.study import load_study, run_study, toml_value  # noqa: E402
 
@@ -458,8 +459,8 @@ def test_a_long_check_of_drawn_runs_shows_progress(tmp_path, capsys):
         '"simulation.settle_time" = { uniform = [0.1, 0.3] }')
     study = load_study(write(tmp_path, text), progress=True)
     lines = capsys.readouterr().err.splitlines()
-    assert lines[0] == "small: checked 1 of 100 drawn runs", lines
-    assert lines[-1] == "small: checked 100 drawn runs", lines
+    assert lines[-2:] == ["small: checked 1 of 100 drawn runs",
+                          "small: checked 100 drawn runs"], lines
     assert len(study.runs) == 100
 
 
@@ -588,3 +589,17 @@ def test_a_scheduler_that_answers_garbage_is_bad_input(tmp_path, capsys):
     assert err.startswith(f"error: --scheduler: {address}: cannot connect to the Dask "
                           "scheduler") and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_long_check_of_grid_points_shows_progress_and_is_bounded(tmp_path, capsys):
+    text = BASE + '[grid]\n"simulation.settle_time" = [0.1, 0.2, 0.3]\n'
+    study = load_study(write(tmp_path, text), progress=True)
+    assert len(study.points) == 3
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == ["study: checked 1 of 3 grid points", "study: checked 3 grid points"]
+    many = write(tmp_path, BASE.replace("samples = 2", "samples = 1") + '[grid]\n'
+                 f'"simulation.settle_time" = {list(range(101))}\n'
+                 f'"components.plant.parameters.m_c" = {[30.0 + k for k in range(100)]}\n',
+                 "many.toml")
+    with pytest.raises(ScenarioError, match="grid: 10100 grid points; expected at most 10000"):
+        load_study(many)

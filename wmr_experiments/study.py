@@ -56,11 +56,17 @@ then runs only the new samples. Run numbers: ``run = sample * n_grid_points + po
 Checks. Everything in the study file is checked before anything runs, and refused with
 the file and the key named (exit status 2): unknown keys, distributions, lists, paths
 that do not fit the scenario; every grid point with each varied key at the centre of its
-distribution must pass the scenario check, and FMU parameters that are varied or gridded
-must exist in the FMU. Each drawn run is checked like a scenario too (parsed, nothing
-built); a draw that makes its run invalid is not an error of the study: that run is a
-failed row with its reason, like a run an FMU refuses (a negative mass) or one that fails
-part-way.
+distribution must pass the scenario check; every component a run can have (from the
+base scenario, ``set``, a variant, a grid value or a ``choice``) must be one the engine
+could build: a ``type`` naming an allowed class, an ``fmu`` an FMU file; and FMU
+parameters that are varied or gridded must exist in the FMU. A study has at most
+100,000 runs (:data:`MAX_RUNS`) and 10,000 grid points (:data:`MAX_POINTS`); split a
+larger one into several. Each drawn run is checked like a scenario too (parsed, nothing
+built; a number drawn for a component parameter cannot change the verdict, so those
+draws are not parsed run by run); a check that takes more than a few seconds reports
+its progress on stderr. A draw that makes its run invalid is not an error of the study:
+that run is a failed row with its reason, like a run an FMU refuses (a negative mass)
+or one that fails part-way.
 
 Output (``--out``, default ``results/<study name>``):
 
@@ -70,7 +76,9 @@ Output (``--out``, default ``results/<study name>``):
   run keeps the metrics up to its failure) except the wall-clock ones, which depend on
   the machine and go to ``timings.csv`` (``run``, ``worker``, ``seconds``,
   ``wall_time_s``, ``real_time_factor``, ``controller_step_ms_*``): so ``runs.csv`` is
-  the same, byte for byte, whatever the number of workers;
+  the same, byte for byte, whatever the number of workers. A text cell that would start
+  a spreadsheet formula (``=``, ``+``, ``-``, ``@``; not a number) is written with a
+  ``'`` in front, and errors are cut at 4000 characters;
 - ``summary.json`` and ``summary.md``: per grid point, runs, failures, and the median,
   90th percentile and maximum of each metric over its ``ok`` runs; the failure reasons;
 - ``distributions.png`` (box plots of the key metrics per grid point) and
@@ -141,6 +149,8 @@ DEFAULT_KEY_METRICS = ("mse_position", "mse_velocity", "max_position_error", "co
 #: Most runs a study may define: each is held in memory, listed in study.json and a row
 #: of runs.csv (rewritten as runs finish); a larger study is split into several.
 MAX_RUNS = 100_000
+#: Most grid points (variants times grid values): each is a scenario checked and kept.
+MAX_POINTS = 10_000
 #: Seconds between rewrites of runs.csv while a study runs.
 CSV_INTERVAL = 5.0
 #: Longest error kept in a run's row (characters; the rest is cut).
@@ -443,7 +453,7 @@ def load_study(path: str | Path, progress: bool | None = None) -> Study:
                   key_metrics=_key_metrics(source, raw, windows, base), common=common,
                   columns=[c for c, _ in axes] + list(vary), vary_keys=list(vary), points=[],
                   description=description)
-    blames = _grid_points(study, base, axes, vary, blame)
+    blames = _grid_points(study, base, axes, vary, blame, progress)
     infos = _check_components(study, vary, blames)
     _check_fmu_parameters(study, grid_keys + list(vary), infos)
     study.runs = _draw_runs(study, vary, progress)
@@ -581,8 +591,12 @@ def _vary(source: str, raw: dict[str, Any], grid_keys: list[str]) -> dict[str, D
 
 
 def _check_size(source: str, axes: list[Axis], samples: int) -> None:
-    """At most :data:`MAX_RUNS` runs."""
+    """At most :data:`MAX_POINTS` grid points and :data:`MAX_RUNS` runs."""
     n_points = math.prod(len(axis) for _, axis in axes)
+    if n_points > MAX_POINTS:
+        raise ScenarioError(source, "grid" if any(c != "variant" for c, _ in axes)
+                            else "variants", f"{n_points} grid points; expected at most "
+                            f"{MAX_POINTS} (split the study into several)")
     if n_points * samples > MAX_RUNS:
         raise ScenarioError(source, "samples", f"{n_points} grid points x {samples} samples "
                             f"= {n_points * samples} runs; expected at most {MAX_RUNS} (split "
@@ -611,14 +625,16 @@ def _key_metrics(source: str, raw: dict[str, Any], windows: list[str],
 
 
 def _grid_points(study: Study, base: dict[str, Any], axes: list[Axis],
-                 vary: dict[str, Distribution], blame: list[tuple[str, str]]
-                 ) -> list[list[tuple[str, str]]]:
+                 vary: dict[str, Distribution], blame: list[tuple[str, str]],
+                 progress: bool | None) -> list[list[tuple[str, str]]]:
     """Make ``study.points``, each checked as a scenario with the varied keys at the
     centres of their distributions; the study keys behind each point's overrides."""
     centres = [f"{k}={toml_value(d.centre())}" for k, d in vary.items()]
     centre_blame = [(_qkey("vary", k), k) for k in vary]
     blames = []
+    shown = _Progress(study.name, "grid points", math.prod(len(a) for _, a in axes), progress)
     for index, combo in enumerate(itertools.product(*(axis for _, axis in axes))):
+        shown.step()
         values, ovs, bl = {}, [], []
         label = []
         for (col, _), (v, o, b) in zip(axes, combo):
@@ -635,6 +651,7 @@ def _grid_points(study: Study, base: dict[str, Any], axes: list[Axis],
         point.resolved = _resolved(data, study.scenario, vary)
         study.points.append(point)
         blames.append(blame + bl + centre_blame)
+    shown.done()
     return blames
 
 
@@ -673,14 +690,9 @@ class _RunCheck:
     the varied keys at their centres. When a varied key is not a component parameter,
     each run is checked as a scenario. Otherwise a number drawn for a parameter cannot
     change the verdict (:func:`_is_parameter`), and the values a ``choice`` can draw
-    are each checked once per grid point: so a study of a million parameter draws is
+    are each checked once per grid point: so a study of many parameter draws is
     checked in moments, and in memory a run holds only its draws.
     """
-
-    #: Seconds of checking before the first progress line (``progress=None``).
-    QUIET_S = 2.0
-    #: Seconds between progress lines.
-    EVERY_S = 5.0
 
     def __init__(self, study: Study, vary: dict[str, Distribution], progress: bool | None
                  ) -> None:
@@ -688,17 +700,14 @@ class _RunCheck:
         self.each_run = not all(_is_parameter(k) for k in vary)
         self.choices = {k: d.args for k, d in vary.items() if d.kind == "choice"}
         self.known: dict[tuple[int, str, int], str | None] = {}
-        self.progress = progress
-        self.total = study.samples * len(study.points)
-        self.count = 0
-        self.start = self.last = time.monotonic()
-        self.shown = False
+        self.progress = _Progress(study.name, "drawn runs",
+                                  study.samples * len(study.points),
+                                  progress if self.each_run else False)
 
     def verdict(self, point: GridPoint, drawn: dict[str, Any]) -> str | None:
         """Why the run of ``point`` with the ``drawn`` values is invalid, or None."""
         if self.each_run:
-            self.count += 1
-            self._report()
+            self.progress.step()
             return self._parse(point, drawn)
         for key, args in self.choices.items():
             j = next(i for i, a in enumerate(args) if a is drawn[key])
@@ -717,20 +726,43 @@ class _RunCheck:
             return f"the drawn scenario is invalid: {exc}"
         return None
 
-    def _report(self) -> None:
-        if self.progress is False:
+    def done(self) -> None:
+        """The last progress line (when there were others)."""
+        self.progress.done()
+
+
+class _Progress:
+    """Progress lines on stderr of a long check of ``total`` items (``what``): with
+    ``show`` None, none in its first :data:`QUIET_S` seconds, then one every
+    :data:`EVERY_S`; True: from the first item on; False: none."""
+
+    #: Seconds of checking before the first progress line (``show`` None).
+    QUIET_S = 2.0
+    #: Seconds between progress lines.
+    EVERY_S = 5.0
+
+    def __init__(self, name: str, what: str, total: int, show: bool | None) -> None:
+        self.name, self.what, self.total, self.show = name, what, total, show
+        self.count = 0
+        self.start = self.last = time.monotonic()
+        self.shown = False
+
+    def step(self) -> None:
+        """One more item checked."""
+        self.count += 1
+        if self.show is False:
             return
         now = time.monotonic()
-        if (self.progress or now - self.start > self.QUIET_S) and \
+        if (self.show or now - self.start > self.QUIET_S) and \
                 (not self.shown or now - self.last > self.EVERY_S):
-            print(f"{self.study.name}: checked {self.count:,} of {self.total:,} drawn runs",
+            print(f"{self.name}: checked {self.count:,} of {self.total:,} {self.what}",
                   file=sys.stderr, flush=True)
             self.shown, self.last = True, now
 
     def done(self) -> None:
-        """The last progress line, when there were others."""
+        """The last line, when there were others."""
         if self.shown:
-            print(f"{self.study.name}: checked {self.total:,} drawn runs", file=sys.stderr,
+            print(f"{self.name}: checked {self.total:,} {self.what}", file=sys.stderr,
                   flush=True)
 
 
