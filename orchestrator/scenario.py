@@ -24,8 +24,9 @@ A scenario is data (parsed with :mod:`tomllib`, never evaluated). Its schema::
     [shared]                          # optional: stated once, given to every Python
     trajectory = { kind = "circle" }  # component whose constructor takes that name
 
-    [limits]                          # optional
-    fmu_extract_mb = 1024             # largest uncompressed size of an FMU
+    [limits]                          # optional, MB: may lower a limit, never raise it
+    fmu_extract_mb = 1024             # largest uncompressed size of an FMU (and
+                                      # max_csv_mb, max_memory_mb; see orchestrator.limits)
 
     [metrics]                         # a table of an installed analysis: checked by it
     plant = "plant"                   # (this one: wmr_experiments.tracking, the robot's
@@ -262,7 +263,7 @@ class Scenario:
     extract_limit_bytes : int or None
         Largest uncompressed size of an FMU (None: the default).
     limits : dict of str to float
-        The ``[limits]`` table (MB): ``max_csv_mb``, ``max_memory_mb``.
+        The ``[limits]`` table (MB), each at most its ceiling (:mod:`orchestrator.limits`).
     data : dict
         The raw TOML data after overrides, for writing next to the results.
     """
