@@ -277,7 +277,8 @@ def bad_connections(draw):
     conns = draw(st.lists(entry, min_size=1, max_size=3))
     valid = {("driver.u_r", "plant.u_r"), ("driver.u_l", "plant.u_l"),
              ("driver.u_r", "plant.u_l"), ("driver.u_l", "plant.u_r")}
-    if all(isinstance(c, list) and len(c) == 2 and tuple(c) in valid for c in conns):
+    if all(isinstance(c, list) and len(c) == 2 and all(isinstance(e, str) for e in c)
+           and tuple(c) in valid for c in conns):
         conns.append(["plant.x", "driver.u_r"])  # would be valid: break it
     data["connections"] = conns
     return data, None  # "connections" or "connections[i]"
