@@ -508,15 +508,25 @@ _SERVERS: dict[tuple, _ForkServer] = {}
 _SERVERS_OF = [os.getpid()]  # the process the fork servers in _SERVERS belong to
 _SERVERS_LOCK = threading.Lock()
 _SERVER_MAIN = "import sys; from orchestrator.child import serve_forks; serve_forks(*sys.argv[1:])"
+_FORKING = [True]  # False once a fork server could not be started in this process
 
 
 def _start(module: str, env: dict[str, str], read_fd: int, write_fd: int):
     """Start a child serving ``read_fd``/``write_fd``: its process (``pid``, ``poll()``,
     ``wait(timeout)``, ``returncode``, as :class:`subprocess.Popen` has them)."""
-    if sys.platform.startswith("linux") and hasattr(socket, "send_fds") and \
-            env.get(FORK_SERVER_ENV, "") != "0":
-        server = _server(module, env)
-        return _Forked(server, server.fork(read_fd, write_fd))
+    if _FORKING[0] and sys.platform.startswith("linux") and hasattr(socket, "send_fds") \
+            and env.get(FORK_SERVER_ENV, "") != "0":
+        for attempt in (1, 2):  # a server that ended since its last child: a new one
+            try:
+                server = _server(module, env)
+            except OSError:  # none can run here (a sandbox without such sockets, say)
+                _FORKING[0] = False
+                break
+            try:
+                return _Forked(server, server.fork(read_fd, write_fd))
+            except OSError:
+                if attempt == 2 or not server.ended:
+                    raise
     return subprocess.Popen(
         [sys.executable, "-m", module, str(read_fd), str(write_fd), str(os.getpid())],
         pass_fds=(read_fd, write_fd), env=env, stdin=subprocess.DEVNULL,

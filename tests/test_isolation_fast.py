@@ -510,6 +510,9 @@ def test_placement_turned_off_or_refused_by_the_environment(tmp_path, monkeypatc
     monkeypatch.setenv(host.PLACE_ENV, "sometimes")
     sim = Simulation.from_file(open_loop(tmp_path, "wmr", "process", name="bad"),
                                plots=False)
-    with pytest.raises(Exception, match="WMR_COSIM_PLACE = 'sometimes': expected 'auto' "
-                                        "or 'off'"):
-        sim.initialize()
+    try:
+        with pytest.raises(Exception, match="WMR_COSIM_PLACE = 'sometimes': expected "
+                                            "'auto' or 'off'"):
+            sim.initialize()
+    finally:
+        sim.close()  # it holds what a simulation holds (BLAS limited to one thread)

@@ -216,6 +216,46 @@ def test_more_processes_than_the_bound_are_refused_before_any_starts(tmp_path, t
     assert code == 2 and "limits" in err, err
 
 
+def test_the_option_holds_for_its_run_only(tmp_path, test_fmu, monkeypatch, capsys):
+    """``--max-processes`` in this process (``main`` called from Python): the run gets
+    the bound, the environment keeps its own afterwards."""
+    from orchestrator.cli import main
+
+    monkeypatch.setenv("WMR_COSIM_MAX_PROCESSES", "1")
+    path = many(tmp_path, test_fmu("Faults2"), 2)
+    assert main(["run", str(path), "--out", str(tmp_path / "a"), "--no-plots"]) == 2
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--no-plots",
+                 "--max-processes", "2"]) == 0
+    assert os.environ["WMR_COSIM_MAX_PROCESSES"] == "1"
+    assert main(["run", str(path), "--out", str(tmp_path / "c"), "--no-plots",
+                 "--max-processes", "0"]) == 2
+    assert "--max-processes" in capsys.readouterr().err
+
+
+def test_children_start_as_interpreters_where_no_fork_server_can_run(tmp_path, test_fmu,
+                                                                     monkeypatch):
+    """Where a fork server cannot be started, each child is an interpreter of its own,
+    a child of this process."""
+    from orchestrator import child
+
+    def refuse(*args, **kwargs):
+        raise OSError("no such sockets here")
+
+    monkeypatch.setattr(child, "_FORKING", [True])
+    monkeypatch.setattr(child, "_SERVERS", {})
+    monkeypatch.setattr(child.socket, "socketpair", refuse)
+    sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 0, "process"),
+                               plots=False)
+    try:
+        sim.run_until(0.3)
+        pid = sim.system.components["f"]._backend.pid
+        parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        res = sim.run(progress=False)
+    finally:
+        sim.close()
+    assert parent == os.getpid() and res.ok and not child._FORKING[0]
+
+
 @pytest.mark.parametrize("value", ["0", "many", "-3"])
 def test_a_bad_bound_is_bad_input(tmp_path, test_fmu, value):
     env = dict(os.environ, WMR_COSIM_MAX_PROCESSES=value)
