@@ -11,13 +11,13 @@ element.
 from __future__ import annotations
 
 import json
-import math
 import re
 import urllib.parse
 import warnings
 from pathlib import Path
 from typing import Any
 
+from ..checks import number_text
 from ..errors import ScenarioError
 from ..fmi.archive import scratch_folder
 from .archive import SspArchive
@@ -127,13 +127,8 @@ def _tables(ann, source: str) -> dict[str, Any]:
 
 
 def _double(text: str | None, source: str, where: str, attr: str) -> float:
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        raise ScenarioError(source, where, f"{attr} = {text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise ScenarioError(source, where, f"{attr} = {text!r} is not finite")
-    return v
+    """A finite number from an attribute (:func:`orchestrator.checks.number_text`)."""
+    return number_text(source, where, text, attr)
 
 
 def _safe(name: str) -> str:
