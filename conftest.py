@@ -46,8 +46,15 @@ def pytest_collection_modifyitems(config, items):
         for item in items:
             if "slow" in item.keywords:
                 item.add_marker(skip)
-    if hasattr(config, "workerinput") and config.getoption("dist", None) == "loadgroup":
+    if getattr(config, "workerinput", {}).get("dist") == "loadgroup":
         items[:] = order_for_workers(items)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """Tell each pytest-xdist worker the distribution mode (a worker's own ``--dist`` option
+    reads ``no``)."""
+    node.workerinput["dist"] = node.config.getoption("dist")
 
 
 def _shares_a_module_fixture(item) -> bool:
