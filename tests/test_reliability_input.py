@@ -23,24 +23,17 @@ import pytest
 from cli_runner import run_command
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scenario_builder import open_loop
 from toml_writer import dumps
 
 from orchestrator.cli import main
 
-BASE = {
-    "name": "base",
-    "connections": [["driver.u_r", "plant.u_r"], ["driver.u_l", "plant.u_l"]],
-    "simulation": {"stop_time": 1.0, "base_step": 0.02, "start_time": 0.0,
-                   "settle_time": 0.0, "algorithm": "gauss-seidel",
-                   "order": ["driver", "plant"]},
-    "components": {
-        "driver": {"type": "components.sources:Schedule", "step": 0.1,
-                   "parameters": {"times": [0.0], "u_r": [1.0], "u_l": [1.0]}},
-        "plant": {"type": "components.plants:PythonRobotPlant", "step": 0.02,
-                  "parameters": {"h_max": 0.01}},
-    },
-    "metrics": {"plant": "plant"},
-}
+# The shared open loop (a voltage schedule driving the Python plant), every simulation
+# key set.
+BASE = open_loop(name="base")
+BASE["simulation"].update(start_time=0.0, settle_time=0.0, algorithm="gauss-seidel",
+                          order=["driver", "plant"])
+BASE["metrics"] = {"plant": "plant"}
 
 HYPOTHESIS = settings(max_examples=300, deadline=None, derandomize=True, database=None,
                       suppress_health_check=[HealthCheck.function_scoped_fixture,

@@ -6,27 +6,12 @@ from pathlib import Path
 
 import pytest
 from cli_runner import run_command
+from scenario_builder import open_loop
+from toml_writer import dumps
 
 from orchestrator.cli import main
 
-BASE = """
-name = "base"
-connections = [["driver.u_r", "plant.u_r"], ["driver.u_l", "plant.u_l"]]
-
-[simulation]
-stop_time = 1.0
-base_step = 0.02
-
-[components.driver]
-type = "components.sources:Schedule"
-step = 0.1
-parameters = { times = [0.0], u_r = [1.0], u_l = [1.0] }
-
-[components.plant]
-type = "components.plants:PythonRobotPlant"
-step = 0.02
-parameters = { h_max = 0.01 }
-"""
+BASE = dumps(open_loop(name="base"))  # a voltage schedule driving the Python plant
 
 
 def refuse(tmp_path: Path, capsys, text: str | None, *extra: str) -> str:
