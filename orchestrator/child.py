@@ -34,6 +34,7 @@ seconds and the wait raises ``KeyboardInterrupt``).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import gc
@@ -509,6 +510,14 @@ _SERVERS_OF = [os.getpid()]  # the process the fork servers in _SERVERS belong t
 _SERVERS_LOCK = threading.Lock()
 _SERVER_MAIN = "import sys; from orchestrator.child import serve_forks; serve_forks(*sys.argv[1:])"
 _FORKING = [True]  # False once a fork server could not be started in this process
+
+
+@atexit.register
+def _end_servers() -> None:
+    """At this process's exit: end its fork servers (they would see it gone anyway)."""
+    if _SERVERS_OF[0] == os.getpid():
+        for server in list(_SERVERS.values()):
+            server.close()
 
 
 def _start(module: str, env: dict[str, str], read_fd: int, write_fd: int):
