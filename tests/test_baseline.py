@@ -55,9 +55,9 @@ def test_gain_stabilises_the_sampled_model():
     assert ctrl.sys_d.dt == pytest.approx(0.1)
 
 
-def test_baseline_stabilises_paper_circle():
+def test_baseline_stabilises_paper_circle(wmr_fmu):
     ctrl = LQRBaseline(trajectory={"kind": "circle"}, model={})
-    res = run_closed_loop(ctrl, plant=RobotParameters(), x0=Q0, stop_time=30.0)
+    res = run_closed_loop(ctrl, plant=RobotParameters(), x0=Q0, stop_time=30.0, fmu=wmr_fmu)
     err = res.position_error
     assert err[0] > 1.5
     assert np.all(np.isfinite(res.states))
@@ -71,11 +71,11 @@ def test_baseline_stabilises_paper_circle():
     assert len(ctrl.step_times) == len(res.t) - 1
 
 
-def test_baseline_is_not_adaptive_under_model_error():
+def test_baseline_is_not_adaptive_under_model_error(wmr_fmu):
     """With a wrong model the fixed gain and feed-forward leave a steady error (no integral
     action, no adaptation): bounded but not zero."""
     ctrl = LQRBaseline(model={"m_c": 30.0, "K1": 6.5})
-    res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=30.0)
+    res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=30.0, fmu=wmr_fmu)
     assert res.mse_position < 0.5
     assert res.mse_position > 1e-8
 

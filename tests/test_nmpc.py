@@ -141,9 +141,9 @@ def test_config_from_parameters_and_from_config():
 
 # -- closed loop on the nominal plant ------------------------------------------------------
 @pytest.fixture(scope="module")
-def paper_run():
+def paper_run(wmr_fmu):
     ctrl = NMPCController(predictor="oracle", trajectory={"kind": "circle"})
-    return ctrl, run_closed_loop(ctrl, plant=RobotParameters(), x0=Q0, stop_time=30.0)
+    return ctrl, run_closed_loop(ctrl, plant=RobotParameters(), x0=Q0, stop_time=30.0, fmu=wmr_fmu)
 
 
 def test_oracle_nmpc_tracks_paper_circle(paper_run):
@@ -167,19 +167,19 @@ def test_voltages_stay_within_bounds(paper_run):
     np.testing.assert_allclose(u[-1], [3.9195, 3.2895], atol=1e-4)
 
 
-def test_longer_horizons_with_persistent_solver():
+def test_longer_horizons_with_persistent_solver(wmr_fmu):
     ctrl = NMPCController(predictor="oracle", Np=10, Nc=3, solver="clarabel-persistent")
     assert ctrl._M.shape == (20, 6)
-    res = run_closed_loop(ctrl, stop_time=20.0)
+    res = run_closed_loop(ctrl, stop_time=20.0, fmu=wmr_fmu)
     assert res.mse_position <= 1e-6
     assert np.all(np.abs(res.u[:-1]) <= U_MAX + 1e-9)
 
 
-def test_persistent_solver_gives_the_same_voltages():
+def test_persistent_solver_gives_the_same_voltages(wmr_fmu):
     a = NMPCController(predictor="oracle", solver="clarabel")
     b = NMPCController(predictor="oracle", solver="clarabel-persistent")
-    ra = run_closed_loop(a, stop_time=3.0)
-    rb = run_closed_loop(b, stop_time=3.0)
+    ra = run_closed_loop(a, stop_time=3.0, fmu=wmr_fmu)
+    rb = run_closed_loop(b, stop_time=3.0, fmu=wmr_fmu)
     np.testing.assert_allclose(ra.u[:-1], rb.u[:-1], atol=1e-5)
 
 
@@ -327,10 +327,10 @@ def test_forced_solver_failure_falls_back(monkeypatch):
     assert len(ctrl.step_times) == 2
 
 
-def test_non_optimal_status_falls_back_and_run_continues():
+def test_non_optimal_status_falls_back_and_run_continues(wmr_fmu):
     # One interior-point iteration never reaches "Solved": a real non-optimal status.
     ctrl = NMPCController(predictor="oracle", solver_options={"max_iter": 1})
-    res = run_closed_loop(ctrl, stop_time=1.0, settle_time=0.0)
+    res = run_closed_loop(ctrl, stop_time=1.0, settle_time=0.0, fmu=wmr_fmu)
     assert len(res.events) == 10
     assert all(e["kind"] == "solver_fallback" and "MaxIterations" in e["message"]
                for e in res.events)
@@ -397,9 +397,9 @@ def test_component_attributes():
     assert ctrl.outputs == ("u_r", "u_l")
 
 
-def test_fuzzy_predictor_plugs_in():
+def test_fuzzy_predictor_plugs_in(wmr_fmu):
     ctrl = NMPCController(predictor="fuzzy", solver="clarabel-persistent")
-    res = run_closed_loop(ctrl, stop_time=3.0, settle_time=0.0)
+    res = run_closed_loop(ctrl, stop_time=3.0, settle_time=0.0, fmu=wmr_fmu)
     assert np.all(np.isfinite(res.u[:-1]))
     assert np.all(np.abs(res.u[:-1]) <= U_MAX + 1e-9)
     assert res.position_error[-1] < res.position_error[0]
@@ -407,9 +407,9 @@ def test_fuzzy_predictor_plugs_in():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("predictor", ["fuzzy", "fuzzy-fixed"])
-def test_fuzzy_nmpc_paper_case1(predictor):
+def test_fuzzy_nmpc_paper_case1(predictor, wmr_fmu):
     ctrl = NMPCController(predictor=predictor, model={"m_c": 30.0, "I_c": 12.0})
-    res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=60.0)
+    res = run_closed_loop(ctrl, plant=RobotParameters(), stop_time=60.0, fmu=wmr_fmu)
     assert res.mse_position < 0.05
 
 

@@ -95,18 +95,18 @@ def test_new_nmpc_parameters_are_checked(kwargs, words):
         assert w in str(info.value)
 
 
-def test_multistart_turns_round_where_the_paper_settings_reverse():
+def test_multistart_turns_round_where_the_paper_settings_reverse(wmr_fmu):
     """Facing away from the circle: with the robust settings the robot turns round and
     drives forward within a few seconds; with the paper's it reverses along the circle.
-    8 s on the numpy plant, the adaptive fuzzy model of case 1."""
+    8 s on the plant FMU, the adaptive fuzzy model of case 1."""
     start = (19.0, 24.0, -math.pi / 2)
     robust = NMPCController(trajectory=CIRCLE, model=MODEL, solver="clarabel-persistent",
                             **ROBUST_SETTINGS)
     paper = NMPCController(trajectory=CIRCLE, model=MODEL, solver="clarabel-persistent")
     r = run_closed_loop(robust, plant=PLANT, x0=start, stop_time=8.0, settle_time=4.0,
-                        h_max=0.01)
+                        h_max=0.01, fmu=wmr_fmu)
     p = run_closed_loop(paper, plant=PLANT, x0=start, stop_time=8.0, settle_time=4.0,
-                        h_max=0.01)
+                        h_max=0.01, fmu=wmr_fmu)
     late = r.t >= 4.0
     assert np.all(r.states[late, 3] > 0), "robust settings still reverse after 4 s"
     assert np.all(p.states[late, 3] < 0), "the paper's settings were expected to reverse"
@@ -267,20 +267,20 @@ def test_disturbance_observer_finds_a_constant_disturbance():
     assert obs.tau == (0.0, 0.0)
 
 
-def test_offset_free_nmpc_is_the_nmpc_with_the_observer():
+def test_offset_free_nmpc_is_the_nmpc_with_the_observer(wmr_fmu):
     ctrl = OffsetFreeNMPC(trajectory=CIRCLE, model=MODEL, observer={"gain": 0.5})
     assert isinstance(ctrl.predictor, DisturbanceObserverPredictor)
     assert ctrl.predictor.gain == 0.5 and ctrl.Np == 5
-    res = run_closed_loop(ctrl, plant=PLANT, stop_time=15.0, h_max=0.01)
+    res = run_closed_loop(ctrl, plant=PLANT, stop_time=15.0, h_max=0.01, fmu=wmr_fmu)
     assert res.mse_position < 1e-9, res.mse_position
 
 
-def test_lqi_removes_the_offset_the_lqr_leaves():
+def test_lqi_removes_the_offset_the_lqr_leaves(wmr_fmu):
     model = {"m_c": 30.0, "K1": 6.5}
     lqr = run_closed_loop(LQRBaseline(model=model), plant=RobotParameters(), stop_time=25.0,
-                          h_max=0.01)
+                          h_max=0.01, fmu=wmr_fmu)
     lqi = run_closed_loop(LQIBaseline(model=model), plant=RobotParameters(), stop_time=25.0,
-                          h_max=0.01)
+                          h_max=0.01, fmu=wmr_fmu)
     assert lqr.mse_position > 1e-4
     assert lqi.mse_position < 1e-3 * lqr.mse_position, (lqi.mse_position, lqr.mse_position)
     assert lqi.position_error[-1] < 1e-6
