@@ -13,6 +13,7 @@ import json
 import math
 import zipfile
 
+import libcosim_reference as libcosim
 import numpy as np
 import pytest
 from cli_runner import run_cli
@@ -450,41 +451,12 @@ def test_relaxation_reaches_the_same_fixed_point(tmp_path, test_fmu):
 
 
 # -- libcosim agrees on FMI 2 --------------------------------------------------------
-LIBCOSIM = r'''
-import json, sys
-from libcosimpy.CosimExecution import CosimExecution
-from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-from libcosimpy.CosimObserver import CosimObserver
-from libcosimpy.CosimSlave import CosimLocalSlave
-log_output_level(CosimLogLevel.ERROR)
-path, n_steps, h = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
-starts, outputs = json.loads(sys.argv[4]), json.loads(sys.argv[5])
-ex = CosimExecution.from_step_size(int(round(h * 1e9)))
-idx = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="s"))
-vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
-obs = CosimObserver.create_last_value()
-ex.add_observer(obs)
-for name, value in starts.items():
-    assert ex.real_initial_value(idx, vr[name], value), name
-rows = []
-for k in range(n_steps):
-    assert ex.step(1)
-    rows.append(dict(zip(outputs, obs.last_real_values(idx, [vr[n] for n in outputs]))))
-print(json.dumps(rows))
-'''
-
-
 def test_feedthrough_fmu_agrees_with_libcosim(tmp_path, test_fmu):
     """After each step (libcosim reports values after a step; compare those rows)."""
-    import subprocess
-    import sys
-
     f = test_fmu("Feedthrough2")
-    proc = subprocess.run([sys.executable, "-c", LIBCOSIM, str(f), "10", "0.1",
-                           json.dumps({"u": 1.5}), json.dumps(["x", "y_direct"])],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    rows = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("[{")][-1])
+    outputs = ["x", "y_direct"]
+    done = libcosim.simulate(f, 0.1, outputs, [(10, {})], start={"u": 1.5})
+    rows = [dict(zip(outputs, row, strict=True)) for row in done["rows"]]
     body = f'[components.s]\nfmu = "{f}"\nstep = 0.1\nparameters = {{ u = 1.5 }}\n'
     r = run_cli(scenario(tmp_path, body), tmp_path / "out")
     sig = r.signals

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
+import libcosim_reference as libcosim
 import numpy as np
 import pytest
 from scenario_builder import write_scenario
@@ -52,6 +50,11 @@ parameters = {{ {ptxt} }}
 """
 
 
+def libcosim_schedule() -> list[tuple[int, dict]]:
+    """:data:`SCHEDULE` as :func:`libcosim_reference.simulate` takes it."""
+    return [(n, {"u_r": a, "u_l": b}) for n, a, b in SCHEDULE]
+
+
 def run_text(tmp_path: Path, text: str, name: str = "s.toml"):
     """Run the scenario ``text`` through the API, its FMUs in this process (the tests of
     retries below keep the default, an FMU file in a process of its own)."""
@@ -62,15 +65,10 @@ def run_text(tmp_path: Path, text: str, name: str = "s.toml"):
 
 def test_open_loop_equals_libcosim(tmp_path, wmr_fmu):
     pytest.importorskip("libcosimpy")
-    from test_fmu_libcosim import CHILD
-
     _, res = run_text(tmp_path, open_loop(f'fmu = "{wmr_fmu}"'))
     assert res.ok
-    spec = {"h": 0.02, "params": PARAMS, "schedule": SCHEDULE, "outputs": OUTPUTS}
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(wmr_fmu), json.dumps(spec)],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    cosim = np.array(json.loads(proc.stdout.strip().splitlines()[-1])["rows"])
+    cosim = np.array(libcosim.simulate(wmr_fmu, 0.02, OUTPUTS, libcosim_schedule(),
+                                       start=PARAMS)["rows"])
     # libcosim's row k is after step k, i.e. time (k + 1) h: the orchestrator's row k + 1.
     ours = np.column_stack([res[f"plant.{o}"][1:] for o in OUTPUTS])
     assert ours.shape == cosim.shape
@@ -244,8 +242,6 @@ def test_pythonfmu_unicycle_open_loop_equals_libcosim(tmp_path):
     outputs in the orchestrator (FMPy) and in libcosim."""
     pytest.importorskip("libcosimpy")
     pytest.importorskip("pythonfmu")
-    from test_fmu_libcosim import CHILD
-
     from fmus.build import ensure_fmu
 
     fmu = ensure_fmu("unicycle", tmp_path / "fmus")
@@ -253,11 +249,8 @@ def test_pythonfmu_unicycle_open_loop_equals_libcosim(tmp_path):
     _, res = run_text(tmp_path, open_loop(f'fmu = "{fmu}"', params))
     assert res.ok
     outs = ["x", "y", "theta", "v", "omega"]
-    spec = {"h": 0.02, "params": params, "schedule": SCHEDULE, "outputs": outs}
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(fmu), json.dumps(spec)],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    cosim = np.array(json.loads(proc.stdout.strip().splitlines()[-1])["rows"])
+    cosim = np.array(libcosim.simulate(fmu, 0.02, outs, libcosim_schedule(),
+                                       start=params)["rows"])
     ours = np.column_stack([res[f"plant.{o}"][1:] for o in outs])
     np.testing.assert_allclose(ours, cosim, rtol=0, atol=1e-9)
     assert np.max(np.abs(res["plant.v"])) > 1.0
