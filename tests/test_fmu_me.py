@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from child_cases import run_cases
 from fmpy_driver import FMUDriver
-from test_fmu_wmr import rhs
+from wmr_equations import rhs
 
 from fmus.plant_table import table
 
@@ -152,7 +152,7 @@ def test_model_exchange_agrees_with_co_simulation(fmi, la, request):
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_derivatives_equal_independent_rhs(fmi, la, me_driver):
     """At random states and inputs the FMU's derivatives are the independent right-hand
-    side of tests/test_fmu_wmr.py::rhs to round-off, and the der(...) variables read the
+    side of tests/support/wmr_equations.py to round-off, and the der(...) variables read the
     same values."""
     params = {**T.defaults("physical"), **FRICTION, "L_a": la, "eps_sgn": 0.05}
     d = me_driver(fmi, params)
