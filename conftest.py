@@ -1,4 +1,4 @@
-"""Repository-wide pytest set-up: the ``slow`` marker.
+"""Repository-wide pytest set-up: the ``slow`` marker, and the tests' order for pytest-xdist.
 
 Tests marked ``slow`` (the full 60 s paper scenarios, long runs) are skipped in a plain
 ``python -m pytest`` on a developer's machine and run when ``CI`` is set (as ``.ci/run``
