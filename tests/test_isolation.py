@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import run_command, start_command
 
 from orchestrator import Simulation
 from orchestrator.cli import main
@@ -49,9 +50,7 @@ parameters = {{ mode = {mode}, fault_time = 0.5 }}
 
 def command(path, out, *extra, **kw):
     """The real command in a child process (argv from the command line: supervised)."""
-    return subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out",
-                             str(out), "--no-plots", *extra], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return start_command("run", str(path), "--out", str(out), "--no-plots", *extra, **kw)
 
 
 def finished(proc, timeout=60):
@@ -308,9 +307,8 @@ def test_a_scenario_name_stays_inside_results(tmp_path, name, monkeypatch):
 def test_a_second_run_on_a_folder_in_use_is_refused(tmp_path, test_fmu, capsys):
     out = tmp_path / "out"
     sim = Simulation.from_file(faults(tmp_path, test_fmu("Faults2"), 0, "none"), out_dir=out)
-    other = subprocess.run([sys.executable, "-m", "orchestrator", "run",
-                            str(faults(tmp_path, test_fmu("Faults2"), 0, "none", name="b")),
-                            "--out", str(out)], capture_output=True, text=True, timeout=60)
+    other = run_command("run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none", name="b")),
+                        "--out", str(out), timeout=60)
     assert other.returncode == 2 and "in use by another run" in other.stderr
     sim.run(progress=False)
     assert main(["run", str(faults(tmp_path, test_fmu("Faults2"), 0, "none", name="c")),
