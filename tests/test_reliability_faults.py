@@ -12,13 +12,13 @@ from __future__ import annotations
 import json
 import math
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import start_command
 
 from orchestrator import Simulation, run_scenario
 from orchestrator.cli import main
@@ -204,10 +204,8 @@ def test_qp_failure_in_a_full_paper_run_falls_back_and_is_reported(tmp_path, cap
 def test_interrupted_run_writes_its_results(tmp_path, sig):
     """Ctrl-C, or a scheduler's SIGTERM, in the middle of a long run loses nothing."""
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(CASE1),
-                             "--set", "simulation.stop_time=3600", "--no-plots",
-                             "--out", str(out)], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = start_command("run", str(CASE1), "--set", "simulation.stop_time=3600", "--no-plots",
+                         "--out", str(out), cwd=REPO)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:  # wait for a few flushed blocks of rows
