@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from archive_text import machine_paths, members_naming
+from cli_runner import run_command
 
 from orchestrator import Simulation
 from orchestrator.cli import main
@@ -413,9 +414,7 @@ def test_a_supervised_run_leaves_no_extraction_folder(tmp_path, wmr_fmu):
     tmp.mkdir()
     env = {**os.environ, "TMPDIR": str(tmp)}
     env.pop("WMR_COSIM_SUPERVISE", None)
-    proc = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(p), "--no-plots",
-                           "--out", str(tmp_path / "out")], env=env, capture_output=True,
-                          text=True, timeout=120)
+    proc = run_command("run", str(p), "--no-plots", "--out", str(tmp_path / "out"), env=env)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "signals.csv").is_file()
     assert sorted(q.name for q in tmp.iterdir()) == []
