@@ -1,7 +1,7 @@
 """Paper case 1 end to end, and the controller's step latency in it.
 
 Runs ``scenarios/paper_case1.toml`` (60 s simulated; 10 s with ``quick``) through
-:class:`orchestrator.Simulation` with in-memory recording and no files, as a user's
+:class:`wmr_cosim.Simulation` with in-memory recording and no files, as a user's
 Python script would. Reported per run, then the median over the repetitions:
 
 - wall time of the run loop (s) and the real-time factor ``simulated / wall``; the
@@ -38,7 +38,7 @@ def run_once(stop_time: float | None = None) -> dict[str, Any]:
         ``simulated_s``, ``setup_s``, ``wall_s`` (run loop), ``step_ms_median``,
         ``step_ms_p99``, ``n_steps``, ``mse_position`` (m^2).
     """
-    from orchestrator import Simulation, load_scenario
+    from wmr_cosim import Simulation, load_scenario
 
     overrides = [f"simulation.stop_time={stop_time!r}"] if stop_time is not None else None
     t0 = time.perf_counter()

@@ -10,7 +10,7 @@ step (the master, which skips inputs that did not change, gets no free ride) and
 result is known: at row ``k`` (time ``k h``), ``b.y_int = k + 10`` and
 ``b.y_bool = (k even)``. Stepped ``n_steps`` times of 0.02 s by
 
-- ``orchestrator``: :class:`orchestrator.Simulation` with both FMUs in this process
+- ``orchestrator``: :class:`wmr_cosim.Simulation` with both FMUs in this process
   (``isolation = "none"``) and in-memory recording of every output. Real-only
   co-simulation FMUs go through the C batch stepper; these have Integer, Boolean and
   String outputs, so this is the master's general Python path (type conversion and
@@ -65,7 +65,7 @@ def kit_fmu(name: str, out_dir: Path | None = None) -> Path:
         A kit FMU, e.g. ``"Types2"`` or ``"Integrator2"``.
     out_dir : Path, optional
         Where the ``.fmu`` goes; default ``bench-testfmus`` in this user's cache
-        (:func:`orchestrator.userfiles.cache_root`).
+        (:func:`wmr_cosim.hosting.userfiles.cache_root`).
 
     Returns
     -------
@@ -88,7 +88,7 @@ def kit_fmu(name: str, out_dir: Path | None = None) -> Path:
     from testfmus.kit import build
 
     if out_dir is None:
-        from orchestrator.userfiles import cache_root
+        from wmr_cosim.hosting.userfiles import cache_root
 
         out_dir = cache_root() / "bench-testfmus"
     return Path(build(name, Path(out_dir)))
@@ -123,7 +123,7 @@ def _expected(k: int) -> tuple[int, bool]:
 def time_orchestrator(scenario: Path) -> tuple[float, int]:
     """Seconds of the master's run loop, and the largest deviation of ``b.y_int`` and
     ``b.y_bool`` from :func:`_expected` over all rows (0 when correct)."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     sim = Simulation.from_file(scenario, plots=False)
     sim.initialize()

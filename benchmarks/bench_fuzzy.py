@@ -2,7 +2,7 @@
 
 On the fuzzy predictor the paper's case 1 controller builds (its approximate model,
 ``alpha = 0.92``), at inputs from the operating range. What the controller runs (the C
-kernels of :mod:`components.fuzzy_native` where they can be built, as here):
+kernels of :mod:`wmr_components.fuzzy.native` where they can be built, as here):
 
 - ``fuzzy_predict_jac_us`` / ``fuzzy_predict_us``: a 5-step prediction (``Np`` of the
   paper) with and without the Jacobian (:meth:`FuzzyPredictor.predict`);
@@ -43,8 +43,8 @@ MODEL = {"m_c": 25.2, "I_c": 10.94, "K1": 8.64, "K2": 2.074}
 
 def predictor(kernels: str = "auto"):
     """The case 1 controller's fuzzy predictor (freshly initialised), on ``kernels``."""
-    from components.predictors import make_predictor
-    from components.robot_model import RobotParameters
+    from wmr_components.predictors import make_predictor
+    from wmr_components.robot_model import RobotParameters
 
     return make_predictor("fuzzy", RobotParameters.from_dict(MODEL), 0.1, alpha=0.92,
                           fuzzy={"kernels": kernels})

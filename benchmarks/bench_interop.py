@@ -10,7 +10,7 @@ an FMU against the in-process controller.
   in-process scenario's figures are the ``case1`` section's). The cross-check's
   verdicts are notes. Quick mode: 2 s simulated, one repetition.
 - **Controller step as an FMU.** The exported NMPC, loaded through FMPy's ``FMU2Slave``
-  in this process, and the in-process :class:`components.nmpc.NMPCController` with the
+  in this process, and the in-process :class:`wmr_components.nmpc.NMPCController` with the
   same parameters are fed the same plant states (those our master recorded in the run
   above) at the controller's instants (open loop), sample by sample in turn; per
   controller step, ``setReal + doStep + getReal`` against
@@ -53,8 +53,8 @@ def _controller_steps(ssp: Path, trace: Path, work: Path) -> dict[str, float]:
     import numpy as np
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
+    from wmr_components.nmpc import NMPCController
 
-    from components.nmpc import NMPCController
     from wmr_experiments.export_fmu import EXPORT_DIR
 
     fmu = work / "controller.fmu"

@@ -2,11 +2,11 @@
 
 The built-in ``WMR`` FMU (paper case 1 plant parameters, 0.02 s steps, the open-loop
 voltage schedule of :mod:`.bench_master`) is stepped ``n_steps`` times by the
-orchestrator (:class:`orchestrator.Simulation`, in-memory recording) three ways:
+orchestrator (:class:`wmr_cosim.Simulation`, in-memory recording) three ways:
 
 - ``in_process``: ``isolation = "none"`` (the master's C batch stepper steps it);
 - ``fast``: ``isolation = "process"`` with the shared-memory step channel
-  (:mod:`orchestrator.fmi.host`: the master's C batch stepper posts each step's request,
+  (:mod:`wmr_cosim.hosting.fmi.host`: the master's C batch stepper posts each step's request,
   the child's C loop answers it, the parent waits in C, spinning while that pays and
   asleep on a futex otherwise);
 - ``pipe``: the same child with ``WMR_COSIM_NO_FAST_IPC=1``: one pipe round trip per
@@ -78,7 +78,7 @@ class _Pipe:
 
 
 def _plant_backend(sim) -> Any:
-    """The plant's backend (:class:`orchestrator.fmi.host.ProcessBackend` when isolated),
+    """The plant's backend (:class:`wmr_cosim.hosting.fmi.host.ProcessBackend` when isolated),
     taken after initialisation: the component lets go of it when the run ends."""
     return getattr(sim.system.components["plant"], "_backend", None)
 
@@ -107,7 +107,7 @@ def _mean_wake(waits: list[dict[str, Any]], side: str) -> str:
 def time_open_loop(scenario: Path, mode: str) -> tuple[float, dict[str, Any]]:
     """Seconds of the run loop of ``scenario`` in ``mode`` (see :data:`MODES`), and how
     the plant exchanged."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     with _Pipe(mode == "pipe"):
         sim = Simulation.from_file(scenario, plots=False)
@@ -122,7 +122,7 @@ def time_open_loop(scenario: Path, mode: str) -> tuple[float, dict[str, Any]]:
 def time_case1(stop_time: float, isolated: bool) -> tuple[float, float, dict[str, Any]]:
     """Paper case 1 run loop: ``(wall s, simulated s, channel)``, the plant isolated or
     not."""
-    from orchestrator import Simulation, load_scenario
+    from wmr_cosim import Simulation, load_scenario
 
     overrides = [f"simulation.stop_time={stop_time!r}",
                  f'components.plant.isolation="{"process" if isolated else "none"}"']

@@ -5,7 +5,7 @@ voltages and start position, 0.02 s steps, 10 s; quick: 2 s) every measurement r
 fresh child process, so that set-up includes what a user's first run pays (extracting
 the FMU, loading its library, instantiating and initialising every copy):
 
-- ``ours``: :class:`orchestrator.Simulation` with every output recorded in memory, on one
+- ``ours``: :class:`wmr_cosim.Simulation` with every output recorded in memory, on one
   thread (``workers = 1``) and with the default (``workers = "auto"``: up to one thread
   per core from 8 FMUs on);
 - ``libcosim``: libcosim (OSP) through ``libcosimpy``, the same FMU file and start values,
@@ -61,12 +61,13 @@ def scenario_text(n: int, stop_time: float, workers: str | int) -> str:
 OURS_CHILD = textwrap.dedent(r'''
     import json, sys, time
     t0 = time.perf_counter()
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
     # what the run will import anyway (the engine imports lazily), so that set-up is
     # work, as libcosimpy's import loads all of libcosim
     import fmpy.fmi2, fmpy.model_description, lxml.etree, numpy
-    import fmus.build, orchestrator.fmi.fmi2, orchestrator.fmi.native, orchestrator.master
-    import orchestrator.system
+    import wmr_cosim.hosting.fmi.fmi2, wmr_cosim.hosting.fmi.native  # noqa: E401
+    import wmr_cosim.master.algorithm, wmr_fmus.build  # noqa: E401
+    import wmr_cosim.master.system
     imports = time.perf_counter() - t0
     t0 = time.perf_counter()
     sim = Simulation.from_file(sys.argv[1], plots=False)
@@ -119,8 +120,8 @@ LIBCOSIM_CHILD = textwrap.dedent(r'''
 
 ROBOTS_CHILD = textwrap.dedent(r'''
     import json, sys
-    from orchestrator import Simulation, load_scenario
-    from orchestrator.scenario import find_scenario
+    from wmr_cosim import Simulation, load_scenario
+    from wmr_cosim.scenario.schema import find_scenario
     sim = Simulation(load_scenario(find_scenario("eight_robots"), json.loads(sys.argv[1])),
                      plots=False)
     res = sim.run(progress=False)
@@ -185,7 +186,7 @@ def run(repeat: int = 3, quick: bool = False) -> dict[str, Any]:
     dict
         ``figures``, ``rows`` (one per N: medians in s and us per plant step), ``notes``.
     """
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
 
     sizes = QUICK_SIZES if quick else SIZES
     stop = 2.0 if quick else 10.0

@@ -4,8 +4,8 @@ by its peers.
 The same ``WMR.fmu`` (paper case 1 plant parameters, 0.02 s steps, a voltage schedule
 with sign changes) is stepped ``n_steps`` times by
 
-- ``orchestrator``: a scenario with the FMU and a :class:`components.sources.Schedule`
-  driver, run by :class:`orchestrator.Simulation` with in-memory recording of every
+- ``orchestrator``: a scenario with the FMU and a :class:`wmr_components.sources.Schedule`
+  driver, run by :class:`wmr_cosim.Simulation` with in-memory recording of every
   signal (the master's own loop: scheduling, zero-order hold, checks, recording). The
   FMU is named by path, which would put it in a child process by default
   (``isolation = "process"``); the scenario asks for ``isolation = "none"``, so this
@@ -69,7 +69,7 @@ def schedule(n_steps: int) -> list[tuple[int, float, float]]:
 
 
 def _fmu() -> Path:
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
 
     return Path(ensure_fmu("wmr"))
 
@@ -119,7 +119,7 @@ def scenario_text(fmu: Path | str, n_steps: int, *, name: str = "bench_master",
 
 def time_orchestrator(scenario: Path) -> tuple[float, list[float]]:
     """Seconds of the orchestrator's run loop, and the final outputs of the plant."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     sim = Simulation.from_file(scenario, plots=False)
     sim.initialize()

@@ -6,8 +6,8 @@ the open-loop voltage schedule of :mod:`wmr_benchmarks.bench_master`) integrated
 ``stop`` seconds (20 s; quick: 4 s) through its Model Exchange interface by
 
 - ``orchestrator``: a scenario with ``interface = "model-exchange"``, run by
-  :class:`orchestrator.Simulation` (CVODE through FMPy's SUNDIALS bindings, see
-  :mod:`orchestrator.model_exchange`), communication step 0.02 s;
+  :class:`wmr_cosim.Simulation` (CVODE through FMPy's SUNDIALS bindings, see
+  :mod:`wmr_cosim.master.model_exchange`), communication step 0.02 s;
 - ``fmpy``: ``fmpy.simulate_fmu(fmi_type="ModelExchange", solver="CVode")`` with the
   same schedule as an input table (each switch a repeated time row, so the voltages are
   held like the master's zero-order hold and FMPy stops there as an input event),
@@ -15,7 +15,7 @@ the open-loop voltage schedule of :mod:`wmr_benchmarks.bench_master`) integrated
 
 both at ``rtol`` :data:`RTOL` and ``atol = rtol`` (the WMR states declare no nominal,
 so that is FMPy's rule ``rtol * nominal`` as well). Timed in this process: our
-:meth:`~orchestrator.Simulation.run`, and FMPy's ``simulate_fmu`` given an extracted
+:meth:`~wmr_cosim.Simulation.run`, and FMPy's ``simulate_fmu`` given an extracted
 FMU, its parsed model description and an instantiated FMU (so neither side pays for
 unzipping, parsing or loading the library; both pay for initialisation, integration,
 recording). The trajectories are compared on the 0.02 s grid (``x``, ``y``), and both
@@ -96,7 +96,7 @@ def time_orchestrator_me(scenario: Path, count: bool = False
     """Seconds of :meth:`Simulation.run`, the ``(x, y)`` rows (m), and with ``count``
     the number of derivative evaluations (the count wraps the call, so such a run is
     not the timed one)."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     sim = Simulation.from_file(scenario, plots=False)
     sim.initialize()
@@ -228,7 +228,7 @@ def sc_scenario_text(fmu: Path, stop: float, h: float, control: bool) -> str:
 def time_loop(scenario: Path) -> tuple[float, float, int]:
     """Seconds of the master's run loop, the largest error (1) of ``a.y``, ``b.y``
     against ``sin t``, ``cos t`` on the recorded grid, and the rejected steps."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     sim = Simulation.from_file(scenario, plots=False)
     sim.initialize()

@@ -4,9 +4,9 @@ The problems are real: every QP the adaptive fuzzy NMPC solves in a closed-loop 
 paper case 1 is captured (``P``, ``q``, ``lb``, ``ub``, by wrapping the controller's
 ``qp.solve``), so every solver sees identical data. On them are timed
 
-- ``qpsolvers_clarabel``: :func:`components.qp.solve_qp` with ``solver="clarabel"``, i.e.
+- ``qpsolvers_clarabel``: :func:`wmr_components.qp.solve_qp` with ``solver="clarabel"``, i.e.
   ``qpsolvers.solve_problem`` building a new Clarabel problem per call (the reference);
-- ``clarabel_persistent``: one :class:`components.qp.PersistentClarabel` updated in place
+- ``clarabel_persistent``: one :class:`wmr_components.qp.PersistentClarabel` updated in place
   (the controller's checked fast path);
 - ``clarabel_fresh``: Clarabel's own ``DefaultSolver`` built anew each call, without
   qpsolvers in between (what qpsolvers itself costs);
@@ -15,7 +15,7 @@ paper case 1 is captured (``P``, ``q``, ``lb``, ``ub``, by wrapping the controll
 
 Reported: median time per solve (us), the ratio to the reference and the largest
 difference of each solver's solution from the reference's (V). Then how the solve time
-grows with the horizons: QPs from :meth:`components.nmpc.NMPCController.linearise` at
+grows with the horizons: QPs from :meth:`wmr_components.nmpc.NMPCController.linearise` at
 states of the same run, for ``Np`` from 5 to 40 and ``Nc`` from 1 to 10.
 
 Run alone: ``python -m wmr_benchmarks.bench_qp [--repeat N] [--quick]``.
@@ -48,7 +48,7 @@ def capture(stop_time: float) -> tuple[list[tuple[np.ndarray, ...]], dict[str, A
         ``time`` (s) and ``states`` (n, 5) at the controller instants, and the
         controller's parameters, for :func:`horizon_qps`.
     """
-    from orchestrator import Simulation, load_scenario
+    from wmr_cosim import Simulation, load_scenario
 
     sc = load_scenario(scenario_path("paper_case1"),
                        [f"simulation.stop_time={stop_time!r}"])
@@ -77,7 +77,7 @@ def horizon_qps(run: dict[str, Any], Np: int, Nc: int, n_states: int) -> list[tu
     The plan linearised about is the feed-forward one (the controller's initial plan), so
     the QPs are those of a controller that starts at that state.
     """
-    from components.nmpc import NMPCController
+    from wmr_components.nmpc import NMPCController
 
     params = {**run["parameters"], "Np": Np, "Nc": Nc}
     ctrl = NMPCController(**params)
@@ -116,8 +116,7 @@ def solvers(n: int) -> tuple[dict[str, Callable], list[str]]:
     """Solver name -> ``solve(P, q, lb, ub) -> x or None`` for problems of ``n`` variables,
     and notes on the solvers left out."""
     import qpsolvers
-
-    from components.qp import PersistentClarabel, solve_qp
+    from wmr_components.qp import PersistentClarabel, solve_qp
 
     def via_qpsolvers(name):
         def solve(P, q, lb, ub):

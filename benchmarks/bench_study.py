@@ -122,7 +122,8 @@ def _dask(client, tasks: list) -> float:
 def run(repeat: int = 5, quick: bool = False) -> dict[str, Any]:
     """Measure the study once each way (``repeat`` is not used: see the module
     docstring); return the figures and the raw times."""
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
+
     from wmr_experiments.engine import cluster, dask_available
 
     if not dask_available():

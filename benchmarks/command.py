@@ -1,4 +1,4 @@
-"""``wmr-cosim bench``, registered as an entry point (see ``orchestrator.cli``)."""
+"""``wmr-cosim bench``, registered as an entry point (see ``wmr_cosim.cli.main``)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def register(sub) -> None:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from orchestrator.errors import ScenarioError
+    from wmr_cosim.errors import ScenarioError
 
     from .run import SECTIONS, run_benchmarks
 

@@ -17,7 +17,7 @@ from typing import Any
 
 def scenario_path(name: str) -> Path:
     """The file of a shipped scenario (``paper_case1``), wherever the project is installed."""
-    from orchestrator.scenario import find_scenario
+    from wmr_cosim.scenario.schema import find_scenario
 
     path = find_scenario(name)
     if not path.exists():

@@ -11,8 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-
-from components.checks import check_step
+from wmr_components.checks import check_step
 
 __all__ = ["STATE_NAMES", "StateFeedbackController"]
 

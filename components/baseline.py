@@ -21,7 +21,7 @@ circle and the line); for the figure-eight a fixed gain is only an approximation
 With a known loop ``delay`` (a whole number ``d`` of samples) the controller predicts
 the state ``d`` samples ahead with its nominal model (:func:`predict_over_delay`, the
 voltages already sent but not yet applied) and computes the voltages for that time, as
-the NMPC does (a Smith-predictor-like compensation). :mod:`components.lqi` adds
+the NMPC does (a Smith-predictor-like compensation). :mod:`wmr_components.lqi` adds
 integral action to this design.
 """
 
@@ -32,12 +32,16 @@ import time
 
 import control
 import numpy as np
-
-from components import checks
-from components.base import StateFeedbackController
-from components.kinematics import wrap_angle
-from components.references import feedforward_float, trajectory_parameter
-from components.robot_model import RobotParameters, derivatives, integrate, steady_state_voltages
+from wmr_components import checks
+from wmr_components.base import StateFeedbackController
+from wmr_components.kinematics import wrap_angle
+from wmr_components.references import feedforward_float, trajectory_parameter
+from wmr_components.robot_model import (
+    RobotParameters,
+    derivatives,
+    integrate,
+    steady_state_voltages,
+)
 
 __all__ = ["LQRBaseline", "error_model", "predict_over_delay"]
 

@@ -9,16 +9,16 @@ is expected. The helpers here are those checks, written once:
 - :func:`vector` - ``n`` finite numbers (a single number is repeated ``n`` times);
 - :func:`point` - a list of two finite numbers ``[x, y]`` (m);
 - :func:`voltage_bounds` - ``u_min < u_max`` (V) for both wheels;
-- :func:`robot_model` - a :class:`~components.robot_model.RobotParameters` from a table;
+- :func:`robot_model` - a :class:`~wmr_components.robot_model.RobotParameters` from a table;
 - :func:`boolean` - ``true`` or ``false`` (not a number that looks like one);
 - :func:`table` - a TOML table (mapping) or nothing;
 - :func:`check_step` - a sampled component's step equals its sample time;
 - :func:`delay_samples` - a known loop delay (s) that is a whole number of samples.
 
 Only validators live here, and they depend on nothing above
-:mod:`components.robot_model`, so that every component can use them without an import
+:mod:`wmr_components.robot_model`, so that every component can use them without an import
 cycle (the factory of trajectories from their spec is
-:func:`components.references.trajectory_parameter`).
+:func:`wmr_components.references.trajectory_parameter`).
 
 ``name`` in every helper is the text that starts the message (e.g. ``"T"``,
 ``"u_min[1]"``, ``"StepDisturbance: t_on"``); callers that need context prefix it there.
@@ -30,8 +30,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-
-from components.robot_model import RobotParameters
+from wmr_components.robot_model import RobotParameters
 
 __all__ = [
     "boolean",

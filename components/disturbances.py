@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from components import checks
+from wmr_components import checks
 
 __all__ = ["StepDisturbance"]
 

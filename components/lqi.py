@@ -1,6 +1,6 @@
 """Linear baseline with integral action: discrete LQI on the linearised tracking error.
 
-The error model of :mod:`components.baseline` (the robot-frame tracking error and the
+The error model of :mod:`wmr_components.baseline` (the robot-frame tracking error and the
 velocity errors, ``s = [e_x, e_y, e_theta, v - v_r, omega - omega_r]``, sampled at ``T``
 from the nominal model) is augmented with two integrators of the position errors,
 ``z(k+1) = z(k) + T [e_x(k), e_y(k)]`` (m s), and the gain of the augmented system comes
@@ -26,11 +26,10 @@ import time
 
 import control
 import numpy as np
-
-from components import checks
-from components.baseline import RUNTIME_PARAMETERS as LQR_RUNTIME
-from components.baseline import LQRBaseline
-from components.references import feedforward_float
+from wmr_components import checks
+from wmr_components.baseline import RUNTIME_PARAMETERS as LQR_RUNTIME
+from wmr_components.baseline import LQRBaseline
+from wmr_components.references import feedforward_float
 
 __all__ = ["LQIBaseline"]
 
@@ -44,7 +43,7 @@ class LQIBaseline(LQRBaseline):
     Parameters
     ----------
     trajectory, model, T, Q, R, u_min, u_max, design_point, delay
-        As :class:`~components.baseline.LQRBaseline`.
+        As :class:`~wmr_components.baseline.LQRBaseline`.
     Qi : list of 2 float
         Weights of the integrals of ``e_x`` and ``e_y`` (1/(m^2 s^2)), > 0 (default 20:
         the integrators settle within a few seconds on the paper's circle, and of the

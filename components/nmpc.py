@@ -12,7 +12,7 @@ last voltage is held (move blocking), subject to bounds (14) ``u_min <= u <= u_m
 
 The minimisation is Gauss-Newton / SQP: the predictor's trajectory is linearised along
 the current plan, the quadratic model of ``J`` is minimised under the bounds as a QP
-(:mod:`components.qp`), and the step is accepted when it lowers the true nonlinear cost
+(:mod:`wmr_components.qp`), and the step is accepted when it lowers the true nonlinear cost
 (otherwise halved a few times). The iterations start from the previous plan shifted by
 one sample, which is only the first linearisation point: every QP is solved from
 scratch by its solver (no primal or dual warm start). They stop when the step is smaller
@@ -49,19 +49,18 @@ from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
-
-from components import checks
-from components.base import StateFeedbackController
-from components.kinematics import wrap_angle_float
-from components.predictors import make_predictor
-from components.qp import QPSolver
-from components.references import (
+from wmr_components import checks
+from wmr_components.base import StateFeedbackController
+from wmr_components.kinematics import wrap_angle_float
+from wmr_components.predictors import make_predictor
+from wmr_components.qp import QPSolver
+from wmr_components.references import (
     OperatingPointMemo,
     Trajectory,
     feedforward_float,
     trajectory_parameter,
 )
-from components.robot_model import RobotParameters, steady_state_voltages_float
+from wmr_components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["NMPCConfig", "NMPCController"]
 
@@ -76,7 +75,8 @@ class NMPCConfig:
     Build it with :meth:`from_parameters` (the scenario's keyword parameters, with the
     meanings and units of :class:`NMPCController`); the fields hold the checked values.
     The predictor's parameters (``predictor``, ``alpha``, ``fuzzy``, ``oracle``,
-    ``oracle_model``, ``observer``) are kept as given: :func:`components.predictors.make_predictor`,
+    ``oracle_model``, ``observer``) are kept as given:
+    :func:`wmr_components.predictors.make_predictor`,
     the one place that knows the predictor kinds, checks them when the controller
     builds its predictor.
 
@@ -109,7 +109,7 @@ class NMPCConfig:
     solver_options : dict or None
         A copy of the table given.
     solver, fast_path
-        As given: :class:`components.qp.QPSolver` checks them (with
+        As given: :class:`wmr_components.qp.QPSolver` checks them (with
         ``solver_options``) when the controller is built, and its messages start with
         ``"solver: "``.
     Qv : ndarray, shape (2,)
@@ -268,7 +268,7 @@ class NMPCController(StateFeedbackController):
     Parameters
     ----------
     trajectory : dict
-        Reference spec for :func:`components.references.make_trajectory` (default: the
+        Reference spec for :func:`wmr_components.references.make_trajectory` (default: the
         paper's circle).
     model : dict
         :class:`RobotParameters` fields of the controller's approximate model (defaults
@@ -278,7 +278,7 @@ class NMPCController(StateFeedbackController):
         ``"fuzzy"`` (adaptive), ``"fuzzy-fixed"``, ``"oracle"`` (exact model with
         ``oracle_model``) or ``"offset-free"`` (the approximate model with a disturbance
         observer); a predictor object is also accepted.
-        See :func:`components.predictors.make_predictor`.
+        See :func:`wmr_components.predictors.make_predictor`.
     oracle_model : dict, optional
         The true parameters for the oracle (default: ``model``); oracle only.
     oracle : dict, optional
@@ -286,7 +286,7 @@ class NMPCController(StateFeedbackController):
         only.
     observer : dict, optional
         Disturbance-observer options (``gain``, ``tau_max``, ``h_max``, ``jac_h_max``;
-        :class:`~components.predictors.DisturbanceObserverPredictor`); offset-free only.
+        :class:`~wmr_components.predictors.DisturbanceObserverPredictor`); offset-free only.
     Np, Nc : int
         Prediction and control horizons, ``Np >= Nc >= 1`` (paper: 5 and 1).
     Q : list of 3 float
@@ -333,7 +333,7 @@ class NMPCController(StateFeedbackController):
     fast_path : bool
         With ``solver = "clarabel"``: use a persistent, in-place updated Clarabel
         instance while it agrees with ``qpsolvers`` (checked at the first solves and
-        periodically; see :class:`components.qp.QPSolver`). False: every QP goes
+        periodically; see :class:`wmr_components.qp.QPSolver`). False: every QP goes
         through ``qpsolvers``.
     solver_options : dict, optional
         Passed to the QP solver (e.g. ``{"max_iter": 50}``).
@@ -356,7 +356,7 @@ class NMPCController(StateFeedbackController):
     ------
     ValueError
         For a bad parameter, naming it (:meth:`NMPCConfig.from_parameters`,
-        :func:`~components.predictors.make_predictor`, ``"solver: ..."`` for the QP
+        :func:`~wmr_components.predictors.make_predictor`, ``"solver: ..."`` for the QP
         solver's).
 
     Attributes

@@ -1,7 +1,7 @@
 """Offset-free NMPC: the nominal model plus a disturbance observer, in the same NMPC.
 
-:class:`OffsetFreeNMPC` is :class:`components.nmpc.NMPCController` with its predictor
-fixed to :class:`components.predictors.DisturbanceObserverPredictor`: the controller's
+:class:`OffsetFreeNMPC` is :class:`wmr_components.nmpc.NMPCController` with its predictor
+fixed to :class:`wmr_components.predictors.DisturbanceObserverPredictor`: the controller's
 approximate model (no fuzzy system, nothing learnt but a constant force and torque)
 with an integrating disturbance estimated from the one-step velocity errors. The cost,
 the Gauss-Newton iterations, the QP layer, the reference input, the known delay and the
@@ -12,7 +12,7 @@ alone. The same controller is ``NMPCController(predictor = "offset-free", observ
 
 from __future__ import annotations
 
-from components.nmpc import NMPCController
+from wmr_components.nmpc import NMPCController
 
 __all__ = ["OffsetFreeNMPC"]
 
@@ -23,14 +23,14 @@ class OffsetFreeNMPC(NMPCController):
     Parameters
     ----------
     observer : dict, optional
-        Options of :class:`~components.predictors.DisturbanceObserverPredictor`:
+        Options of :class:`~wmr_components.predictors.DisturbanceObserverPredictor`:
         ``gain`` (in ``(0, 1]``, default 0.5) or the sensor's ``noise`` (the Kalman
         correction, with ``drift`` and ``prior``), ``tau_max`` (``[N, N m]``), ``h_max``,
         ``jac_h_max`` (s).
     trajectory, model, Np, Nc, Q, R, Qv, terminal_weight, u_min, u_max, T, delay,
     multistart, solver, solver_options, fast_path, max_iterations, tolerance,
     line_search, feedforward, reference_input
-        As :class:`~components.nmpc.NMPCController` (the same defaults: the paper's
+        As :class:`~wmr_components.nmpc.NMPCController` (the same defaults: the paper's
         horizons and weights).
     """
 

@@ -1,9 +1,9 @@
 """In-process Python plants, interchangeable with the plant FMUs.
 
 :class:`PythonRobotPlant` is the WMR (eqs. (9)-(11), (26)) integrated by
-:func:`components.robot_model.integrate`, with exactly the variable names, parameters,
+:func:`wmr_components.robot_model.integrate`, with exactly the variable names, parameters,
 defaults and bounds of the C plant FMU ``WMR``: all read from the plant's variable table
-(:mod:`fmus.plant_table`). A scenario uses it with
+(:mod:`wmr_fmus.plant_table`). A scenario uses it with
 ``type = "components.plants:PythonRobotPlant"`` instead of ``fmu = "wmr"``; it needs no
 build and is handy for debugging and for checking the FMU against the Python model.
 """
@@ -13,10 +13,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-
-from components import checks
-from components.robot_model import RobotParameters, integrate, wheel_speeds
-from fmus.plant_table import table
+from wmr_components import checks
+from wmr_components.robot_model import RobotParameters, integrate, wheel_speeds
+from wmr_fmus.plant_table import table
 
 __all__ = ["PythonRobotPlant", "WMR_DEFAULTS"]
 

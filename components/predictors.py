@@ -37,10 +37,9 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
-
-from components import checks
-from components.fuzzy_predictor import FuzzyPredictor
-from components.robot_model import RobotParameters, steady_state_voltages_float
+from wmr_components import checks
+from wmr_components.fuzzy.predictor import FuzzyPredictor
+from wmr_components.robot_model import RobotParameters, steady_state_voltages_float
 
 __all__ = ["DisturbanceObserverPredictor", "OraclePredictor", "PREDICTOR_KINDS",
            "make_predictor"]
@@ -515,7 +514,7 @@ def make_predictor(kind, model: RobotParameters, T: float = 0.1, *, alpha: float
         Sample time (s).
     alpha : float, optional
         Learning rate of the fuzzy kinds, in ``[0, 2)`` (checked by
-        :class:`~components.fuzzy_predictor.FuzzyPredictor`; default 0.92); a ``fuzzy``
+        :class:`~wmr_components.fuzzy.predictor.FuzzyPredictor`; default 0.92); a ``fuzzy``
         table's own ``alpha`` takes precedence. The oracle does not learn and ignores
         it, so one scenario can switch kinds without dropping its learning rate.
     fuzzy : mapping, optional

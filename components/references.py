@@ -2,7 +2,7 @@
 
 A trajectory gives the desired pose and velocities as functions of time, vectorised over
 ``t``; the feed-forward voltages that would hold the robot on it follow from the motor and
-body model of :mod:`components.robot_model`.
+body model of :mod:`wmr_components.robot_model`.
 
 Three kinds are provided:
 
@@ -14,7 +14,7 @@ Three kinds are provided:
 
 Headings are continuous (not wrapped), so a reference can be compared with a plant whose
 heading is integrated without wrapping; compare angles through a wrapped difference
-(:func:`components.kinematics.wrap_angle`).
+(:func:`wmr_components.kinematics.wrap_angle`).
 
 A trajectory is a value: two trajectories are equal when they are of the same kind with
 the same parameters, and :meth:`Trajectory.spec` gives back the TOML-style table that
@@ -28,9 +28,8 @@ import struct
 from collections.abc import Mapping
 
 import numpy as np
-
-from components import checks
-from components.robot_model import (
+from wmr_components import checks
+from wmr_components.robot_model import (
     RobotParameters,
     steady_state_voltages,
     steady_state_voltages_float,

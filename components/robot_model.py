@@ -4,7 +4,7 @@ These are the equations of the plant FMU ``WMR`` (eqs. (9)-(11) and (26) of Sina
 Farrokhi; ``docs/equations.md``) written once in Python for the controller side: the
 exact-model oracle predictor, the sampling of the nominal model that initialises the
 fuzzy model, and the linear baseline all use them. Their parameters' defaults and bounds
-are the plant's variable table (:mod:`fmus.plant_table`), the same the FMU is built from.
+are the plant's variable table (:mod:`wmr_fmus.plant_table`), the same the FMU is built from.
 
 State vector (SI units), shape ``(..., 5)`` without armature inductance::
 
@@ -25,8 +25,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
-
-from fmus.plant_table import table
+from wmr_fmus.plant_table import table
 
 _TABLE = table()
 #: Start values of the plant's physical parameters (SI units), from the variable table.

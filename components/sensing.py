@@ -42,8 +42,7 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-
-from components import checks
+from wmr_components import checks
 
 __all__ = ["Delay", "SensorNoise", "WheelOdometry"]
 
@@ -295,7 +294,7 @@ class WheelOdometry:
       mean velocities over the last step (backward differences, as a real robot's
       firmware computes them, half a step behind);
     - ``x``, ``y``, ``theta``: dead reckoning along the exact arc of each increment
-      (:mod:`components.kinematics`), from the pose ``x0, y0, theta0``.
+      (:mod:`wmr_components.kinematics`), from the pose ``x0, y0, theta0``.
 
     Run it at the plant's step (0.02 s) so that the angles follow the wheels closely; the
     controller samples its outputs at its own step.

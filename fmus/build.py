@@ -7,7 +7,7 @@ packed as a zip holding ``modelDescription.xml``, ``binaries/linux64/WMR.so`` an
 and model exchange, one library), the
 FMI-independent instance logic ``instance.c``, the equations ``model.c`` and the header
 ``config.h``. ``modelDescription.xml`` and ``config.h`` are generated here, at build time,
-from the variable table ``fmus/wmr/variables.toml`` (:mod:`fmus.generate`).
+from the variable table ``fmus/wmr/variables.toml`` (:mod:`wmr_fmus.generate`).
 
 ``WMR3`` is the FMI 3.0 build (co-simulation and model exchange) of the same plant: the
 FMI 3 glue in
@@ -19,7 +19,7 @@ FMI 3 glue in
 
 Each FMU is a :class:`Builtin` registered under the entry-point group
 ``wmr_cosim.fmus`` (``wmr``, ``wmr3``, ``unicycle``), which the engine builds into this
-user's cache on first use; ``unicycle`` is written in Python by ``fmus.unicycle.build``
+user's cache on first use; ``unicycle`` is written in Python by ``wmr_fmus.unicycle.build``
 and imported only when it is built.
 """
 
@@ -34,12 +34,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmus import generate
-from fmus.plant_table import TABLE_PATH
-from orchestrator.errors import MissingExtra
-from orchestrator.fmi.builtins import builtin_fmu
-from orchestrator.fmi.platform import binary_folder
-from orchestrator.toolchain import NoCompiler, find_compiler
+from wmr_cosim.errors import MissingExtra
+from wmr_cosim.hosting.fmi.builtins import builtin_fmu
+from wmr_cosim.hosting.fmi.platform import binary_folder
+from wmr_cosim.hosting.toolchain import NoCompiler, find_compiler
+from wmr_fmus import generate
+from wmr_fmus.plant_table import TABLE_PATH
 
 __all__ = ["BUILDERS", "UNICYCLE", "WMR", "WMR3", "BuildError", "Builtin", "MissingBuilder",
            "build_all", "build_fmu", "build_wmr", "build_wmr3", "ensure_fmu", "wmr3_sources",
@@ -143,7 +143,7 @@ def _fmi_include_dir(version: int = 2) -> Path:
 
 
 def _find_compiler() -> str:
-    """The C compiler (:func:`orchestrator.toolchain.find_compiler`); a :class:`BuildError`
+    """The C compiler (:func:`wmr_cosim.hosting.toolchain.find_compiler`); a :class:`BuildError`
     if there is none."""
     try:
         return find_compiler()
@@ -258,7 +258,7 @@ def _build_unicycle(out_dir: Path) -> Path:
         import pythonfmu  # noqa: F401  (only to tell a missing tool from a failing build)
     except ImportError:
         raise MissingBuilder("the built-in FMU 'unicycle'", "PythonFMU", "interop") from None
-    from fmus.unicycle.build import build
+    from wmr_fmus.unicycle.build import build
 
     try:
         return Path(build(Path(out_dir)))
@@ -271,7 +271,7 @@ class Builtin:
     """A named FMU as the engine's registry sees it (entry-point group ``wmr_cosim.fmus``).
 
     The engine builds it into this user's cache and keys the build by the hash of
-    :meth:`inputs` (:mod:`orchestrator.fmi.builtins`).
+    :meth:`inputs` (:mod:`wmr_cosim.hosting.fmi.builtins`).
     """
 
     name: str  #: the scenario's ``fmu = "NAME"``
@@ -310,7 +310,8 @@ def build_fmu(name: str, out_dir: Path | None = None) -> Path:
     name : str
         A key of :data:`BUILDERS` (``"wmr"``, ``"wmr3"``, ``"unicycle"``), case-insensitive.
     out_dir : Path, optional
-        Output folder; default: this user's cache (:func:`orchestrator.fmi.builtins.builtin_fmu`).
+        Output folder; default: this user's cache
+        (:func:`wmr_cosim.hosting.fmi.builtins.builtin_fmu`).
 
     Returns
     -------
@@ -366,7 +367,7 @@ def ensure_fmu(name: str, out_dir: Path | None = None) -> Path:
     out_dir : Path, optional
         A folder of the caller's: the FMU there is rebuilt only when a source is newer.
         Default: this user's cache, checked by content hash
-        (:func:`orchestrator.fmi.builtins.builtin_fmu`).
+        (:func:`wmr_cosim.hosting.fmi.builtins.builtin_fmu`).
 
     Returns
     -------

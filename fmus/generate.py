@@ -2,8 +2,8 @@
 
 :func:`model_description` gives ``modelDescription.xml`` of the FMI 2.0 build ``WMR`` or
 the FMI 3.0 build ``WMR3``; :func:`config_header` the C header the sources include for
-value references, start values and bounds. Both come from :func:`fmus.plant_table.table`
-only, and :mod:`fmus.build` calls them at build time, so the sources never carry a copy.
+value references, start values and bounds. Both come from :func:`wmr_fmus.plant_table.table`
+only, and :mod:`wmr_fmus.build` calls them at build time, so the sources never carry a copy.
 
 ``config.h`` holds X-macro tables (the technique of one list expanded several ways)::
 
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-from fmus.plant_table import PlantTable, Variable, table
+from wmr_fmus.plant_table import PlantTable, Variable, table
 
 __all__ = ["config_header", "model_description"]
 

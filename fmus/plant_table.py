@@ -4,8 +4,8 @@ One table states every variable of the plant FMU ``WMR`` (and its FMI 3.0 build
 ``WMR3``): name, value reference, start value, unit, bound and description, and for model
 exchange the continuous states, their derivatives and what each may depend on. The model
 descriptions and the C header ``config.h`` are generated from it at build time
-(:mod:`fmus.generate`), and the Python robot model (:mod:`components.robot_model`,
-:mod:`components.plants`) reads its defaults and bounds here, so that no second copy of
+(:mod:`wmr_fmus.generate`), and the Python robot model (:mod:`wmr_components.robot_model`,
+:mod:`wmr_components.plants`) reads its defaults and bounds here, so that no second copy of
 these facts exists.
 
 This module needs only the standard library (and ``tomli`` on Python 3.10), so that the
@@ -13,7 +13,7 @@ controller side can import it without FMPy.
 
 Example
 -------
->>> from fmus.plant_table import table
+>>> from wmr_fmus.plant_table import table
 >>> t = table()
 >>> t.parameter("m_c").start, t.parameter("m_c").unit
 (36.0, 'kg')

@@ -2,7 +2,7 @@
 
 Typical use from Python::
 
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
     sim = Simulation.from_file("scenarios/paper_case1.toml")
     results = sim.run()
     results["plant.x"]
@@ -25,15 +25,15 @@ __all__ = [
     "run_scenario",
 ]
 
-_HOME = {"ComponentError": "errors", "ScenarioError": "errors", "Scenario": "scenario",
-         "load_scenario": "scenario", "Results": "simulation", "Simulation": "simulation",
+_HOME = {"ComponentError": "errors", "ScenarioError": "errors", "Scenario": "scenario.schema",
+         "load_scenario": "scenario.schema", "Results": "simulation", "Simulation": "simulation",
          "run_scenario": "simulation"}
 
 
 def __getattr__(name: str):
     if name in _HOME:
         return getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
-    raise AttributeError(f"module 'orchestrator' has no attribute {name!r}")
+    raise AttributeError(f"module 'wmr_cosim' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:

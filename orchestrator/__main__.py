@@ -1,7 +1,7 @@
-"""``python -m orchestrator`` runs the ``wmr-cosim`` command line."""
+"""``python -m wmr_cosim`` runs the ``wmr-cosim`` command line."""
 
 import sys
 
-from .cli import main
+from wmr_cosim.cli.main import main
 
 sys.exit(main())

@@ -2,7 +2,7 @@
 
 Example
 -------
->>> from orchestrator import Simulation
+>>> from wmr_cosim import Simulation
 >>> sim = Simulation.from_file("scenarios/paper_case1.toml",
 ...                            overrides=["simulation.stop_time=2"])  # doctest: +SKIP
 >>> sim.run_until(1.0)                                                # doctest: +SKIP
@@ -23,23 +23,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from . import blas, child
-from .analyses import Analysis, context_of, make_analyses
-from .errors import ComponentError, ScenarioError
-from .fmi.backend import keep_cwd
-from .master import Master
-from .metrics import jsonable
-from .observers import CsvWriter, MemoryRecorder, PlotBuffer
-from .outdir import (
+from wmr_cosim.errors import ComponentError, ScenarioError
+from wmr_cosim.hosting import blas, child
+from wmr_cosim.hosting.fmi.backend import keep_cwd
+from wmr_cosim.master.algorithm import Master
+from wmr_cosim.master.system import build_system
+from wmr_cosim.output.analyses import Analysis, context_of, make_analyses
+from wmr_cosim.output.metrics import jsonable
+from wmr_cosim.output.observers import CsvWriter, MemoryRecorder, PlotBuffer
+from wmr_cosim.output.outdir import (
     OutputLock,
     check_output_size,
     default_out_dir,
     prepare_out_dir,
     write_json_atomic,
 )
-from .scenario import Scenario, load_scenario
-from .system import build_system
+from wmr_cosim.scenario.schema import Scenario, load_scenario
 
 __all__ = ["Results", "Simulation", "run_scenario"]
 
@@ -107,7 +106,7 @@ class Simulation:
     allow_modules : iterable of path
         Folders whose modules the scenario's ``type`` keys may name, besides the
         project's own components and registered packages
-        (:mod:`orchestrator.python_component`).
+        (:mod:`wmr_cosim.hosting.python_component`).
 
     Notes
     -----
@@ -126,7 +125,7 @@ class Simulation:
         self._guard = threading.RLock()  # re-entered by run -> results -> close
         self._lock: OutputLock | None = None
         self._made_out_dir = False
-        # Held until the results are final (orchestrator.blas says why and when).
+        # Held until the results are final (wmr_cosim.hosting.blas says why and when).
         self._blas = blas.needed(scenario) and blas.one_thread()
         try:
             self.system = build_system(scenario, allow_modules)
@@ -187,7 +186,7 @@ class Simulation:
         if self.out_dir is not None:
             obs["csv"] = CsvWriter(self.out_dir / "signals.csv", recorded)
             if self.plots:
-                from .plots import signals_to_plot
+                from wmr_cosim.output.plots import signals_to_plot
 
                 kinds = [system.kind_of(s) for s in recorded]
                 wanted = dict.fromkeys(signals_to_plot(recorded, kinds))
@@ -201,7 +200,7 @@ class Simulation:
     @classmethod
     def from_file(cls, path: str | Path, overrides: list[str] | None = None,
                   **kwargs: Any) -> Simulation:
-        """Load, check and build a scenario file (see :func:`orchestrator.load_scenario`)."""
+        """Load, check and build a scenario file (see :func:`wmr_cosim.load_scenario`)."""
         return cls(load_scenario(path, overrides), **kwargs)
 
     # -- stepping ------------------------------------------------------------------
@@ -383,7 +382,7 @@ class Simulation:
 
     def _plot(self, res: Results, out: Path) -> list[Path]:
         """Every analysis' plots, then ``signals.png``; a failed plot is an event."""
-        from .plots import plot_signals
+        from wmr_cosim.output.plots import plot_signals
 
         time, signals = res.plot_data
         if len(time) < 2:

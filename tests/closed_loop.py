@@ -2,7 +2,7 @@
 
 The plant is the plant FMU (``WMR.fmu``, the conftest fixture ``wmr_fmu``) stepped at
 ``plant_step`` (0.02 s) with ``h_max = 0.001`` through FMPy: the RK4 scheme of
-:func:`components.robot_model.integrate` compiled (tests/test_fmu_wmr.py checks that the
+:func:`wmr_components.robot_model.integrate` compiled (tests/test_fmu_wmr.py checks that the
 two agree), which spares these long closed loops numpy's cost per RK4 stage. The
 controller is stepped every ``T`` (0.1 s), sees the plant state at exactly the sample
 instant and its voltages are held over the next ``T``. A disturbance component (outputs
@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 from fmpy_driver import FMUDriver, extract
-
-from components.references import make_trajectory
-from components.robot_model import RobotParameters
+from wmr_components.references import make_trajectory
+from wmr_components.robot_model import RobotParameters
 
 Q0 = (19.0, 24.0, np.pi / 2)  # the paper's initial pose, at rest
 

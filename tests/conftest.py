@@ -42,7 +42,7 @@ def locked(folder: Path, what: str) -> Iterator[None]:
 
 
 def _plant_fmu(tmp_path_factory, name: str) -> Path:
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
 
     folder = shared_folder(tmp_path_factory, "fmus")
     with locked(folder, name):

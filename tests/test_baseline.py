@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-from components.baseline import LQRBaseline, error_model
-from components.robot_model import RobotParameters, derivatives
+from wmr_components.baseline import LQRBaseline, error_model
+from wmr_components.robot_model import RobotParameters, derivatives
 
 try:
     from closed_loop import Q0, run_closed_loop

@@ -130,8 +130,7 @@ def test_sections_measured_again_keep_the_others(tmp_path, monkeypatch, capsys):
 
     from wmr_benchmarks import run as bench_run
     from wmr_benchmarks.common import figure
-
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     calls = []
 

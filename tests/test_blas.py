@@ -1,4 +1,4 @@
-"""One BLAS thread while simulating (orchestrator/blas.py).
+"""One BLAS thread while simulating (orchestrator/hosting/blas.py).
 
 A Simulation runs BLAS on one thread from its construction until its results are final,
 and restores the earlier thread counts after; a user who set a thread count keeps it;
@@ -8,9 +8,9 @@ isolated Python components start with one BLAS thread.
 from __future__ import annotations
 
 import pytest
-
-from orchestrator import Simulation, blas, load_scenario
-from orchestrator.errors import ScenarioError
+from wmr_cosim import Simulation, load_scenario
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.hosting import blas
 
 threadpoolctl = pytest.importorskip("threadpoolctl")
 

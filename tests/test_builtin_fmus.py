@@ -12,9 +12,8 @@ import os
 import zipfile
 
 import pytest
-
-from orchestrator.fmi import builtins
-from orchestrator.userfiles import CacheError, cache_root
+from wmr_cosim.hosting.fmi import builtins
+from wmr_cosim.hosting.userfiles import CacheError, cache_root
 
 
 @pytest.fixture

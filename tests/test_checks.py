@@ -1,4 +1,4 @@
-"""Shared parameter validation (components.checks) and where the components use it."""
+"""Shared parameter validation (wmr_components.checks) and where the components use it."""
 
 from __future__ import annotations
 
@@ -6,18 +6,17 @@ import math
 
 import numpy as np
 import pytest
-
-from components import checks
-from components.base import STATE_NAMES
-from components.baseline import LQRBaseline
-from components.disturbances import StepDisturbance
-from components.lqi import LQIBaseline
-from components.nmpc import NMPCController
-from components.offset_free import OffsetFreeNMPC
-from components.plants import PythonRobotPlant
-from components.qp import PERSISTENT, QPSolver, solve_qp
-from components.references import make_trajectory, trajectory_parameter
-from components.robot_model import RobotParameters
+from wmr_components import checks
+from wmr_components.base import STATE_NAMES
+from wmr_components.baseline import LQRBaseline
+from wmr_components.disturbances import StepDisturbance
+from wmr_components.lqi import LQIBaseline
+from wmr_components.nmpc import NMPCController
+from wmr_components.offset_free import OffsetFreeNMPC
+from wmr_components.plants import PythonRobotPlant
+from wmr_components.qp import PERSISTENT, QPSolver, solve_qp
+from wmr_components.references import make_trajectory, trajectory_parameter
+from wmr_components.robot_model import RobotParameters
 
 
 # -- the helpers -----------------------------------------------------------------------

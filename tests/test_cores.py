@@ -1,12 +1,11 @@
-"""The cores a process counts as its own (orchestrator/cores.py)."""
+"""The cores a process counts as its own (orchestrator/hosting/cores.py)."""
 
 from __future__ import annotations
 
 import os
 
 import pytest
-
-from orchestrator import cores
+from wmr_cosim.hosting import cores
 
 
 def affinity() -> int:

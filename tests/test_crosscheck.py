@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.schema import load_scenario
 
-from orchestrator import Simulation
-from orchestrator.cli import main
-from orchestrator.errors import ScenarioError
-from orchestrator.scenario import load_scenario
 from wmr_experiments import crosscheck as xc
 
 pytest.importorskip("pythonfmu")

@@ -13,12 +13,12 @@ import pytest
 from scenario_builder import write_scenario
 
 #: Top-level modules a run of foreign FMUs with plots off must not load.
-NOT_LOADED = ("fmus", "components", "wmr_experiments", "wmr_benchmarks", "matplotlib",
+NOT_LOADED = ("wmr_fmus", "wmr_components", "wmr_experiments", "wmr_benchmarks", "matplotlib",
               "scipy", "control", "clarabel", "qpsolvers", "dask")
 
 PROBE = textwrap.dedent("""\
     import json, sys
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
     code = main(sys.argv[1:])
     print(json.dumps({"code": code, "modules": sorted({m.split(".")[0] for m in sys.modules})}))
 """)
@@ -46,14 +46,14 @@ def test_a_run_of_foreign_fmus_loads_nothing_of_the_robot(tmp_path, test_fmu):
     assert out["code"] == 0
     loaded = sorted(set(out["modules"]) & set(NOT_LOADED))
     assert not loaded, f"a run of foreign FMUs loaded {loaded}"
-    assert "orchestrator" in out["modules"] and "fmpy" in out["modules"]  # not vacuous
+    assert "wmr_cosim" in out["modules"] and "fmpy" in out["modules"]  # not vacuous
 
 
 def test_a_run_of_foreign_fmus_gets_generic_metrics_and_plots(tmp_path, test_fmu):
     scenario = _system(tmp_path, test_fmu("Feedthrough2"))
     out = _run("run", scenario, "--out", str(tmp_path / "out"))
     assert out["code"] == 0
-    assert not set(out["modules"]) & {"fmus", "components", "wmr_experiments"}
+    assert not set(out["modules"]) & {"wmr_fmus", "wmr_components", "wmr_experiments"}
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert metrics["completed"] is True and metrics["ticks"] == 50
     assert metrics["simulated_time_s"] == pytest.approx(0.5)
@@ -66,7 +66,7 @@ def test_a_run_of_foreign_fmus_gets_generic_metrics_and_plots(tmp_path, test_fmu
 def test_the_robot_scenario_gets_its_analysis(tmp_path):
     """A [metrics] table switches the robot's analysis on: its metrics, the command
     line's summary lines and its plots besides the generic one."""
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     out = tmp_path / "out"
     code = main(["run", "paper_case1", "--set", "simulation.stop_time=12", "--out", str(out)])
@@ -79,7 +79,7 @@ def test_the_robot_scenario_gets_its_analysis(tmp_path):
 
 
 def test_a_bad_analysis_table_is_refused_naming_its_key(tmp_path, capsys):
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     code = main(["run", "paper_case1", "--set", 'metrics.plant="nobody"',
                  "--out", str(tmp_path / "out")])

@@ -7,10 +7,9 @@ import json
 import numpy as np
 import pytest
 from scenario_builder import write_scenario
-
-from components.robot_model import RobotParameters, integrate
-from orchestrator import Simulation
-from orchestrator.cli import main
+from wmr_components.robot_model import RobotParameters, integrate
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
 
 BASE = '''name = "ev"
 connections = [["d.u_r", "p.u_r"], ["d.u_l", "p.u_l"]]

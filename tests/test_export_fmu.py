@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from archive_text import machine_paths, members_naming
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.hosting.userfiles import file_mode
+from wmr_cosim.scenario.schema import load_scenario
 
-from orchestrator import Simulation
-from orchestrator.cli import main
-from orchestrator.errors import ScenarioError
-from orchestrator.scenario import load_scenario
-from orchestrator.userfiles import file_mode
 from wmr_experiments.export_fmu import (
     EXPORT_DIR,
     SampledRuntime,
@@ -202,7 +202,7 @@ def test_the_fmu_runs_its_bundled_copy_of_the_code(tmp_path):
     folder = tmp_path / "unzipped"
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(folder)
-    host = sys.modules["components.references"]
+    host = sys.modules["wmr_components.references"]
     rt = SampledRuntime(folder / "resources")
     rt.setup(0.0)
     rt.exit_initialization()
@@ -210,7 +210,7 @@ def test_the_fmu_runs_its_bundled_copy_of_the_code(tmp_path):
         cls = type(rt.component)
         # (inspect.getfile would ask sys.modules, which holds the host's module again.)
         assert Path(cls.__init__.__code__.co_filename).is_relative_to(folder)
-        assert sys.modules["components.references"] is host     # put back
+        assert sys.modules["wmr_components.references"] is host     # put back
         assert cls is not host.ReferenceComponent
         assert rt.values["x"] == pytest.approx(17.5)
         rt.do_step(0.0, 0.02)
@@ -220,13 +220,13 @@ def test_the_fmu_runs_its_bundled_copy_of_the_code(tmp_path):
     with zipfile.ZipFile(fmu) as zf:
         names = set(zf.namelist())
     lib = f"resources/{EXPORT_DIR}/lib"
-    assert {f"{lib}/components/references.py", f"{lib}/components/robot_model.py",
-            f"{lib}/fmus/plant_table.py", f"{lib}/fmus/wmr/variables.toml"} <= names
+    assert {f"{lib}/wmr_components/references.py", f"{lib}/wmr_components/robot_model.py",
+            f"{lib}/wmr_fmus/plant_table.py", f"{lib}/wmr_fmus/wmr/variables.toml"} <= names
 
 
 def test_missing_third_party_package_is_named(tmp_path):
     with pytest.raises(RuntimeError, match="no_such_package_xyz"):
-        load_bundled_class(tmp_path, "components.references", "ReferenceComponent",
+        load_bundled_class(tmp_path, "wmr_components.references", "ReferenceComponent",
                            ["components"], {"no_such_package_xyz": "1.0", "numpy": ""})
 
 
@@ -376,8 +376,8 @@ def test_the_exported_nmpc_runs_the_fuzzy_c_kernels(tmp_path):
         names = set(zf.namelist())
         zf.extractall(tmp_path / "unzipped")
     lib = f"resources/{EXPORT_DIR}/lib"
-    assert {f"{lib}/components/fuzzy_native.c", f"{lib}/components/fuzzy_native.py",
-            f"{lib}/orchestrator/toolchain.py"} <= names
+    assert {f"{lib}/wmr_components/fuzzy/native.c", f"{lib}/wmr_components/fuzzy/native.py",
+            f"{lib}/wmr_cosim/hosting/toolchain.py"} <= names
     rt = SampledRuntime(tmp_path / "unzipped" / "resources")
     rt.setup(0.0)
     rt.exit_initialization()

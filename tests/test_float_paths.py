@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from components.baseline import LQRBaseline
-from components.references import feedforward_float, feedforward_voltages, make_trajectory
-from components.robot_model import (
+from wmr_components.baseline import LQRBaseline
+from wmr_components.references import feedforward_float, feedforward_voltages, make_trajectory
+from wmr_components.robot_model import (
     RobotParameters,
     steady_state_voltages,
     steady_state_voltages_float,

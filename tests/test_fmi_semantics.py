@@ -19,9 +19,8 @@ import pytest
 from cli_runner import run_cli
 from fmpy_reference import simulate
 from scenario_builder import write_scenario
-
-from orchestrator import Simulation
-from orchestrator.cli import main
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
 
 TOL = 1e-12
 SIM = "stop_time = 1.0\nbase_step = 0.1"

@@ -101,9 +101,9 @@ def test_loader_declares_the_functions_we_call(fixture, cls_name, prefix, reques
 def test_two_instances_share_one_library_and_free_independently(wmr_fmu, tmp_path):
     """The backends' shared loader: freeing the first instance leaves the second one's
     library loaded and working."""
-    from orchestrator.fmi import archive
-    from orchestrator.fmi.description import read_fmu
-    from orchestrator.fmi.fmi2 import Fmi2Backend
+    from wmr_cosim.hosting.fmi import archive
+    from wmr_cosim.hosting.fmi.description import read_fmu
+    from wmr_cosim.hosting.fmi.fmi2 import Fmi2Backend
 
     info = read_fmu(wmr_fmu)
     ext = archive.extract(wmr_fmu)
@@ -135,11 +135,11 @@ def test_two_instances_share_one_library_and_free_independently(wmr_fmu, tmp_pat
     ("wmr3_fmu", "FMU3Slave", "fmi3"), ("wmr3_fmu", "FMU3Model", "fmi3")])
 def test_the_declaration_table_declares_what_fmpy_declares(fixture, cls_name, prefix,
                                                            request, tmp_path):
-    """The loader the backends create (:func:`orchestrator.fmi.declare.fast_loader`)
+    """The loader the backends create (:func:`wmr_cosim.hosting.fmi.declare.fast_loader`)
     declares the same functions as FMPy's own, each with the same argument names,
     argument types and result type; so a new FMPy that declares them otherwise fails
     here, not in a run."""
-    from orchestrator.fmi.declare import api_table, fast_loader
+    from wmr_cosim.hosting.fmi.declare import api_table, fast_loader
 
     cls, kw = _loader_class(request.getfixturevalue(fixture), cls_name, prefix, tmp_path)
     fast = fast_loader(cls)
@@ -166,8 +166,7 @@ def test_a_wrapper_the_table_cannot_read_leaves_the_class_to_fmpy():
     import functools
 
     from fmpy.fmi2 import FMU2Slave
-
-    from orchestrator.fmi.declare import api_table, fast_loader
+    from wmr_cosim.hosting.fmi.declare import api_table, fast_loader
 
     def plain(self, component):
         return 0

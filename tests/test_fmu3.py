@@ -2,7 +2,7 @@
 same numbers as the FMI 2.0 ``WMR`` through FMPy and through the orchestrator.
 
 This is what backs the orchestrator's claim "any FMI 2.0 or FMI 3.0 co-simulation FMU
-through FMPy" with a real FMI 3 FMU (``orchestrator.fmu_component.FMUComponent``'s FMI 3 path).
+through FMPy" with a real FMI 3 FMU (``wmr_cosim.hosting.fmu_component.FMUComponent``'s FMI 3 path).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def test_archive_layout_uses_fmi3_platform_tuple(wmr3_fmu):
 def test_equations_are_shared_not_copied():
     """WMR3 compiles fmus/wmr/model.c; there is no second copy of the equations."""
     assert sorted(p.name for p in (REPO / "fmus" / "wmr3").glob("*.[ch]")) == ["fmu3.c"]
-    from fmus.build import wmr3_sources
+    from wmr_fmus.build import wmr3_sources
 
     assert REPO / "fmus" / "wmr" / "model.c" in wmr3_sources()
 
@@ -369,7 +369,7 @@ def test_misuse_returns_error_with_message(misuse_results, case):
 
 
 def test_ensure_fmu_wmr3_rebuilds_only_when_stale(wmr3_fmu, tmp_path):
-    from fmus.build import BUILDERS, ensure_fmu
+    from wmr_fmus.build import BUILDERS, ensure_fmu
 
     assert "wmr3" in BUILDERS
     first = ensure_fmu("wmr3", tmp_path)
@@ -381,7 +381,7 @@ def test_ensure_fmu_wmr3_rebuilds_only_when_stale(wmr3_fmu, tmp_path):
 
 
 def test_build_all_includes_wmr3(tmp_path, monkeypatch):
-    from fmus import build
+    from wmr_fmus import build
 
     # Only the C plants: the Python unicycle builder is tested elsewhere.
     monkeypatch.setattr(build, "BUILDERS", {k: v for k, v in build.BUILDERS.items()
@@ -391,8 +391,8 @@ def test_build_all_includes_wmr3(tmp_path, monkeypatch):
 
 
 def test_validate_fmu_file_accepts_wmr3(wmr3_fmu, capsys):
-    from orchestrator.fmi.platform import binary_folder
-    from orchestrator.validate import main_validate, validate_fmu_file
+    from wmr_cosim.cli.validate import main_validate, validate_fmu_file
+    from wmr_cosim.hosting.fmi.platform import binary_folder
 
     assert binary_folder("3.0") == "x86_64-linux" and binary_folder("2.0") == "linux64"
     assert validate_fmu_file(wmr3_fmu) == []
@@ -402,7 +402,7 @@ def test_validate_fmu_file_accepts_wmr3(wmr3_fmu, capsys):
 
 def test_validate_fmu_file_refuses_fmi3_binary_in_fmi2_folder(wmr3_fmu, tmp_path):
     """An FMI 3 FMU with its binary under linux64/ cannot be loaded by FMPy: say why."""
-    from orchestrator.validate import validate_fmu_file
+    from wmr_cosim.cli.validate import validate_fmu_file
 
     z = tmp_path / "misplaced.fmu"
     with zipfile.ZipFile(wmr3_fmu) as src, zipfile.ZipFile(z, "w") as dst:
@@ -421,8 +421,8 @@ def test_validate_fmu_file_refuses_fmi3_binary_in_fmi2_folder(wmr3_fmu, tmp_path
 def _run(tmp_path: Path, text: str, name: str):
     """Run a scenario, its FMUs in this process; a refusal or failure of the FMI 3 plant
     fails with the reason."""
-    from orchestrator import Simulation
-    from orchestrator.errors import ScenarioError
+    from wmr_cosim import Simulation
+    from wmr_cosim.errors import ScenarioError
 
     p = write_scenario(tmp_path, text, name=Path(name).stem, isolation="none")
     try:
@@ -460,8 +460,8 @@ def test_orchestrator_wmr3_with_nonzero_start_time(tmp_path, wmr_fmu, wmr3_fmu):
 
 def test_fmu_component_state_round_trip_fmi3(wmr3_fmu):
     """FMUComponent's FMI 3 path: parameters, inputs, steps, outputs, FMU state, errors."""
-    from orchestrator.errors import ComponentError, ScenarioError
-    from orchestrator.fmu_component import FMUComponent
+    from wmr_cosim.errors import ComponentError, ScenarioError
+    from wmr_cosim.hosting.fmu_component import FMUComponent
 
     try:
         c = FMUComponent(Path(wmr3_fmu), "plant", {"h_max": 0.002, "m_c": 40.0})

@@ -24,8 +24,7 @@ import pytest
 from child_cases import run_cases
 from fmpy_driver import FMUDriver
 from wmr_equations import rhs
-
-from fmus.plant_table import table
+from wmr_fmus.plant_table import table
 
 T = table()
 N = len(T.derivatives)  # 7

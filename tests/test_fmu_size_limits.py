@@ -6,8 +6,7 @@ from __future__ import annotations
 import zipfile
 
 import pytest
-
-from orchestrator.fmi.description import VARIABLES_ENV, FmuFileError, count_variables, read_fmu
+from wmr_cosim.hosting.fmi.description import VARIABLES_ENV, FmuFileError, count_variables, read_fmu
 
 HEAD = ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiModelDescription fmiVersion="2.0" '
         'modelName="Many" guid="{0}"><CoSimulation modelIdentifier="Many"/><ModelVariables>')
@@ -41,7 +40,7 @@ def test_a_bad_limit_names_the_variable(tmp_path, monkeypatch):
 
 
 def test_the_refusal_is_exit_2_through_the_command(tmp_path, monkeypatch, capsys):
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     monkeypatch.setenv(VARIABLES_ENV, "10")
     code = main(["validate", str(_many(tmp_path, 50))])
@@ -51,8 +50,7 @@ def test_the_refusal_is_exit_2_through_the_command(tmp_path, monkeypatch, capsys
 @pytest.mark.parametrize("name", ["wmr", "wmr3"])
 def test_the_count_is_fmpys_for_fmi_2_and_3(name):
     from fmpy import read_model_description
-
-    from orchestrator.fmi.builtins import builtin_fmu
+    from wmr_cosim.hosting.fmi.builtins import builtin_fmu
 
     path = builtin_fmu(name)
     assert count_variables(path, 10**6) == len(read_model_description(str(path)).modelVariables)

@@ -31,8 +31,7 @@ from hypothesis.stateful import (
     precondition,
     rule,
 )
-
-from fmus.plant_table import table
+from wmr_fmus.plant_table import table
 
 OK, ERROR = 0, 3
 INSTANTIATED, INIT, STEP, TERMINATED, FAILED = ("instantiated", "init", "stepComplete",

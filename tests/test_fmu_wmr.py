@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from wmr_equations import rhs
-
-from fmus.plant_table import table
+from wmr_fmus.plant_table import table
 
 DEFAULTS = table().defaults("physical")
 H = 0.02  # communication step (s), the plant's rate in the paper's scenarios
@@ -85,7 +84,7 @@ def test_fmu_matches_independent_scipy_solution(wmr_driver, case):
 
 def test_fmu_matches_numpy_reference_to_rounding(wmr_driver):
     """Same RK4 with the same substeps as components/robot_model.integrate()."""
-    import components.robot_model as rm
+    import wmr_components.robot_model as rm
     extra = dict(F_v_lin=0.5, F_c_lin=2.0, F_v_ang=0.3, F_c_ang=1.0, eps_sgn=0.01, d=0.3)
     for la in (0.0, 0.01):
         params = {**DEFAULTS, **extra, "L_a": la, "h_max": 0.0005}
@@ -164,7 +163,7 @@ def test_model_description_contract(wmr_fmu):
 
 
 def test_validate_fmu_file_accepts_wmr(wmr_fmu, capsys):
-    from orchestrator.validate import main_validate, validate_fmu_file
+    from wmr_cosim.cli.validate import main_validate, validate_fmu_file
 
     assert validate_fmu_file(wmr_fmu) == []
     assert main_validate(wmr_fmu) == 0
@@ -172,7 +171,7 @@ def test_validate_fmu_file_accepts_wmr(wmr_fmu, capsys):
 
 
 def test_validate_fmu_file_refuses_text_file(tmp_path, capsys):
-    from orchestrator.validate import main_validate, validate_fmu_file
+    from wmr_cosim.cli.validate import main_validate, validate_fmu_file
 
     fake = tmp_path / "fake.fmu"
     fake.write_text("this is not an FMU\n")
@@ -183,7 +182,7 @@ def test_validate_fmu_file_refuses_text_file(tmp_path, capsys):
 
 
 def test_validate_fmu_file_refuses_zip_without_model_description(tmp_path):
-    from orchestrator.validate import validate_fmu_file
+    from wmr_cosim.cli.validate import validate_fmu_file
 
     z = tmp_path / "empty.fmu"
     with zipfile.ZipFile(z, "w") as zf:
@@ -194,7 +193,7 @@ def test_validate_fmu_file_refuses_zip_without_model_description(tmp_path):
 
 
 def test_validate_fmu_file_refuses_missing_binary(wmr_fmu, tmp_path):
-    from orchestrator.validate import validate_fmu_file
+    from wmr_cosim.cli.validate import validate_fmu_file
 
     z = tmp_path / "nobin.fmu"
     with zipfile.ZipFile(wmr_fmu) as src, zipfile.ZipFile(z, "w") as dst:
@@ -208,7 +207,7 @@ def test_validate_fmu_file_refuses_missing_binary(wmr_fmu, tmp_path):
 def test_ensure_fmu_rebuilds_only_when_stale(wmr_fmu, tmp_path):
     import os
 
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
 
     first = ensure_fmu("wmr", tmp_path)
     mtime = first.stat().st_mtime_ns
@@ -218,7 +217,7 @@ def test_ensure_fmu_rebuilds_only_when_stale(wmr_fmu, tmp_path):
 
 
 def test_missing_compiler_gives_clear_error(tmp_path, monkeypatch):
-    from fmus import build
+    from wmr_fmus import build
 
     monkeypatch.setenv("CC", "no-such-compiler-xyz")
     with pytest.raises(build.BuildError, match="not found"):
@@ -234,7 +233,7 @@ def test_build_fmus_without_an_optional_builder_exits_2(tmp_path, monkeypatch, c
     and the command then refuses with exit 2, naming the package and its extra."""
     import sys
 
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     monkeypatch.setenv("WMR_COSIM_CACHE", str(tmp_path / "cache"))  # nothing built yet
     monkeypatch.setitem(sys.modules, "pythonfmu", None)  # import pythonfmu -> ImportError
@@ -247,7 +246,7 @@ def test_build_fmus_without_an_optional_builder_exits_2(tmp_path, monkeypatch, c
 
 
 def test_unknown_fmu_name(tmp_path):
-    from fmus.build import BuildError, build_fmu
+    from wmr_fmus.build import BuildError, build_fmu
 
     with pytest.raises(BuildError, match="unknown FMU"):
         build_fmu("nope", tmp_path)
@@ -258,7 +257,7 @@ def test_validate_fmu_file_accepts_model_exchange_only(wmr_fmu, tmp_path):
     integrates itself: valid, and its smoke run passes."""
     import re
 
-    from orchestrator.validate import validate_fmu_file
+    from wmr_cosim.cli.validate import validate_fmu_file
 
     with zipfile.ZipFile(wmr_fmu) as zf:
         xml = zf.read("modelDescription.xml").decode()

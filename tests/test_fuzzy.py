@@ -6,10 +6,9 @@ import math
 
 import numpy as np
 import pytest
-
-from components import fuzzy_rules
-from components.fuzzy_system import GaussianFuzzySystem
-from components.kinematics import pose_step, sinc, wrap_angle, wrap_angle_float
+from wmr_components.fuzzy import rules as fuzzy_rules
+from wmr_components.fuzzy.system import GaussianFuzzySystem
+from wmr_components.kinematics import pose_step, sinc, wrap_angle, wrap_angle_float
 
 
 def random_system(rng, M=7, n=3):

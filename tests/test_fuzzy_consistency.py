@@ -13,12 +13,11 @@ import copy
 
 import numpy as np
 import pytest
-
-from components.fuzzy_predictor import FuzzyPredictor
-from components.fuzzy_rules import paper_layout
-from components.fuzzy_system import GaussianFuzzySystem
-from components.kinematics import pose_step
-from components.robot_model import RobotParameters
+from wmr_components.fuzzy.predictor import FuzzyPredictor
+from wmr_components.fuzzy.rules import paper_layout
+from wmr_components.fuzzy.system import GaussianFuzzySystem
+from wmr_components.kinematics import pose_step
+from wmr_components.robot_model import RobotParameters
 
 MODEL = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
 T = 0.1

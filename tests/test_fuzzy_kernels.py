@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from components import fuzzy_kernels as fk
-from components.fuzzy_rules import paper_layout
-from components.fuzzy_system import GaussianFuzzySystem
+from wmr_components.fuzzy import kernels as fk
+from wmr_components.fuzzy.rules import paper_layout
+from wmr_components.fuzzy.system import GaussianFuzzySystem
 
 
 def _system(seed: int) -> GaussianFuzzySystem:

@@ -1,4 +1,4 @@
-"""The fuzzy predictor's C kernels (components/fuzzy_native.c) against the numpy reference.
+"""The fuzzy predictor's C kernels (components/fuzzy/native.c) against the numpy reference.
 
 Every C path is compared with the numpy code it replaces, on the same systems: the
 multi-step prediction and its Jacobian, the fixed point of the reference input, one
@@ -15,12 +15,11 @@ import pickle
 
 import numpy as np
 import pytest
-
-from components import fuzzy_native
-from components.fuzzy_kernels import predict_horizon
-from components.fuzzy_predictor import FuzzyPredictor, _fixed_point_input
-from components.fuzzy_system import GaussianFuzzySystem
-from components.robot_model import RobotParameters
+from wmr_components.fuzzy import native as fuzzy_native
+from wmr_components.fuzzy.kernels import predict_horizon
+from wmr_components.fuzzy.predictor import FuzzyPredictor, _fixed_point_input
+from wmr_components.fuzzy.system import GaussianFuzzySystem
+from wmr_components.robot_model import RobotParameters
 
 # Case 1's approximate controller model (scenarios/paper_case1.toml, [shared] model).
 MODEL = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
@@ -257,8 +256,7 @@ def test_case1_closed_loop_equal_on_both_kernels():
     """Case 1 over 20 s: the C kernels and numpy give the same run to well below a
     micrometre, and both track the circle."""
     from wmr_benchmarks.common import scenario_path
-
-    from orchestrator import Simulation, load_scenario
+    from wmr_cosim import Simulation, load_scenario
 
     runs = {}
     for kernels in ("native", "numpy"):

@@ -6,9 +6,8 @@ import copy
 
 import numpy as np
 import pytest
-
-from components.fuzzy_predictor import FuzzyPredictor, _sample_model
-from components.robot_model import RobotParameters, integrate, steady_state_voltages
+from wmr_components.fuzzy.predictor import FuzzyPredictor, _sample_model
+from wmr_components.robot_model import RobotParameters, integrate, steady_state_voltages
 
 NOMINAL = RobotParameters(m_c=25.2, I_c=10.94, K1=8.64, K2=2.074)
 # The paper's plant: m_c, I_c 30 % above, K1 20 % below, K2 20 % above nominal; friction.

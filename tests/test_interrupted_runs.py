@@ -59,13 +59,13 @@ def test_sigterm_during_initialisation_writes_an_interrupted_run(tmp_path, super
     assert [e["kind"] for e in metrics["events"]] == ["interrupted"]
 
 
-@pytest.mark.parametrize("module", ["orchestrator.fmi.host_child",
-                                    "orchestrator.python_host_child"])
+@pytest.mark.parametrize("module", ["wmr_cosim.hosting.fmi.host_child",
+                                    "wmr_cosim.hosting.python_host_child"])
 def test_a_child_whose_parent_stopped_reading_ends_quietly(module):
     """A parent that was interrupted closes its end of the reply pipe: the child's reply
     meets a broken pipe, and it ends without printing a traceback to the user's
     terminal."""
-    from orchestrator.fmi.protocol import CALL, HEAD
+    from wmr_cosim.hosting.fmi.protocol import CALL, HEAD
 
     req_r, req_w = os.pipe()
     rep_r, rep_w = os.pipe()

@@ -20,10 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_runner import run_command, start_command
-
-from orchestrator import Simulation
-from orchestrator.cli import main
-from orchestrator.observers import read_signals_csv
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
+from wmr_cosim.output.observers import read_signals_csv
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX processes")
 
@@ -347,8 +346,8 @@ def test_only_one_of_many_racing_runs_takes_a_stale_lock(tmp_path):
     go = tmp_path / "go"
     script = (
         "import os, sys, time\n"
-        "from orchestrator.errors import ScenarioError\n"
-        "from orchestrator.outdir import OutputLock\n"
+        "from wmr_cosim.errors import ScenarioError\n"
+        "from wmr_cosim.output.outdir import OutputLock\n"
         f"while not os.path.exists({str(go)!r}): time.sleep(0.001)\n"
         f"lock = OutputLock({str(out)!r})\n"
         "try:\n"
@@ -436,8 +435,8 @@ def test_a_run_too_large_to_write_is_refused(tmp_path, capsys, monkeypatch):
     assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "limits.max_csv_mb" in err and "MB" in err
-    from orchestrator import load_scenario
-    from orchestrator.errors import ScenarioError
+    from wmr_cosim import load_scenario
+    from wmr_cosim.errors import ScenarioError
 
     with pytest.raises(ScenarioError, match="max_memory_mb"):
         Simulation(load_scenario(p))  # in-memory results have their own bound
@@ -484,7 +483,7 @@ def test_bad_output_folders_are_bad_input(tmp_path, capsys):
     if Path("/dev/shm").is_dir() and os.access("/dev/shm", os.W_OK):  # a memory disk: fine
         import tempfile
 
-        from orchestrator.outdir import prepare_out_dir
+        from wmr_cosim.output.outdir import prepare_out_dir
 
         with tempfile.TemporaryDirectory(dir="/dev/shm") as shm:
             assert prepare_out_dir(Path(shm) / "r") is True
@@ -505,7 +504,7 @@ def test_a_full_disk_names_the_file_and_ends_the_run(tmp_path, test_fmu, capsys,
                                                      monkeypatch):
     import errno
 
-    import orchestrator.observers as observers
+    import wmr_cosim.output.observers as observers
 
     room = {"left": 60}
 
@@ -559,7 +558,7 @@ def test_metrics_json_is_written_in_its_reserved_room_on_a_full_disk(tmp_path,
     made (a full disk), the final JSON is written over it in place, still valid."""
     import errno
 
-    from orchestrator import outdir
+    from wmr_cosim.output import outdir
 
     path = tmp_path / "metrics.json"
     outdir.write_json_atomic(path, {"completed": False}, reserve=4096)
@@ -659,7 +658,7 @@ def test_a_child_ends_when_its_parent_is_killed(tmp_path, test_fmu, isolated):
         name = "probe"
     script = (
         "import sys\n"
-        "from orchestrator import Simulation\n"
+        "from wmr_cosim import Simulation\n"
         f"sim = Simulation.from_file({str(path)!r}, plots=False)\n"
         "sim.initialize()\n"
         f"comp = sim.system.components[{name!r}]\n"

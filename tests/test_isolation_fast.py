@@ -1,4 +1,4 @@
-"""The isolation host's shared-memory step path (orchestrator/fmi/host.py, host_loop.c).
+"""The isolation host's shared-memory step path (orchestrator/hosting/fmi/host.py, host_loop.c).
 
 An isolated FMU's steps go through a region shared with its process instead of a pipe
 round trip. These tests check that it is really used, that it changes nothing (results
@@ -21,9 +21,8 @@ import time
 import numpy as np
 import pytest
 from test_isolation import faults as isolation_faults
-
-from orchestrator import Simulation, load_scenario
-from orchestrator.fmi import protocol
+from wmr_cosim import Simulation, load_scenario
+from wmr_cosim.hosting.fmi import protocol
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="the shared-memory channel is Linux only")
@@ -96,7 +95,7 @@ def test_the_fast_path_is_used(tmp_path):
 def test_a_child_spins_long_only_with_a_core_to_spare(tmp_path, monkeypatch, cores):
     """One isolated FMU and two cores: its child may spin through a controller's sample;
     on one core (or with as many isolated FMUs as cores) it spins only briefly."""
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     monkeypatch.setattr(host, "usable_cores", lambda: cores)
     sim, b = started(open_loop(tmp_path, "wmr", "process"), "p")
@@ -112,7 +111,7 @@ def test_the_wake_ups_after_sleeps_are_timed(tmp_path, monkeypatch):
     long its wake-ups took (the bench's notes explain slow steps with them)."""
     import time
 
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
     monkeypatch.setitem(host._SPIN, "child_s", 0.0)
@@ -423,7 +422,7 @@ def _two_cpus():
 def test_placement_pins_both_to_one_cpu_and_gives_the_cpus_back(tmp_path, monkeypatch):
     """Together, the parent's thread and the child run on one CPU (the same results to
     the bit); the end of the run gives the thread its CPUs back."""
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     _two_cpus()
     before = os.sched_getaffinity(0)
@@ -454,7 +453,7 @@ def test_placement_gives_the_cpus_back_when_the_child_is_killed(tmp_path, test_f
                                                                  monkeypatch):
     """A step that hangs while the two share a CPU: the child is killed after timeout_s
     and the parent's thread gets its CPUs back."""
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     _two_cpus()
     before = os.sched_getaffinity(0)
@@ -472,7 +471,7 @@ def test_placement_keeps_apart_an_fmu_stepping_beside_others(tmp_path, monkeypat
     """With a parent that never spins (so that it sleeps for most answers), an isolated
     FMU stepped alone goes to the master's CPU; stepped by the batch stepper together
     with an in-process FMU it never does: the two steps would no longer overlap."""
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     _two_cpus()
     monkeypatch.setitem(host._SPIN, "parent_s", 0.0)
@@ -499,7 +498,7 @@ def test_placement_keeps_apart_an_fmu_stepping_beside_others(tmp_path, monkeypat
 def test_placement_turned_off_or_refused_by_the_environment(tmp_path, monkeypatch):
     """``WMR_COSIM_PLACE=off`` keeps the two apart; another value is refused before
     the run starts, naming the variable and what it takes."""
-    import orchestrator.fmi.host as host
+    import wmr_cosim.hosting.fmi.host as host
 
     _two_cpus()
     monkeypatch.setitem(host._SPIN, "place", "always")

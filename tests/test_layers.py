@@ -1,8 +1,11 @@
-"""Layering of ``components/``: no import cycle, no late import, nothing from the master.
+"""Layering, read from the source's import graph with ``ast`` (every ``import``
+statement, wherever it stands, so a cycle cannot hide behind an import inside a
+function; nothing is imported to check it).
 
-The import graph is read from the source with ``ast`` (every ``import`` statement,
-wherever it stands), so a cycle cannot hide behind an import inside a function, and the
-test needs no import of the modules it checks.
+- ``components/`` (installed as ``wmr_components``): no import cycle, no late import of
+  its own modules, nothing of the engine but its C toolchain;
+- ``orchestrator/`` (installed as ``wmr_cosim``): no import cycle, nothing of the
+  packages built on it or of the robot's.
 """
 
 from __future__ import annotations
@@ -12,21 +15,25 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = "components"
-ROOT = Path(__file__).resolve().parents[1] / PACKAGE
+REPO = Path(__file__).resolve().parents[1]
 
 
-def _modules() -> dict[str, Path]:
-    return {f"{PACKAGE}.{p.stem}": p for p in sorted(ROOT.glob("*.py"))
-            if p.stem != "__init__"}
+def _package_modules(folder: str, package: str) -> dict[str, Path]:
+    """``dotted name -> file`` of every module below ``REPO / folder``, by the names the
+    package is installed under."""
+    root = REPO / folder
+    out = {}
+    for p in sorted(root.rglob("*.py")):
+        parts = p.relative_to(root).with_suffix("").parts
+        name = ".".join([package, *(parts[:-1] if parts[-1] == "__init__" else parts)])
+        out[name] = p
+    return out
 
 
-def _imports(tree: ast.AST, package: str = PACKAGE) -> list[tuple[str, ast.stmt]]:
-    """Absolute names of everything imported by a module of ``package``, with the node.
-
-    ``from components import checks`` counts as importing ``components.checks``; relative
-    imports (``from . import x``, ``from .x import y``) are resolved against the package.
-    """
+def _imports(tree: ast.AST, package: str) -> list[tuple[str, ast.stmt]]:
+    """Absolute names of everything a module of ``package`` (its own package, dotted)
+    imports, with the statement: ``from x import y`` counts ``x`` and ``x.y``; relative
+    imports are resolved against ``package``."""
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -34,19 +41,27 @@ def _imports(tree: ast.AST, package: str = PACKAGE) -> list[tuple[str, ast.stmt]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = f"{package}.{base}" if base else package
+                anchor = package.split(".")
+                anchor = anchor[:len(anchor) - (node.level - 1)]
+                base = ".".join([*anchor, base] if base else anchor)
             out.append((base, node))
             out += [(f"{base}.{alias.name}", node) for alias in node.names]
     return out
 
 
-def import_graph() -> dict[str, set[str]]:
-    """``module -> modules of components/ it imports`` (all of them, at any depth)."""
-    modules = _modules()
+def _own_package(name: str, path: Path) -> str:
+    return name if path.stem == "__init__" else name.rpartition(".")[0]
+
+
+def graph_of(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """``module -> modules of the same tree it imports``, without the edge from a module
+    to a package it lies in (Python has begun that package's ``__init__`` before any of
+    its modules, so ``from . import x`` inside it is no cycle at import time)."""
     graph = {}
     for name, path in modules.items():
         tree = ast.parse(path.read_text(), str(path))
-        graph[name] = {target for target, _ in _imports(tree) if target in modules} - {name}
+        targets = {t for t, _ in _imports(tree, _own_package(name, path)) if t in modules}
+        graph[name] = {t for t in targets if t != name and not name.startswith(t + ".")}
     return graph
 
 
@@ -83,117 +98,79 @@ def test_cycle_finder_finds_a_cycle():
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
 
 
-def test_the_graph_is_read():
+# -- components/ ---------------------------------------------------------------------
+COMPONENTS = _package_modules("components", "wmr_components")
+#: The one engine module components may use: the C toolchain, which holds no engine state.
+ENGINE_TOOLS = ("wmr_cosim.hosting.toolchain",)
+
+
+def test_the_components_graph_is_read():
     """Guard against a vacuous pass: known edges, late and relative imports included."""
-    graph = import_graph()
-    assert "components.predictors" in graph["components.nmpc"]
-    assert "components.checks" in graph["components.references"]
-    tree = ast.parse("def f():\n    from . import checks\n    from .kinematics import sinc\n")
-    names = {n for n, _ in _imports(tree)}
-    assert {"components.checks", "components.kinematics"} <= names
+    graph = graph_of(COMPONENTS)
+    assert "wmr_components.predictors" in graph["wmr_components.nmpc"]
+    assert "wmr_components.checks" in graph["wmr_components.references"]
+    assert "wmr_components.fuzzy.system" in graph["wmr_components.fuzzy.predictor"]
+    tree = ast.parse("def f():\n    from . import checks\n    from ..kinematics import sinc\n")
+    names = {n for n, _ in _imports(tree, "wmr_components.fuzzy")}
+    assert {"wmr_components.fuzzy.checks", "wmr_components.kinematics"} <= names
 
 
 def test_no_import_cycle_inside_components():
-    cycles = find_cycles(import_graph())
+    cycles = find_cycles(graph_of(COMPONENTS))
     assert not cycles, "import cycles in components/: " + "; ".join(
         " -> ".join(c) for c in cycles)
 
 
-#: The one engine module components may use: the C toolchain, which holds no engine state.
-ENGINE_TOOLS = ("orchestrator.toolchain",)
-
-
-@pytest.mark.parametrize("name", sorted(_modules()))
-def test_components_do_not_import_the_orchestrator(name):
-    tree = ast.parse(_modules()[name].read_text())
-    bad = [target for target, _ in _imports(tree)
-           if (target == "orchestrator" or target.startswith("orchestrator."))
-           and not target.startswith(ENGINE_TOOLS)]
+@pytest.mark.parametrize("name", sorted(COMPONENTS))
+def test_components_do_not_import_the_engine(name):
+    path = COMPONENTS[name]
+    bad = [t for t, _ in _imports(ast.parse(path.read_text()), _own_package(name, path))
+           if t.split(".")[0] in ("wmr_cosim", "orchestrator")
+           and not t.startswith(ENGINE_TOOLS)]
     assert not bad, f"{name} imports {sorted(set(bad))}: components must not depend on " \
-                    f"the master"
+                    f"the engine (its toolchain aside)"
 
 
-@pytest.mark.parametrize("name", sorted(_modules()))
+@pytest.mark.parametrize("name", sorted(COMPONENTS))
 def test_components_import_each_other_at_module_level(name):
     """An import of a sibling inside a function is how a cycle hides: none is left."""
-    tree = ast.parse(_modules()[name].read_text())
+    path = COMPONENTS[name]
+    tree = ast.parse(path.read_text())
     top = {id(node) for node in tree.body}
-    late = [f"line {node.lineno}: {target}" for target, node in _imports(tree)
-            if target.startswith(PACKAGE + ".") and id(node) not in top]
+    late = [f"line {node.lineno}: {target}"
+            for target, node in _imports(tree, _own_package(name, path))
+            if target.startswith("wmr_components.") and id(node) not in top]
     assert not late, f"{name} imports components late: {late}"
 
 
-# -- the engine: orchestrator/ (with orchestrator/fmi/) imports nothing above it ---------------
-ENGINE = Path(__file__).resolve().parents[1] / "orchestrator"
-#: What the engine must never import: the layers built on it, and the robot's FMUs.
-ABOVE_ENGINE = ("components", "wmr_experiments", "wmr_benchmarks", "benchmarks", "fmus")
-
-
-def _engine_modules() -> dict[str, Path]:
-    out = {}
-    for p in sorted(ENGINE.rglob("*.py")):
-        parts = p.relative_to(ENGINE.parent).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-        out[name] = p
-    return out
-
-
-def _engine_imports(name: str, path: Path) -> list[str]:
-    package = name if path.stem == "__init__" else name.rpartition(".")[0]
-    out = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            out += [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")
-                anchor = anchor[:len(anchor) - (node.level - 1)]
-                base = ".".join([*anchor, base] if base else anchor)
-            out.append(base)
-            out += [f"{base}.{alias.name}" for alias in node.names]
-    return out
+# -- the engine: orchestrator/ imports nothing above it ---------------------------------
+ENGINE = _package_modules("orchestrator", "wmr_cosim")
+#: What the engine must never import: the layers built on it, and the robot's.
+ABOVE_ENGINE = ("wmr_components", "wmr_experiments", "wmr_benchmarks", "wmr_fmus",
+                "components", "fmus", "benchmarks", "orchestrator")
 
 
 def test_the_engine_graph_is_read():
-    mods = _engine_modules()
-    assert {"orchestrator.master", "orchestrator.fmi.fmi2", "orchestrator.fmi"} <= set(mods)
-    imported = _engine_imports("orchestrator.fmi.host", mods["orchestrator.fmi.host"])
-    assert "orchestrator.child" in imported and "orchestrator.fmi.backend" in imported
+    """Guard against a vacuous pass: known modules and edges, late imports included."""
+    graph = graph_of(ENGINE)
+    assert {"wmr_cosim.master.algorithm", "wmr_cosim.hosting.fmi.fmi2",
+            "wmr_cosim.hosting.fmi"} <= set(graph)
+    assert "wmr_cosim.hosting.child" in graph["wmr_cosim.hosting.fmi.host"]
+    # inside functions of system.py: the Python host, the model-exchange group
+    assert "wmr_cosim.hosting.python_host" in graph["wmr_cosim.master.system"]
+    assert "wmr_cosim.master.model_exchange" in graph["wmr_cosim.master.system"]
 
 
-@pytest.mark.parametrize("name", sorted(_engine_modules()))
+@pytest.mark.parametrize("name", sorted(ENGINE))
 def test_the_engine_imports_nothing_above_it(name):
-    bad = sorted({t for t in _engine_imports(name, _engine_modules()[name])
+    path = ENGINE[name]
+    bad = sorted({t for t, _ in _imports(ast.parse(path.read_text()), _own_package(name, path))
                   if t.split(".")[0] in ABOVE_ENGINE})
     assert not bad, f"{name} imports {bad}: the engine must not depend on the components, " \
-                    "the experiments or the benchmarks built on it"
-
-
-def _engine_graph() -> dict[str, set[str]]:
-    """``module -> engine modules it imports``, wherever the import stands (a late import
-    inside a function counts: it is how a cycle hides)."""
-    mods = _engine_modules()
-    graph = {}
-    for name, path in mods.items():
-        targets = set(_engine_imports(name, path))
-        graph[name] = {t for t in targets if t in mods and t != name}
-    return graph
-
-
-def test_the_engine_graph_counts_late_imports():
-    """Guard against a vacuous pass: a known import inside a function is an edge."""
-    graph = _engine_graph()
-    assert "orchestrator.python_host" in graph["orchestrator.system"]  # late, in a method
-    assert "orchestrator.model_exchange" in graph["orchestrator.system"]
+                    "the experiments, the benchmarks or the robot's FMUs"
 
 
 def test_no_import_cycle_in_the_engine():
-    """No cycle, late imports included. An edge from a module to a package it lies in is
-    left out: Python has begun that package's ``__init__`` before any of its modules, so
-    ``from . import x`` inside the package is no cycle at import time."""
-    graph = {k: {t for t in v if not k.startswith(t + ".")}
-             for k, v in _engine_graph().items()}
-    cycles = find_cycles(graph)
+    cycles = find_cycles(graph_of(ENGINE))
     assert not cycles, "import cycles in the engine: " + "; ".join(" -> ".join(c)
                                                                    for c in cycles)

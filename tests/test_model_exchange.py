@@ -15,9 +15,8 @@ import pytest
 from cli_runner import run_cli
 from fmpy_reference import simulate
 from scenario_builder import write_scenario
-
-from orchestrator import Simulation
-from orchestrator.cli import main
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
 
 RTOL = 1e-8
 
@@ -275,7 +274,7 @@ def test_paper_case1_with_the_plant_as_model_exchange():
     The adaptive model learns the plant's one-step map to round-off, so the tracking
     error is the plant integrator's error seen as noise: at the default rtol (1e-6) the
     MSE is ~1e-8 m^2; at rtol = 1e-13 it is the CS run's, within 2x."""
-    from orchestrator.scenario import find_scenario
+    from wmr_cosim.scenario.schema import find_scenario
 
     case1 = find_scenario("paper_case1")
     cs = Simulation.from_file(case1).run(progress=False)

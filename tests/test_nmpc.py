@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from components.fuzzy_predictor import FuzzyPredictor
-from components.nmpc import NMPCConfig, NMPCController
-from components.predictors import OraclePredictor, make_predictor
-from components.qp import QPResult
-from components.robot_model import RobotParameters, integrate
+from wmr_components.fuzzy.predictor import FuzzyPredictor
+from wmr_components.nmpc import NMPCConfig, NMPCController
+from wmr_components.predictors import OraclePredictor, make_predictor
+from wmr_components.qp import QPResult
+from wmr_components.robot_model import RobotParameters, integrate
 
 try:
     from closed_loop import Q0, run_closed_loop
@@ -257,8 +256,8 @@ def test_reference_tables_equal_the_direct_evaluation(trajectory):
     """The reused reference rows and model voltages equal the reference evaluated afresh
     at every instant, for a circle (constant velocities) and a figure eight (not), over
     consecutive samples and after the trajectory changes."""
-    from components.references import feedforward_float
-    from components.robot_model import steady_state_voltages_float
+    from wmr_components.references import feedforward_float
+    from wmr_components.robot_model import steady_state_voltages_float
 
     ctrl = NMPCController(predictor="fuzzy", trajectory=trajectory,
                           fuzzy={"n_samples": 300})
@@ -415,7 +414,7 @@ def test_fuzzy_nmpc_paper_case1(predictor, wmr_fmu):
 
 def test_predictor_notes_become_timed_events():
     """A skipped adaptation sample (non-finite measurement) reaches the controller's events."""
-    from components.nmpc import NMPCController
+    from wmr_components.nmpc import NMPCController
 
     ctrl = NMPCController(trajectory={"kind": "circle"}, predictor="fuzzy")
     ctrl.initialize(0.0, 0.1)

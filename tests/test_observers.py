@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from wmr_cosim.output.observers import CsvWriter, MemoryRecorder, PlotBuffer, read_signals_csv
 
-from orchestrator.observers import CsvWriter, MemoryRecorder, PlotBuffer, read_signals_csv
 from wmr_experiments.tracking import TrackingMetrics
 
 ODD = ["c.pos[1,1]", 'c.say "hi"', "c.x,y", "c. lead", "c.ünï"]

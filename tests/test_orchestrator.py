@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from orchestrator import Simulation, load_scenario, run_scenario
-from orchestrator.observers import read_signals_csv
+from wmr_cosim import Simulation, load_scenario, run_scenario
+from wmr_cosim.output.observers import read_signals_csv
 
 OPEN_LOOP = """
 name = "open"
@@ -240,7 +239,7 @@ step = 0.1
 
 
 def test_progress_line_only_after_a_second(tmp_path, capsys, monkeypatch):
-    from orchestrator import simulation
+    from wmr_cosim import simulation
 
     sc = load_scenario(write(tmp_path, OPEN_LOOP.format(stop=10.0, driver_step=0.1)))
     clock = {"now": 100.0}
@@ -263,7 +262,7 @@ def test_no_progress_when_stderr_is_not_a_terminal(tmp_path, capfd):
 
 
 def test_failed_step_in_the_api_is_kept_and_stops_stepping(tmp_path):
-    from orchestrator import ComponentError
+    from wmr_cosim import ComponentError
 
     text = """
 connections = [["plant.x", "probe.x"], ["probe.u_r", "plant.u_r"]]
@@ -318,7 +317,7 @@ def test_simulation_as_context_manager_terminates(tmp_path, wmr_fmu):
 
 
 def test_a_plot_failure_keeps_the_run(tmp_path, monkeypatch):
-    import orchestrator.plots as plots
+    import wmr_cosim.output.plots as plots
 
     def broken(*a, **k):
         raise ValueError("no display for you")

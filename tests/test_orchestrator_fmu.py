@@ -10,10 +10,9 @@ import libcosim_reference as libcosim
 import numpy as np
 import pytest
 from scenario_builder import write_scenario
-
-from orchestrator import Simulation
-from orchestrator.cli import main
-from orchestrator.fmi.backend import FmiError
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
+from wmr_cosim.hosting.fmi.backend import FmiError
 
 # (number of 0.02 s steps, u_r, u_l)
 SCHEDULE = [(25, 3.92, 3.29), (40, 8.0, -4.0), (30, -6.0, 6.0), (50, 12.0, 11.0), (30, 0.0, 0.0)]
@@ -242,7 +241,7 @@ def test_pythonfmu_unicycle_open_loop_equals_libcosim(tmp_path):
     outputs in the orchestrator (FMPy) and in libcosim."""
     pytest.importorskip("libcosimpy")
     pytest.importorskip("pythonfmu")
-    from fmus.build import ensure_fmu
+    from wmr_fmus.build import ensure_fmu
 
     fmu = ensure_fmu("unicycle", tmp_path / "fmus")
     params = {"h_max": 0.002, "theta0": 0.4}

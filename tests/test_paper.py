@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wmr_cosim import Simulation, load_scenario
+from wmr_cosim.scenario.schema import parse_scenario
 
-from orchestrator import Simulation, load_scenario
-from orchestrator.scenario import parse_scenario
 from wmr_experiments.report import CONTROLLERS, LABELS, make_report, scenario_variant
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -193,8 +193,9 @@ def test_report_keeps_the_other_runs_when_one_fails(tmp_path, monkeypatch, jobs)
     """One run whose plant fails at its first step (a voltage source the FMU refuses,
     set in the data the parent builds): the report writes the other runs' table, says
     which run failed and why, and the command exits 1 (jobs=2: on the Dask engine)."""
+    from wmr_cosim.cli.main import main
+
     import wmr_experiments.report as report
-    from orchestrator.cli import main
 
     original = report.scenario_variant
 

@@ -1,4 +1,4 @@
-"""Many FMUs per tick: the C batch stepper and its threads (orchestrator.fmi.native).
+"""Many FMUs per tick: the C batch stepper and its threads (wmr_cosim.hosting.fmi.native).
 
 Stepping the co-simulation FMUs of one rate in one C call per thread must change nothing
 but the speed: every recorded value equals the one-at-a-time Python path bit for bit, for
@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from cli_runner import run_cli
-
-from orchestrator.cli import main
-from orchestrator.fmi import native
+from wmr_cosim.cli.main import main
+from wmr_cosim.hosting.fmi import native
 
 
 def fleet(tmp_path, n: int, *, algorithm: str = "jacobi", workers="auto", fmu: str = "wmr",

@@ -13,10 +13,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
-from components.plants import WMR_DEFAULTS, PythonRobotPlant
-from components.robot_model import RobotParameters
-from fmus.plant_table import TABLE_PATH, table
+from wmr_components.plants import WMR_DEFAULTS, PythonRobotPlant
+from wmr_components.robot_model import RobotParameters
+from wmr_fmus.plant_table import TABLE_PATH, table
 
 T = table()
 
@@ -178,7 +177,7 @@ def test_python_model_reads_the_table():
 def test_unicycle_defaults_follow_the_table():
     """The PythonFMU unicycle is a separate script (it may not import the project), so it
     states its defaults itself; they must be the WMR's, or derived from them."""
-    from fmus.unicycle.unicycle import PARAMETERS
+    from wmr_fmus.unicycle.unicycle import PARAMETERS
 
     d = T.defaults()
     for name in ("r", "b", "K1", "K2", "R_a", "x0", "y0", "theta0", "v0", "h_max"):

@@ -28,8 +28,7 @@ from pathlib import Path
 import pytest
 from process_tree import Tracked, descendants
 from test_isolation import command, faults, finished
-
-from orchestrator import Simulation
+from wmr_cosim import Simulation
 
 pytestmark = pytest.mark.skipif(not (sys.platform.startswith("linux") and
                                      Path("/proc").is_dir()), reason="Linux processes")
@@ -219,7 +218,7 @@ def test_more_processes_than_the_bound_are_refused_before_any_starts(tmp_path, t
 def test_the_option_holds_for_its_run_only(tmp_path, test_fmu, monkeypatch, capsys):
     """``--max-processes`` in this process (``main`` called from Python): the run gets
     the bound, the environment keeps its own afterwards."""
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     monkeypatch.setenv("WMR_COSIM_MAX_PROCESSES", "1")
     path = many(tmp_path, test_fmu("Faults2"), 2)
@@ -236,7 +235,7 @@ def test_children_start_as_interpreters_where_no_fork_server_can_run(tmp_path, t
                                                                      monkeypatch):
     """Where a fork server cannot be started, each child is an interpreter of its own,
     a child of this process."""
-    from orchestrator import child
+    from wmr_cosim.hosting import child
 
     def refuse(*args, **kwargs):
         raise OSError("no such sockets here")
@@ -266,8 +265,8 @@ def test_a_bad_bound_is_bad_input(tmp_path, test_fmu, value):
 def test_the_bound_counts_only_what_gets_a_process(tmp_path, test_fmu, monkeypatch):
     """FMUs in the master's process, and model-exchange FMUs named without an interface
     (which run in-process), start no process."""
-    from orchestrator import load_scenario
-    from orchestrator.child import check_process_count
+    from wmr_cosim import load_scenario
+    from wmr_cosim.hosting.child import check_process_count
 
     monkeypatch.setenv("WMR_COSIM_MAX_PROCESSES", "1")
     check_process_count(load_scenario(many(tmp_path, test_fmu("Faults2"), 3,
@@ -278,10 +277,10 @@ def test_the_bound_counts_only_what_gets_a_process(tmp_path, test_fmu, monkeypat
 
 
 def test_the_default_bound_follows_the_cores_and_the_memory(monkeypatch):
-    import orchestrator.cores
-    from orchestrator import child
+    import wmr_cosim.hosting.cores
+    from wmr_cosim.hosting import child
 
-    monkeypatch.setattr(orchestrator.cores, "usable_cores", lambda: 2)
+    monkeypatch.setattr(wmr_cosim.hosting.cores, "usable_cores", lambda: 2)
     monkeypatch.setattr(child, "_available_mb", lambda: None)
     assert child.default_process_limit() == 2 * child.PER_CORE
     monkeypatch.setattr(child, "_available_mb", lambda: 1024.0)
@@ -305,8 +304,9 @@ def test_isolated_fmus_are_forked_from_one_fork_server(tmp_path, test_fmu):
         sim.close()
     assert len(parents) == 1 and os.getpid() not in parents
     start = time.monotonic()
-    subprocess.run([sys.executable, "-c", "import orchestrator.fmi.host_child, "
-                    "orchestrator.fmi.fmi2, orchestrator.fmi.fmi3"], check=True, timeout=60)
+    subprocess.run([sys.executable, "-c", "import wmr_cosim.hosting.fmi.host_child, "
+                    "wmr_cosim.hosting.fmi.fmi2, wmr_cosim.hosting.fmi.fmi3"],
+                   check=True, timeout=60)
     assert took < 4 * (time.monotonic() - start), took
 
 
@@ -344,10 +344,10 @@ def test_garbage_during_initialisation_is_a_failed_run(tmp_path, test_fmu):
 def test_a_long_reply_costs_time_in_proportion(tmp_path):
     """Receiving a reply takes time in proportion to its length: one twelve times as
     long takes far less than 144 times as long (it was copied at every chunk)."""
-    from orchestrator.child import ChildProcess
-    from orchestrator.fmi.protocol import CALL, ERR
+    from wmr_cosim.hosting.child import ChildProcess
+    from wmr_cosim.hosting.fmi.protocol import CALL, ERR
 
-    child = ChildProcess("orchestrator.fmi.host_child", "the test's child", RuntimeError)
+    child = ChildProcess("wmr_cosim.hosting.fmi.host_child", "the test's child", RuntimeError)
     took = []
     try:
         for mb in (4, 48):

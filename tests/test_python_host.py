@@ -9,9 +9,8 @@ import json
 
 import numpy as np
 import pytest
-
-from orchestrator.cli import main
-from orchestrator.observers import read_signals_csv
+from wmr_cosim.cli.main import main
+from wmr_cosim.output.observers import read_signals_csv
 
 
 def write(tmp_path, text: str, name: str = "s") -> str:

@@ -1,4 +1,4 @@
-"""Tests of the in-process WMR plant ``components.plants.PythonRobotPlant``."""
+"""Tests of the in-process WMR plant ``wmr_components.plants.PythonRobotPlant``."""
 
 from __future__ import annotations
 
@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
-from components.plants import WMR_DEFAULTS, PythonRobotPlant
-from components.robot_model import RobotParameters, integrate
+from wmr_components.plants import WMR_DEFAULTS, PythonRobotPlant
+from wmr_components.robot_model import RobotParameters, integrate
 
 
 def run(plant, u_r, u_l, stop, h=0.02, tau_d=(0.0, 0.0)):

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 import scipy.optimize as so
-
-from components.nmpc import NMPCController
-from components.qp import PERSISTENT, PersistentClarabel, QPSolver, available_solvers, solve_qp
+from wmr_components.nmpc import NMPCController
+from wmr_components.qp import PERSISTENT, PersistentClarabel, QPSolver, available_solvers, solve_qp
 
 
 def _random_qp(rng, n, scale=5.0):
@@ -138,12 +137,12 @@ def test_nmpc_linearised_qp_matches_scipy():
 
 def test_checked_fast_path_agrees_then_serves(monkeypatch):
     """With "clarabel" the persistent instance is checked against qpsolvers first."""
-    from components.qp import QPSolver
+    from wmr_components.qp import QPSolver
 
     rng = np.random.default_rng(3)
     s = QPSolver(4, "clarabel", verify_first=3, verify_every=10)
     calls = {"qpsolvers": 0}
-    import components.qp as qpmod
+    import wmr_components.qp as qpmod
 
     real = qpmod.solve_qp
 
@@ -162,7 +161,7 @@ def test_checked_fast_path_agrees_then_serves(monkeypatch):
 
 
 def test_checked_fast_path_switches_off_on_disagreement():
-    from components.qp import QPSolver
+    from wmr_components.qp import QPSolver
 
     s = QPSolver(2, "clarabel", verify_first=2)
     P, q = np.diag([2.0, 4.0]), np.array([-1.0, 1.0])

@@ -5,9 +5,8 @@ import struct
 
 import numpy as np
 import pytest
-
-from components.disturbances import StepDisturbance
-from components.references import (
+from wmr_components.disturbances import StepDisturbance
+from wmr_components.references import (
     Circle,
     FigureEight,
     Line,
@@ -17,7 +16,7 @@ from components.references import (
     feedforward_voltages,
     make_trajectory,
 )
-from components.robot_model import RobotParameters, derivatives, integrate
+from wmr_components.robot_model import RobotParameters, derivatives, integrate
 
 
 def test_paper_circle_values():
@@ -243,7 +242,7 @@ def test_reference_outputs_are_the_direct_computation_bit_for_bit(spec):
 def test_reference_feedforward_tells_signed_zeros_apart(monkeypatch):
     """-0.0 == 0.0, but the feed-forward of one is not taken for the other's: the kept
     voltages are reused only for rates equal to the last bit and the same model."""
-    import components.references as references
+    import wmr_components.references as references
 
     calls = []
 

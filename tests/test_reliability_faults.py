@@ -19,10 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_runner import start_command
-
-from orchestrator import Simulation, run_scenario
-from orchestrator.cli import main
-from orchestrator.observers import read_signals_csv
+from wmr_cosim import Simulation, run_scenario
+from wmr_cosim.cli.main import main
+from wmr_cosim.output.observers import read_signals_csv
 
 REPO = Path(__file__).resolve().parents[1]
 CASE1 = REPO / "scenarios" / "paper_case1.toml"

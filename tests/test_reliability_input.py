@@ -3,7 +3,7 @@
 A hypothesis property test generates malformed scenarios from a valid one (wrong types,
 missing and unknown keys, bad numbers, NaN and infinities, zero and negative steps, steps
 that do not divide, broken connections, random text, empty files) and ``--set``
-overrides with bad paths and values. Each goes through ``orchestrator.cli.main``
+overrides with bad paths and values. Each goes through ``wmr_cosim.cli.main.main``
 in-process (fast); a few go through the console command in a subprocess to show that no
 traceback reaches stderr. Files that are not usable FMUs are checked one by one.
 """
@@ -25,8 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scenario_builder import open_loop
 from toml_writer import dumps
-
-from orchestrator.cli import main
+from wmr_cosim.cli.main import main
 
 # The shared open loop (a voltage schedule driving the Python plant), every simulation
 # key set.

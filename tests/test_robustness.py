@@ -13,18 +13,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from wmr_components.baseline import LQRBaseline, predict_over_delay
+from wmr_components.disturbances import StepDisturbance
+from wmr_components.fuzzy.predictor import FuzzyPredictor
+from wmr_components.lqi import LQIBaseline
+from wmr_components.nmpc import NMPCController
+from wmr_components.offset_free import OffsetFreeNMPC
+from wmr_components.predictors import DisturbanceObserverPredictor, OraclePredictor
+from wmr_components.references import ReferenceComponent
+from wmr_components.robot_model import RobotParameters, integrate, steady_state_voltages
+from wmr_cosim import Simulation, load_scenario
+from wmr_cosim.scenario.schema import parse_scenario
 
-from components.baseline import LQRBaseline, predict_over_delay
-from components.disturbances import StepDisturbance
-from components.fuzzy_predictor import FuzzyPredictor
-from components.lqi import LQIBaseline
-from components.nmpc import NMPCController
-from components.offset_free import OffsetFreeNMPC
-from components.predictors import DisturbanceObserverPredictor, OraclePredictor
-from components.references import ReferenceComponent
-from components.robot_model import RobotParameters, integrate, steady_state_voltages
-from orchestrator import Simulation, load_scenario
-from orchestrator.scenario import parse_scenario
 from wmr_experiments.report import HIGH_SPEED, ROBUST_SETTINGS, coverage_grid, scenario_variant
 
 try:

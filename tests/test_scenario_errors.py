@@ -8,8 +8,7 @@ import pytest
 from cli_runner import run_command
 from scenario_builder import open_loop
 from toml_writer import dumps
-
-from orchestrator.cli import main
+from wmr_cosim.cli.main import main
 
 BASE = dumps(open_loop(name="base"))  # a voltage schedule driving the Python plant
 
@@ -51,8 +50,8 @@ CASES = {
     "negative step": (BASE.replace("step = 0.1", "step = -0.1"), "components.driver.step"),
     "missing step": (BASE.replace("step = 0.1\n", ""), "components.driver.step"),
     "both fmu and type": (BASE.replace('type = "components.plants', 'fmu = "wmr"\ntype = '
-                                       '"components.plants'), "components.plant"),
-    "bad type path": (BASE.replace("components.plants:PythonRobotPlant", "components.plants"),
+                                       '"wmr_components.plants'), "components.plant"),
+    "bad type path": (BASE.replace("components.plants:PythonRobotPlant", "wmr_components.plants"),
                       "components.plant.type"),
     "module not found": (BASE.replace("components.plants:", "components.nothere:"),
                          "components.plant.type"),
@@ -124,7 +123,7 @@ def test_bad_set_override(tmp_path, capsys, override, needle):
 
 
 def test_set_override_applies(tmp_path):
-    from orchestrator import load_scenario
+    from wmr_cosim import load_scenario
 
     path = tmp_path / "ok.toml"
     path.write_text(BASE)
@@ -170,7 +169,7 @@ step = 0.02
 def test_the_reference_is_stated_once(tmp_path, capsys):
     """[shared] gives the trajectory to every component that takes one; giving one
     component its own is refused, and so are two components holding different ones."""
-    from orchestrator import Simulation
+    from wmr_cosim import Simulation
 
     p = tmp_path / "s.toml"
     p.write_text(SHARED)
@@ -206,8 +205,8 @@ def test_a_scenario_cannot_raise_its_own_limits(tmp_path, capsys, text, extra, n
 
 
 def test_the_environment_raises_a_ceiling_and_a_scenario_lowers_it(tmp_path, monkeypatch):
-    from orchestrator import load_scenario
-    from orchestrator.limits import effective_mb
+    from wmr_cosim import load_scenario
+    from wmr_cosim.scenario.limits import effective_mb
 
     path = tmp_path / "ok.toml"
     path.write_text(BASE + "\n[limits]\nmax_csv_mb = 15000\nfmu_extract_mb = 8\n")

@@ -1,4 +1,4 @@
-"""What the controller measures: components.sensing (noise, delay, wheel odometry)."""
+"""What the controller measures: wmr_components.sensing (noise, delay, wheel odometry)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from components.robot_model import RobotParameters, integrate, wheel_speeds
-from components.sensing import Delay, SensorNoise, WheelOdometry
-from orchestrator import Simulation, load_scenario
-from orchestrator.scenario import parse_scenario
+from wmr_components.robot_model import RobotParameters, integrate, wheel_speeds
+from wmr_components.sensing import Delay, SensorNoise, WheelOdometry
+from wmr_cosim import Simulation, load_scenario
+from wmr_cosim.scenario.schema import parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 SIGNALS = ("x", "y", "theta", "v", "omega")

@@ -16,12 +16,11 @@ import numpy as np
 import pytest
 from archive_text import machine_paths, members_naming
 from cli_runner import run_command
-
-from orchestrator import Simulation
-from orchestrator.cli import main
-from orchestrator.errors import ScenarioError
-from orchestrator.scenario import load_scenario
-from orchestrator.ssp import parse_ssp, read_ssp, schema
+from wmr_cosim import Simulation
+from wmr_cosim.cli.main import main
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.schema import load_scenario
+from wmr_cosim.scenario.ssp import parse_ssp, read_ssp, schema
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -321,7 +320,7 @@ def test_a_transformation_is_a_component_of_the_engine(tmp_path, wmr_fmu, monkey
     """Reading and running an SSP with LinearTransformations needs no optional package:
     each is the engine's own component (it was a PythonFMU gain FMU built at read time,
     refused without PythonFMU)."""
-    from orchestrator.ssp import transform
+    from wmr_cosim.scenario.ssp import transform
 
     for name in ("pythonfmu", "pythonfmu.builder"):
         monkeypatch.setitem(sys.modules, name, None)
@@ -458,7 +457,7 @@ def test_export_ssp_without_pythonfmu_names_itself(tmp_path, capsys, monkeypatch
     (not the export-fmu it calls) and the extra, and no archive written."""
     import sys
 
-    from orchestrator.cli import main
+    from wmr_cosim.cli.main import main
 
     monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
     scen = tmp_path / "schedule.toml"
@@ -578,8 +577,7 @@ def test_exported_ssp_runs_in_libcosim(schedule_ssp):
 
 def _annotation(inner: str):
     from lxml import etree
-
-    from orchestrator.ssp.schema import NS, WMR_ANNOTATION, WMR_NS
+    from wmr_cosim.scenario.ssp.schema import NS, WMR_ANNOTATION, WMR_NS
 
     return etree.fromstring(f'<ssc:Annotation xmlns:ssc="{NS["ssc"]}" '
                             f'xmlns:wmr="{WMR_NS}" type="{WMR_ANNOTATION}">'
@@ -590,8 +588,8 @@ def test_analysis_tables_travel_through_the_annotation_as_they_are():
     """A scenario's [metrics] (any analysis table) is written as JSON and read back whole,
     its component references renamed to the scenario's names; an older <wmr:Metrics>
     element is read as the table of its attributes."""
-    from orchestrator.ssp.reader import _tables
-    from orchestrator.ssp.to_scenario import _renamed
+    from wmr_cosim.scenario.ssp.reader import _tables
+    from wmr_cosim.scenario.ssp.to_scenario import _renamed
 
     table = {"plant": "robot plant", "u_limit": 12.0, "windows": {"onset": 5.0}}
     tables = _tables(_annotation(f'<wmr:Table name="metrics">{json.dumps(table)}</wmr:Table>'),
@@ -608,7 +606,7 @@ def test_analysis_tables_travel_through_the_annotation_as_they_are():
     ('<wmr:Table name="a b">{}</wmr:Table>', "expected a table name"),
 ])
 def test_a_bad_analysis_table_is_bad_input(inner, words):
-    from orchestrator.ssp.reader import _tables
+    from wmr_cosim.scenario.ssp.reader import _tables
 
     with pytest.raises(ScenarioError, match=words):
         _tables(_annotation(inner), "s.ssd")

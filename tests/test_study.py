@@ -21,9 +21,10 @@ else:  # pragma: no cover - exercised only on Python 3.10
 
 pytest.importorskip("distributed")
 
-from orchestrator import Simulation  # noqa: E402
-from orchestrator.cli import main  # noqa: E402
-from orchestrator.errors import ScenarioError  # noqa: E402
+from wmr_cosim import Simulation  # noqa: E402
+from wmr_cosim.cli.main import main  # noqa: E402
+from wmr_cosim.errors import ScenarioError  # noqa: E402
+
 from wmr_experiments.engine import CLUSTER_CONFIG, RunTask, cluster, run_many  # noqa: E402
 from wmr_experiments.study import load_study, run_study, toml_value  # noqa: E402
 
@@ -370,7 +371,7 @@ def test_each_worker_extracts_an_fmu_once_and_reuses_it(tmp_path, test_fmu, clie
     assert len({r.worker for r in results}) == 1
 
     def extractions(name=fmu.name):
-        from orchestrator.fmi import archive
+        from wmr_cosim.hosting.fmi import archive
 
         return sum(Path(k[0]).name == name for k in archive._cache)
 
@@ -395,7 +396,7 @@ def test_workers_run_with_one_blas_thread_and_glibc_own_malloc_trimming(client1)
 
 
 def _worker_cores() -> int:
-    from orchestrator.cores import usable_cores
+    from wmr_cosim.hosting.cores import usable_cores
 
     return usable_cores()
 
@@ -403,7 +404,7 @@ def _worker_cores() -> int:
 def test_each_worker_counts_its_share_of_the_cores(client):
     """Two workers on this machine: each counts half the cores (at least one), so that
     their masters' threads and isolated FMUs' spinning do not crowd each other."""
-    from orchestrator.cores import usable_cores
+    from wmr_cosim.hosting.cores import usable_cores
 
     want = max(1, usable_cores() // 2)
     assert list(client.run(_worker_cores).values()) == [want, want]

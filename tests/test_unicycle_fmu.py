@@ -1,4 +1,4 @@
-"""Tests of the PythonFMU plant ``Unicycle.fmu`` built by ``fmus.unicycle.build``."""
+"""Tests of the PythonFMU plant ``Unicycle.fmu`` built by ``wmr_fmus.unicycle.build``."""
 
 from __future__ import annotations
 
@@ -12,8 +12,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
-
-from fmus.unicycle import build
+from wmr_fmus.unicycle import build
 
 try:
     import pythonfmu  # noqa: F401

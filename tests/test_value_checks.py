@@ -1,14 +1,13 @@
 """The value checks shared by the readers of scenarios, studies and SSPs
-(orchestrator.checks): what each accepts, and that a refusal names file and key."""
+(wmr_cosim.scenario.checks): what each accepts, and that a refusal names file and key."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
-
-from orchestrator import checks
-from orchestrator.errors import ScenarioError
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario import checks
 
 
 def refusal(call, *args, **kwargs) -> str:

@@ -30,7 +30,7 @@ def register_report(sub) -> None:
 def _report(args: argparse.Namespace) -> int:
     import sys
 
-    from orchestrator.errors import ScenarioError
+    from wmr_cosim.errors import ScenarioError
 
     from .report import ReportRunsFailed, make_report
 
@@ -161,7 +161,7 @@ def register_sweep(sub) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from orchestrator.errors import MissingExtra, ScenarioError
+    from wmr_cosim.errors import MissingExtra, ScenarioError
 
     from .engine import dask_available
     from .study import load_study, run_study

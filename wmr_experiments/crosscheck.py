@@ -10,7 +10,7 @@ FMU with one step size. Then the same archive runs in:
 =================== ========================================================================
 master              algorithm settings (why the comparison is like with like)
 =================== ========================================================================
-ours-jacobi         our master reading the SSP (:mod:`orchestrator.ssp`), Jacobi: every
+ours-jacobi         our master reading the SSP (:mod:`wmr_cosim.scenario.ssp`), Jacobi: every
                     component reads the values as they stood when the tick began; each FMU
                     at its SSP step; connected values exchanged in initialisation mode.
                     The reference of every comparison.
@@ -78,8 +78,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from orchestrator.errors import ScenarioError
+from wmr_cosim.errors import ScenarioError
 
 from .tracking import roles_of
 
@@ -200,7 +199,7 @@ class _Source:
 
     path: Path
     name: str
-    scenario: Any = None    #: orchestrator.scenario.Scenario, None for an SSP
+    scenario: Any = None    #: wmr_cosim.scenario.schema.Scenario, None for an SSP
 
     @property
     def is_ssp(self) -> bool:
@@ -214,7 +213,7 @@ class _Source:
 
     @classmethod
     def read(cls, system: str | Path, overrides, stop_time: float | None) -> _Source:
-        from orchestrator.scenario import find_scenario, load_scenario
+        from wmr_cosim.scenario.schema import find_scenario, load_scenario
 
         path = Path(find_scenario(system))
         if path.suffix.lower() == ".ssp":
@@ -279,8 +278,8 @@ class _Case:
 
     @classmethod
     def read(cls, ssp: Path, out_dir: Path, stop_time: float | None) -> _Case:
-        from orchestrator.scenario import load_scenario
-        from orchestrator.ssp import parse_ssp
+        from wmr_cosim.scenario.schema import load_scenario
+        from wmr_cosim.scenario.ssp import parse_ssp
 
         from .ssp import describe_ssp
 
@@ -398,7 +397,7 @@ def _expected(case: _Case, runs: dict[str, Run], feedthrough: set[str]) -> dict[
 
 
 def _var(info, name: str):
-    from orchestrator.ssp import variable
+    from wmr_cosim.scenario.ssp import variable
 
     return variable(info, name)
 
@@ -446,8 +445,7 @@ def _set_names(ssp: Path) -> list[str]:
     import zipfile
 
     from lxml import etree
-
-    from orchestrator.ssp import NS, parser
+    from wmr_cosim.scenario.ssp import NS, parser
 
     out: list[str] = []
     with zipfile.ZipFile(ssp) as zf:
@@ -523,8 +521,8 @@ def _cannot(master: str, sys_, scenario) -> str | None:
 
 def _run_ours(master: str, path: Path, overrides: list[str], base: float, start: float,
               allow_modules=()) -> Run:
-    from orchestrator.scenario import load_scenario
-    from orchestrator.simulation import Simulation
+    from wmr_cosim.scenario.schema import load_scenario
+    from wmr_cosim.simulation import Simulation
 
     run = Run(master, settings=SETTINGS[master])
     t0 = time.perf_counter()
@@ -708,8 +706,8 @@ def _write(report: dict, out: Path) -> None:
 
 def _write_csv(report: dict, path: Path) -> None:
     """One row per master and signal (a master without signals: one row); text cells as
-    :func:`~orchestrator.outdir.csv_text` writes them (never a spreadsheet formula)."""
-    from orchestrator.outdir import csv_text
+    :func:`~wmr_cosim.output.outdir.csv_text` writes them (never a spreadsheet formula)."""
+    from wmr_cosim.output.outdir import csv_text
 
     with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f, lineterminator="\n")
@@ -725,7 +723,7 @@ def _write_csv(report: dict, path: Path) -> None:
 
 def _markdown(report: dict) -> str:
     """``crosscheck.md``: the masters' table, the differences per signal, the notes."""
-    from orchestrator.outdir import markdown_cell as cell
+    from wmr_cosim.output.outdir import markdown_cell as cell
 
     masters = report["masters"]
     md = [f"# Cross-check: {cell(report['system'])}", "",

@@ -27,9 +27,9 @@ Workers are processes (``LocalCluster(processes=True, threads_per_worker=1)``), 
 CPU by default, or the workers of an existing cluster (``scheduler="tcp://host:8786"``).
 Each run executes in the worker process itself (:func:`execute`), so the engine's
 per-process caches serve every run a worker gets: an FMU is extracted once per worker
-(``orchestrator.fmi.archive.extract``) and its shared library stays loaded. Dask's
+(``wmr_cosim.hosting.fmi.archive.extract``) and its shared library stays loaded. Dask's
 nanny gives each worker one BLAS/OpenMP thread, and the engine its share of the cores
-(``WMR_COSIM_CORES``, :mod:`orchestrator.cores`: what its master's threads and its
+(``WMR_COSIM_CORES``, :mod:`wmr_cosim.hosting.cores`: what its master's threads and its
 isolated FMUs' spinning may count on); :data:`CLUSTER_CONFIG` also turns the
 worker's own housekeeping down (its statistical profiler alone samples the running
 run's stack many times a second). An existing cluster takes these settings from its own
@@ -104,7 +104,7 @@ class RunTask:
         The caller's name of the run (comes back in :attr:`RunResult.key`).
     data : dict
         Scenario data as ``tomllib`` parses it, overrides already applied
-        (``orchestrator.scenario.apply_overrides``); checked again in the worker.
+        (``wmr_cosim.scenario.schema.apply_overrides``); checked again in the worker.
     source : str
         The scenario file the data came from: relative FMU paths are resolved against
         its folder, and messages name it. Give an absolute path for remote workers.
@@ -120,7 +120,7 @@ class RunTask:
         Folders whose modules the scenario's ``type`` keys may name.
     collect : str, optional
         ``"module:function"`` of a function called in the worker with the finished
-        :class:`orchestrator.Simulation` (its components still in memory); what it
+        :class:`wmr_cosim.Simulation` (its components still in memory); what it
         returns (plain, picklable data) comes back in :attr:`RunResult.collected`. A
         name, not a function, so that nothing but data crosses to the worker.
     """
@@ -186,9 +186,9 @@ def _worker_name() -> str:
 def execute(task: RunTask) -> RunResult:
     """Run one task in this process and return its result; never raises for a run's
     failure (only ``KeyboardInterrupt`` and ``SystemExit`` pass)."""
-    from orchestrator.errors import ComponentError
-    from orchestrator.scenario import parse_scenario
-    from orchestrator.simulation import Simulation
+    from wmr_cosim.errors import ComponentError
+    from wmr_cosim.scenario.schema import parse_scenario
+    from wmr_cosim.simulation import Simulation
 
     start = time.perf_counter()
     result = RunResult(key=task.key, ok=False, worker=_worker_name())
@@ -262,7 +262,7 @@ def dask_available() -> bool:
 
 def default_workers() -> int:
     """The CPUs this process may use (one worker each)."""
-    from orchestrator.cores import usable_cores
+    from wmr_cosim.hosting.cores import usable_cores
 
     return usable_cores()
 
@@ -275,10 +275,10 @@ def cluster(workers: int | None = None, scheduler: str | None = None,
 
     Raises
     ------
-    orchestrator.errors.ScenarioError
+    wmr_cosim.errors.ScenarioError
         When the scheduler cannot be reached or has no worker (source ``--scheduler``).
     """
-    from orchestrator.errors import ScenarioError
+    from wmr_cosim.errors import ScenarioError
 
     try:
         import dask
@@ -310,9 +310,9 @@ def cluster(workers: int | None = None, scheduler: str | None = None,
     if n < 1:
         raise ScenarioError("--workers", str(workers), "expected a whole number >= 1")
     with dask.config.set(CLUSTER_CONFIG):
-        # Each worker counts only its share of the cores (orchestrator.cores), so that
+        # Each worker counts only its share of the cores (wmr_cosim.hosting.cores), so that
         # its master's threads and its isolated FMUs' spinning do not crowd the others.
-        from orchestrator.cores import ENV
+        from wmr_cosim.hosting.cores import ENV
 
         share = max(1, default_workers() // n)
         lc = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -488,8 +488,8 @@ def warm_up(client: Any) -> None:
 
 
 def _import_engine() -> str:
-    import orchestrator.simulation  # noqa: F401
-    import orchestrator.system  # noqa: F401
+    import wmr_cosim.master.system  # noqa: F401
+    import wmr_cosim.simulation  # noqa: F401
 
     return _worker_name()
 

@@ -19,8 +19,8 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from orchestrator.errors import ScenarioError
-from orchestrator.userfiles import file_mode
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.hosting.userfiles import file_mode
 
 __all__ = ["OutputFile"]
 

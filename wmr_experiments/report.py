@@ -7,9 +7,9 @@ Each paper scenario (``scenarios/paper_case1.toml``, ``paper_case2.toml``) is ru
 - ``non_adaptive``: the same NMPC with the fuzzy model frozen after initialisation;
 - ``baseline``: the python-control LQR on the linearised error model (non-adaptive);
 - ``lqi``: the same design with integral action on the position errors
-  (:mod:`components.lqi`);
+  (:mod:`wmr_components.lqi`);
 - ``offset_free``: the same NMPC predicting with the nominal model and a disturbance
-  observer (:mod:`components.offset_free`), the fair non-fuzzy adaptive baseline;
+  observer (:mod:`wmr_components.offset_free`), the fair non-fuzzy adaptive baseline;
 - ``oracle``: the NMPC predicting with the exact plant model, i.e. the plant's true
   parameters and, in case 2, the disturbance (on during the whole metric window);
   it bounds what any predictor can do with these horizons and weights on the circle.
@@ -49,9 +49,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from fmus.plant_table import table
-from orchestrator.scenario import find_scenario, load_scenario, parse_scenario
+from wmr_cosim.scenario.schema import find_scenario, load_scenario, parse_scenario
+from wmr_fmus.plant_table import table
 
 from .engine import RunResult, RunTask, dask_available, default_workers, run_local, run_many
 
@@ -265,7 +264,7 @@ def coverage_grid(predictor, plant_model, v=None, w=None, u_max: float = 12.0):
         ``v``, ``w`` (the axes), ``err_v`` (m/s) and ``err_w`` (rad/s), shape
         ``(len(w), len(v))``, nan where the plant cannot hold the point.
     """
-    from components.robot_model import steady_state_voltages
+    from wmr_components.robot_model import steady_state_voltages
 
     v = np.linspace(-4.5, 4.5, 81) if v is None else np.asarray(v, dtype=float)
     w = np.linspace(-5.0, 5.0, 81) if w is None else np.asarray(w, dtype=float)
@@ -282,8 +281,8 @@ def coverage_grid(predictor, plant_model, v=None, w=None, u_max: float = 12.0):
 def _coverage(sim) -> dict[str, Any] | None:
     """Grids of the controller's fuzzy model before and after the run (None when the
     controller has no fuzzy model)."""
-    from components.fuzzy_predictor import FuzzyPredictor
-    from components.robot_model import RobotParameters
+    from wmr_components.fuzzy.predictor import FuzzyPredictor
+    from wmr_components.robot_model import RobotParameters
 
     ctrl = sim.system.components.get("controller")
     pred = getattr(ctrl, "predictor", None)
@@ -349,7 +348,7 @@ def make_report(out_dir: Path | str = "results/report", jobs: int | None = None,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from orchestrator.fmi.builtins import builtin_fmu
+    from wmr_cosim.hosting.fmi.builtins import builtin_fmu
 
     builtin_fmu("wmr")  # build once here, not in each worker at the same time
     experiments = tuple(EXPERIMENTS) if experiments is None else tuple(experiments)
@@ -550,13 +549,13 @@ def write_figures(out: Path, results: dict[str, Any],
     """Figs. 4-7 of the paper as PNG files in ``out``.
 
     ``data[case, controller]`` is the ``(time, signals)`` plot data of each run (the
-    thinned buffer its :class:`~orchestrator.simulation.Results` carries).
+    thinned buffer its :class:`~wmr_cosim.simulation.Results` carries).
     """
 
     def _load(_out, case, ctrl):
         return data.get((case, ctrl))
 
-    from orchestrator.plots import pyplot, save_figure
+    from wmr_cosim.output.plots import pyplot, save_figure
 
     plt = pyplot()
     written = []
@@ -670,7 +669,7 @@ def write_science_figures(out: Path, extended: dict[str, dict[str, Any]],
     error of the fuzzy model over a grid of operating points, before and after case 1
     and the figure-eight, with the operating points each run visited).
     """
-    from orchestrator.plots import pyplot, save_figure
+    from wmr_cosim.output.plots import pyplot, save_figure
 
     plt = pyplot()
     written = []

@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from orchestrator.plots import pyplot, save_figure
+from wmr_cosim.output.plots import pyplot, save_figure
 
 __all__ = ["plot_columns", "plot_run"]
 

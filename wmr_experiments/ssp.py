@@ -36,7 +36,7 @@ still sample on their own grids.
 The archive is written as :class:`~wmr_experiments.output_file.OutputFile` says (whole
 or not at all, never over an input) and names no path of the machine that wrote it.
 The SSD and SSVs are validated against the SSP 1.0 schemas before the archive is
-written (:func:`orchestrator.ssp.schema.validate`, the schemas the reader uses).
+written (:func:`wmr_cosim.scenario.ssp.schema.validate`, the schemas the reader uses).
 """
 
 from __future__ import annotations
@@ -89,9 +89,9 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
     -------
     Path
     """
-    from orchestrator.errors import ScenarioError
-    from orchestrator.scenario import ALGORITHMS, Scenario, load_scenario
-    from orchestrator.ssp.schema import validate
+    from wmr_cosim.errors import ScenarioError
+    from wmr_cosim.scenario.schema import ALGORITHMS, Scenario, load_scenario
+    from wmr_cosim.scenario.ssp.schema import validate
 
     from .export_fmu import builder, export_fmu
     from .output_file import OutputFile
@@ -130,14 +130,16 @@ def export_ssp(scenario, out: str | Path, overrides=(), rates: str = "scenario",
 def _inputs(sc) -> list[Path | str]:
     """The files an export of ``sc`` reads: the scenario, its FMUs, the code its Python
     components bundle."""
-    from orchestrator.fmi.builtins import resolve_fmu
+    from wmr_cosim.hosting.fmi.builtins import resolve_fmu
+    from wmr_cosim.hosting.python_component import real_module
 
-    from .export_fmu.bundle import bundle_files, source_root
+    from .export_fmu.bundle import bundle_files, source_file
 
     out: list[Path | str] = [sc.source]
     for spec in sc.components.values():
         if spec.kind == "python":
-            out += [source_root(p) / p for p in bundle_files(spec.target.split(":")[0])]
+            module = real_module(spec.target.split(":")[0])
+            out += [source_file(p) for p in bundle_files(module)]
         else:
             out.append(resolve_fmu(spec.target, sc.base_dir))
     return out
@@ -145,9 +147,9 @@ def _inputs(sc) -> list[Path | str]:
 
 def _components(sc, res: Path, export_fmu, allow_modules, rates: str) -> dict[str, dict]:
     """Each component's FMU in ``res`` and what the SSD and SSV say of it."""
-    from orchestrator.errors import ScenarioError
-    from orchestrator.fmi.builtins import resolve_fmu
-    from orchestrator.fmi.description import read_fmu
+    from wmr_cosim.errors import ScenarioError
+    from wmr_cosim.hosting.fmi.builtins import resolve_fmu
+    from wmr_cosim.hosting.fmi.description import read_fmu
 
     parts: dict[str, dict] = {}
     used: dict[str, str] = {}
@@ -209,8 +211,8 @@ def _components(sc, res: Path, export_fmu, allow_modules, rates: str) -> dict[st
 def _initial_inputs(sc, parts: dict[str, dict]) -> None:
     """Start values of the connected inputs: the all-FMU system initialised in our
     master, the connected outputs read."""
-    from orchestrator.scenario import parse_scenario
-    from orchestrator.simulation import Simulation
+    from wmr_cosim.scenario.schema import parse_scenario
+    from wmr_cosim.simulation import Simulation
 
     data = _all_fmu_data(sc, parts)
     scenario = parse_scenario(data, f"{sc.source} (as FMUs)")
@@ -269,8 +271,7 @@ def _unit_table(parts: dict[str, dict]) -> dict[str, dict[str, float]]:
 
 def _ssd(sc, parts: dict[str, dict], algorithm: str):
     from lxml import etree
-
-    from orchestrator.ssp.schema import NS, OSP_ANNOTATION, OSP_NS, WMR_ANNOTATION, WMR_NS
+    from wmr_cosim.scenario.ssp.schema import NS, OSP_ANNOTATION, OSP_NS, WMR_ANNOTATION, WMR_NS
 
     nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "osp": OSP_NS,
              "wmr": WMR_NS}
@@ -366,8 +367,7 @@ def _num(v) -> str:
 
 def _ssv(p: dict, set_name: str):
     from lxml import etree
-
-    from orchestrator.ssp.schema import NS
+    from wmr_cosim.scenario.ssp.schema import NS
 
     ssv, ssc = f"{{{NS['ssv']}}}", f"{{{NS['ssc']}}}"
     root = etree.Element(f"{ssv}ParameterSet", nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
@@ -409,7 +409,7 @@ def describe_ssp(path: str | Path) -> dict[str, Any]:
     """What this project's annotations in an SSP say: ``components`` (name -> ``step``,
     ``sample_step``, ``type``, ``kind``), ``tables`` (the analyses'), ``base_step``,
     ``algorithm``, ``settle_time``; empty entries for an SSP from another tool."""
-    from orchestrator.ssp.schema import NS, SSD_NAME, WMR_ANNOTATION, WMR_NS, parse_xml
+    from wmr_cosim.scenario.ssp.schema import NS, SSD_NAME, WMR_ANNOTATION, WMR_NS, parse_xml
 
     with zipfile.ZipFile(path) as zf:
         root = parse_xml(zf.read(SSD_NAME), f"{path}:{SSD_NAME}")

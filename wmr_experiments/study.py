@@ -39,7 +39,7 @@ A study file (TOML, read as data) names a base scenario and what changes between
     "components.plant.parameters.F_v_lin" = { choice = [4.0, 5.0, 6.0] }
 
 Every key of ``[variants.*]``, ``[grid]`` and ``[vary]`` is a dotted ``--set`` path of
-the engine (:func:`orchestrator.scenario.apply_overrides`), its value a TOML value; write
+the engine (:func:`wmr_cosim.scenario.schema.apply_overrides`), its value a TOML value; write
 dotted keys in quotes (bare dotted keys in ``[grid]`` and ``[vary]`` are nested tables,
 read the same way). A run is the base scenario with, in this order, ``set``,
 ``stop_time``, ``metrics_from``, its variant, its grid values and its draws applied; its
@@ -110,8 +110,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from orchestrator.checks import (
+from wmr_cosim.errors import ScenarioError, one_line
+from wmr_cosim.output.metrics import jsonable
+from wmr_cosim.output.outdir import csv_read, csv_text, markdown_cell
+from wmr_cosim.scenario.checks import (
     bare_name,
     boolean,
     dotted,
@@ -122,10 +124,7 @@ from orchestrator.checks import (
     unknown_keys,
     whole,
 )
-from orchestrator.errors import ScenarioError, one_line
-from orchestrator.metrics import jsonable
-from orchestrator.outdir import csv_read, csv_text, markdown_cell
-from orchestrator.scenario import TOP_KEYS, apply_overrides, find_scenario, parse_scenario
+from wmr_cosim.scenario.schema import TOP_KEYS, apply_overrides, find_scenario, parse_scenario
 
 from .engine import RunResult, RunTask, run_many
 from .tracking import TRACKING_KEYS
@@ -473,7 +472,7 @@ def _names(source: str, raw: dict[str, Any], path: Path) -> tuple[str, str]:
 
 def _base_scenario(source: str, raw: dict[str, Any], path: Path) -> tuple[str, dict[str, Any]]:
     """The base scenario: its file (absolute) and its data, checked as a scenario."""
-    from orchestrator.scenario import load_scenario
+    from wmr_cosim.scenario.schema import load_scenario
 
     if "scenario" not in raw:
         raise ScenarioError(source, "scenario", "missing; expected the base scenario's file "
@@ -768,7 +767,7 @@ class _Progress:
 
 def _with_values(data: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
     """``data`` with each dotted key of ``values`` set to its value (as
-    :func:`~orchestrator.scenario.apply_overrides` would set it): the tables on the way
+    :func:`~wmr_cosim.scenario.schema.apply_overrides` would set it): the tables on the way
     are new, everything else is shared with ``data``."""
     out = dict(data)
     for key, value in values.items():
@@ -901,15 +900,15 @@ def _component_problem(study: Study, data: dict[str, Any], kind: str, target: st
                        cname: str, infos: dict[str, Any]) -> ScenarioError | None:
     """Why component ``cname`` (``type`` or ``fmu`` ``target``) cannot be built, or None."""
     if kind == "type":
-        from orchestrator.python_component import resolve_class
+        from wmr_cosim.hosting.python_component import resolve_class
 
         try:
             resolve_class(target, cname, study.scenario)
         except ScenarioError as exc:
             return exc
         return None
-    from orchestrator.fmi.builtins import resolve_fmu
-    from orchestrator.fmi.description import FmuFileError, read_fmu
+    from wmr_cosim.hosting.fmi.builtins import resolve_fmu
+    from wmr_cosim.hosting.fmi.description import FmuFileError, read_fmu
 
     limit = (data.get("limits") or {}).get("fmu_extract_mb")
     try:
@@ -1019,7 +1018,7 @@ def run_study(study: Study | str | Path, out: str | Path | None = None,
     dict
         What ``summary.json`` holds, plus ``executed`` (runs made now) and ``out_dir``.
     """
-    from orchestrator.outdir import OutputLock, default_out_dir, prepare_out_dir
+    from wmr_cosim.output.outdir import OutputLock, default_out_dir, prepare_out_dir
 
     if not isinstance(study, Study):
         study = load_study(study)
@@ -1223,7 +1222,7 @@ def _parse_number(v: str | None) -> float | int | None:
 
 def _build_fmus(study: Study) -> None:
     """Build the built-in FMUs the runs use, once here, not in each worker at once."""
-    from orchestrator.fmi.builtins import builtin_fmu, is_builtin
+    from wmr_cosim.hosting.fmi.builtins import builtin_fmu, is_builtin
 
     names = {c.get("fmu").lower() for p in study.points
              for c in p.data.get("components", {}).values()
@@ -1253,7 +1252,7 @@ def _columns(rows: list[dict[str, Any]]) -> list[str]:
 
 def _csv_text(v: Any) -> str:
     """A value as its CSV cell: numbers as Python writes them, texts as
-    :func:`~orchestrator.outdir.csv_text` (never a formula)."""
+    :func:`~wmr_cosim.output.outdir.csv_text` (never a formula)."""
     if v is None:
         return ""
     if isinstance(v, float):
@@ -1308,7 +1307,7 @@ def _write_parquet(path: Path, rows: list[dict[str, Any]], study: Study) -> str 
 
 
 def _write_study_json(study: Study, out: Path) -> None:
-    from orchestrator.outdir import write_json_atomic
+    from wmr_cosim.output.outdir import write_json_atomic
 
     write_json_atomic(out / "study.json", jsonable({
         "name": study.name, "source": study.source, "scenario": study.scenario,
@@ -1350,7 +1349,7 @@ def summarise(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def _write_outputs(study: Study, out: Path, rows_by_run: dict[int, dict[str, Any]],
                    timings: dict[int, dict[str, Any]], elapsed: float, executed: int,
                    workers: int | None, complete: bool) -> dict[str, Any]:
-    from orchestrator.outdir import write_json_atomic
+    from wmr_cosim.output.outdir import write_json_atomic
 
     rows = _ordered(rows_by_run)
     if rows:
@@ -1439,7 +1438,7 @@ def _log_scale(values: np.ndarray) -> bool:
 
 def write_plots(study: Study, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """``distributions.png`` and one ``scatter_<metric>.png`` per key metric."""
-    from orchestrator.plots import pyplot
+    from wmr_cosim.output.plots import pyplot
 
     plt = pyplot()
     point_of = {r.run: r.point for r in study.runs}

@@ -45,11 +45,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from orchestrator.analyses import AnalysisContext, RunFacts
-from orchestrator.checks import bare_name, dotted, number, table
-from orchestrator.errors import ScenarioError
-from orchestrator.observers import picker
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.output.analyses import AnalysisContext, RunFacts
+from wmr_cosim.output.observers import picker
+from wmr_cosim.scenario.checks import bare_name, dotted, number, table
 
 __all__ = ["ROLES", "SUMMARY", "TRACKING_KEYS", "TrackingAnalysis", "TrackingMetrics",
            "tracking_analysis"]

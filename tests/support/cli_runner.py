@@ -1,4 +1,4 @@
-"""Run the command line in tests: in this process through ``orchestrator.cli.main`` (fast,
+"""Run the command line in tests: in this process through ``wmr_cosim.cli.main.main`` (fast,
 capsys sees its output), or as the installed ``wmr-cosim`` command in a child process
 (what a user runs: exit status, signals, no traceback).
 """
@@ -44,8 +44,8 @@ def run_cli(scenario, out: Path, *extra: str, plots: bool = False) -> Run:
     plots : bool
         Draw the plots (off by default: most tests look only at the numbers).
     """
-    from orchestrator.cli import main
-    from orchestrator.observers import read_signals_csv
+    from wmr_cosim.cli.main import main
+    from wmr_cosim.output.observers import read_signals_csv
 
     out = Path(out)
     code = main(["run", str(scenario), "--out", str(out),

@@ -13,13 +13,18 @@ import sys
 import tempfile
 from pathlib import Path
 
-from orchestrator.errors import MissingExtra, ScenarioError
-from orchestrator.python_component import load_python_component, named_parameters, resolve_class
-from orchestrator.scenario import Scenario, load_scenario
+from wmr_cosim.errors import MissingExtra, ScenarioError
+from wmr_cosim.hosting.python_component import (
+    load_python_component,
+    named_parameters,
+    real_module,
+    resolve_class,
+)
+from wmr_cosim.scenario.schema import Scenario, load_scenario
 
 from ..output_file import OutputFile
 from . import runtime
-from .bundle import bundle_files, source_root, third_party
+from .bundle import bundle_files, source_file, third_party
 from .model_description import finish
 from .runtime import EXPORT_DIR, EXPORT_FORMAT
 from .variables import variables
@@ -39,7 +44,7 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
 
     Parameters
     ----------
-    scenario : str, Path or orchestrator.scenario.Scenario
+    scenario : str, Path or wmr_cosim.scenario.schema.Scenario
         A scenario file (or a shipped scenario's name), or a loaded scenario.
     component : str
         The component's name in the scenario; it must have ``type = "module:Class"``.
@@ -63,9 +68,9 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
 
     Raises
     ------
-    orchestrator.errors.MissingExtra
+    wmr_cosim.errors.MissingExtra
         Without PythonFMU (PythonFMU3 for FMI 3), before anything is built.
-    orchestrator.errors.ScenarioError
+    wmr_cosim.errors.ScenarioError
         For a component that cannot be exported (unknown, an FMU, refusing its
         parameters, a parameter named like an input or output), or an ``out`` that
         cannot be written.
@@ -103,6 +108,7 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
         raise ScenarioError("--model-identifier", "", f"{ident!r} is not an identifier")
     found, exposed = variables(sc, component, cls, params, inputs, outputs, kinds, sampled)
     module, attr = spec.target.split(":")
+    module = real_module(module)  # a registered prefix: the package it stands for
     bundle = bundle_files(module)
     requires = third_party(bundle)
     summary = doc[0] if doc else spec.target
@@ -121,9 +127,9 @@ def export_fmu(scenario, component: str, out: str | Path, overrides=(), fmi_vers
     }
     blob = json.dumps(export, sort_keys=True, default=str)
     digest = hashlib.sha256(blob.encode() + b"".join(
-        (source_root(p) / p).read_bytes() for p in sorted(bundle))).hexdigest()[:12]
+        source_file(p).read_bytes() for p in sorted(bundle))).hexdigest()[:12]
     py_module = f"wmr_{re.sub(r'[^A-Za-z0-9_]', '_', component)}_{digest}"
-    sources = [sc.source, *(source_root(p) / p for p in bundle)]
+    sources = [sc.source, *(source_file(p) for p in bundle)]
     with OutputFile(out, inputs=sources) as target:
         _build(target, ident, py_module, export, bundle, description, fmi_version)
         return target.commit()
@@ -176,7 +182,7 @@ def _build(target: OutputFile, ident: str, py_module: str, export: dict, bundle:
         for rel in bundle:
             dest = folder / "lib" / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source_root(rel) / rel, dest)
+            shutil.copyfile(source_file(rel), dest)
         shutil.copyfile(Path(runtime.__file__), folder / "runtime.py")
         (folder / "export.json").write_text(json.dumps(export, indent=1, default=str) + "\n",
                                             encoding="utf-8")

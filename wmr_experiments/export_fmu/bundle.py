@@ -2,8 +2,8 @@
 imports, its data files, and the third-party packages it needs where it runs.
 
 :func:`bundle_files` follows the component module's imports (with :mod:`ast`, nothing is
-imported) through the project's packages (:data:`PROJECT_PACKAGES`; for ``components``
-the whole package) and adds each package's ``__init__.py`` and its data files
+imported) through the project's packages (:data:`PROJECT_PACKAGES`; for
+``wmr_components`` the whole package) and adds each package's ``__init__.py`` and its data files
 (:data:`PACKAGE_DATA`); :func:`third_party` names the other top-level packages the
 bundle imports, with the versions installed here.
 """
@@ -16,22 +16,35 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["PACKAGE_DATA", "PROJECT_PACKAGES", "bundle_files", "source_root", "third_party"]
+__all__ = ["PACKAGE_DATA", "PROJECT_PACKAGES", "bundle_files", "source_file", "third_party"]
 
-#: Top-level packages of the project that a bundle may carry.
-PROJECT_PACKAGES = ("components", "fmus", "orchestrator")
+#: Top-level packages of the project that a bundle may carry (by their installed names).
+PROJECT_PACKAGES = ("wmr_components", "wmr_fmus", "wmr_cosim")
 #: Data files of bundled packages (relative to the package) that the code reads.
-PACKAGE_DATA = {"fmus": ("wmr/variables.toml",), "components": ("fuzzy_native.c",)}
+PACKAGE_DATA = {"wmr_fmus": ("wmr/variables.toml",),
+                "wmr_components": ("fuzzy/native.c",)}
 
 
-def source_root(rel: str) -> Path:
-    """The folder that ``rel`` (a bundle path like ``components/nmpc.py``) is relative to."""
-    top = rel.split("/")[0].removesuffix(".py")
+def _top_origin(top: str) -> Path:
+    """The file of the top-level module or package ``top`` (its ``__init__.py``), by its
+    installed name, whatever the repository calls its folder."""
     spec = importlib.util.find_spec(top)
     if spec is None or not spec.origin:
         raise RuntimeError(f"cannot find the project package {top!r} to bundle")
-    origin = Path(spec.origin).resolve()
-    return origin.parent.parent if origin.name == "__init__.py" else origin.parent
+    return Path(spec.origin).resolve()
+
+
+def _package_folder(top: str) -> Path:
+    return _top_origin(top).parent
+
+
+def source_file(rel: str) -> Path:
+    """The file behind the bundle path ``rel``: ``wmr_components/nmpc.py`` (the import
+    name, then the path inside the package) or ``probe_components.py`` (a module)."""
+    top, _, rest = rel.partition("/")
+    if not rest:
+        return _top_origin(top.removesuffix(".py"))
+    return _package_folder(top) / rest
 
 
 def _module_file(name: str) -> tuple[str, Path] | None:
@@ -44,9 +57,11 @@ def _module_file(name: str) -> tuple[str, Path] | None:
     if spec is None or not spec.origin or not spec.origin.endswith(".py"):
         return None
     origin = Path(spec.origin).resolve()
-    root = source_root(top)
+    top_origin = _top_origin(top)
+    if top_origin.name != "__init__.py":  # a module of its own, not a package
+        return (top_origin.name, origin) if origin == top_origin else None
     try:
-        rel = origin.relative_to(root).as_posix()
+        rel = f"{top}/{origin.relative_to(top_origin.parent).as_posix()}"
     except ValueError:
         return None
     return rel, origin
@@ -54,16 +69,16 @@ def _module_file(name: str) -> tuple[str, Path] | None:
 
 def bundle_files(module: str) -> list[str]:
     """Bundle paths (relative to their source root) of the project code ``module``
-    imports: its package (for ``components``: the whole package), the project modules
+    imports: its package (for ``wmr_components``: the whole package), the project modules
     it imports, transitively, each package's ``__init__.py`` and its data files."""
     top = module.split(".")[0]
     tops = set(PROJECT_PACKAGES) | {top}
     files: dict[str, Path] = {}
     todo = [module]
-    if top == "components":
-        root = source_root("components") / "components"
-        todo += [f"components.{p.stem}" for p in sorted(root.glob("*.py"))
-                 if p.stem != "__init__"]
+    if top == "wmr_components":
+        root = _package_folder(top)
+        todo += [".".join((top, *p.relative_to(root).with_suffix("").parts))
+                 for p in sorted(root.rglob("*.py")) if p.stem != "__init__"]
     seen: set[str] = set()
     while todo:
         name = todo.pop()
@@ -91,7 +106,7 @@ def bundle_files(module: str) -> list[str]:
     for rel in list(files):
         pkg = rel.split("/")[0]
         for data in PACKAGE_DATA.get(pkg, ()):
-            if (source_root(pkg) / pkg / data).is_file():
+            if (_package_folder(pkg) / data).is_file():
                 out.add(f"{pkg}/{data}")
     return sorted(out)
 
@@ -102,7 +117,7 @@ def third_party(bundle: list[str]) -> dict[str, str]:
     for rel in bundle:
         if not rel.endswith(".py"):
             continue
-        tree = ast.parse((source_root(rel) / rel).read_text(encoding="utf-8"))
+        tree = ast.parse(source_file(rel).read_text(encoding="utf-8"))
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
                 names.update(a.name.split(".")[0] for a in node.names)

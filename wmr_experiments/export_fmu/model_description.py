@@ -19,7 +19,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from fmus.plant_table import table
+from wmr_fmus.plant_table import table
 
 from .runtime import EXPORT_DIR
 

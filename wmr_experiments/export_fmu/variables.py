@@ -10,8 +10,8 @@ import inspect
 import math
 import re
 
-from fmus.plant_table import table
-from orchestrator.errors import ScenarioError
+from wmr_cosim.errors import ScenarioError
+from wmr_fmus.plant_table import table
 
 __all__ = ["variables"]
 
