@@ -80,7 +80,7 @@ class _Pipe:
 def _plant_backend(sim) -> Any:
     """The plant's backend (:class:`wmr_cosim.hosting.fmi.host.ProcessBackend` when isolated),
     taken after initialisation: the component lets go of it when the run ends."""
-    return getattr(sim.system.components["plant"], "_backend", None)
+    return getattr(sim.system.components["plant"], "backend", None)
 
 
 def _channel(backend) -> dict[str, Any]:

@@ -102,7 +102,7 @@ def time_orchestrator_me(scenario: Path, count: bool = False
     sim.initialize()
     calls = [0]
     if count:
-        backend = sim.system.components["plant"]._backend
+        backend = sim.system.components["plant"].backend
         inner = backend.get_derivatives
 
         def counted(*args):

@@ -110,7 +110,7 @@ def test_two_instances_share_one_library_and_free_independently(wmr_fmu, tmp_pat
     try:
         a = Fmi2Backend(info, "co-simulation", ext.folder, "a")
         b = Fmi2Backend(info, "co-simulation", ext.folder, "b")
-        assert a._dll is b._dll
+        assert a.dll is b.dll
         for backend in (a, b):
             backend.instantiate()
             backend.setup(0.0, None, None)

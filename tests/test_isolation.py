@@ -662,7 +662,7 @@ def test_a_child_ends_when_its_parent_is_killed(tmp_path, test_fmu, isolated):
         f"sim = Simulation.from_file({str(path)!r}, plots=False)\n"
         "sim.initialize()\n"
         f"comp = sim.system.components[{name!r}]\n"
-        "host = getattr(comp, '_backend', None) or comp\n"
+        "host = getattr(comp, 'backend', None) or comp\n"
         "print(host.pid, flush=True)\n"
         "sim.run(progress=False)\n")
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,

@@ -76,7 +76,7 @@ def started(path, component: str):
     """An initialised simulation of ``path`` and the component's backend."""
     sim = Simulation.from_file(path, plots=False)
     sim.initialize()
-    return sim, sim.system.components[component]._backend
+    return sim, sim.system.components[component].backend
 
 
 def test_the_fast_path_is_used(tmp_path):
@@ -312,7 +312,7 @@ def test_inputs_waiting_in_the_slot_go_first_over_the_pipe(tmp_path):
     sim = Simulation(sc, plots=False)
     sim.initialize()
     comp = sim.system.components["p"]
-    b = comp._backend
+    b = comp.backend
     sim.run_until(0.1)
     comp.set_inputs({"tau_d_v": 12.5})  # a binding of its own: staged in the slot
     var = comp._element["tau_d_v"][0]

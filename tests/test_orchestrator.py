@@ -310,7 +310,7 @@ def test_simulation_as_context_manager_terminates(tmp_path, wmr_fmu):
         assert extraction.folder.is_dir() and extraction.users >= 1
     # The instance is freed and the extraction released (kept for reuse by later runs in
     # this process; removed when the process ends).
-    assert plant._backend is None and plant._extraction is None
+    assert plant.backend is None and plant._extraction is None
     assert extraction.users == 0
     with pytest.raises(RuntimeError, match="closed"):
         sim.step()

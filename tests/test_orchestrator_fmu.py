@@ -186,7 +186,7 @@ def test_failed_fmu_step_is_retried_from_the_saved_state(tmp_path, wmr_fmu):
     sim = Simulation.from_file(p)
     sim.initialize()
     plant = sim.system.components["plant"]
-    real_step, calls = plant._backend.do_step, {"n": 0}
+    real_step, calls = plant.backend.do_step, {"n": 0}
 
     def flaky(t, h, rollback=False):
         calls["n"] += 1
@@ -195,7 +195,7 @@ def test_failed_fmu_step_is_retried_from_the_saved_state(tmp_path, wmr_fmu):
             raise FmiError("fmi2DoStep", 3, "injected fault")
         return real_step(t, h, rollback)
 
-    plant._backend.do_step = flaky
+    plant.backend.do_step = flaky
     res = sim.run(progress=False)
     assert res.ok
     for o in ("x", "y", "theta", "v", "omega"):
@@ -211,7 +211,7 @@ def test_retries_are_bounded(tmp_path, wmr_fmu):
     sim = Simulation.from_file(p)
     sim.initialize()
     plant = sim.system.components["plant"]
-    real_step, calls = plant._backend.do_step, {"n": 0}
+    real_step, calls = plant.backend.do_step, {"n": 0}
 
     def broken(t, h, rollback=False):
         calls["n"] += 1
@@ -219,7 +219,7 @@ def test_retries_are_bounded(tmp_path, wmr_fmu):
             raise FmiError("fmi2DoStep", 3, "permanent fault")
         return real_step(t, h, rollback)
 
-    plant._backend.do_step = broken
+    plant.backend.do_step = broken
     res = sim.run(progress=False)
     assert not res.ok and "still failing after 3 retries" in res.error
     assert res.time[-1] == pytest.approx(0.5)

@@ -148,7 +148,7 @@ def test_what_an_fmu_started_ends_with_a_run_that_ends_normally(tmp_path, test_f
     with Tracked() as tracked:
         try:
             sim.run_until(0.7)
-            host = sim.system.components["f"]._backend.pid
+            host = sim.system.components["f"].backend.pid
             assert len(tracked.add_tree(host)) >= 2  # the FMU's process and its own
         finally:
             sim.close()
@@ -247,7 +247,7 @@ def test_children_start_as_interpreters_where_no_fork_server_can_run(tmp_path, t
                                plots=False)
     try:
         sim.run_until(0.3)
-        pid = sim.system.components["f"]._backend.pid
+        pid = sim.system.components["f"].backend.pid
         parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
         res = sim.run(progress=False)
     finally:
@@ -298,7 +298,7 @@ def test_isolated_fmus_are_forked_from_one_fork_server(tmp_path, test_fmu):
         start = time.monotonic()
         sim.initialize()
         took = time.monotonic() - start
-        parents = {int(Path(f"/proc/{c._backend.pid}/stat").read_text().rsplit(")", 1)[1]
+        parents = {int(Path(f"/proc/{c.backend.pid}/stat").read_text().rsplit(")", 1)[1]
                        .split()[1]) for c in sim.system.components.values()}
     finally:
         sim.close()

@@ -191,7 +191,7 @@ class FMUComponent:
         self.needs_execution_tool = bool(info.flag(self.interface, "needsExecutionTool"))
         self._ports()
         self._check_parameters(structural)
-        self._backend = None
+        self.backend = None
         self._extraction = None
         self._phase = "new"
         self._saved = None
@@ -311,10 +311,10 @@ class FMUComponent:
         except archive.ArchiveError as exc:
             raise ComponentError(self.name, t0, str(exc)) from None
         try:
-            self._backend = self._open_backend()
-            self.log = self._backend.log
+            self.backend = self._open_backend()
+            self.log = self.backend.log
             self._phase = "loaded"
-            self._backend.instantiate()
+            self.backend.instantiate()
             self._phase = "instantiated"
             if self.needs_execution_tool:
                 self.events.append({"time": t0, "kind": "needs_execution_tool",
@@ -323,15 +323,15 @@ class FMUComponent:
             structural = [(v, x) for v, x in self._values
                           if v.causality == "structuralParameter"]
             if structural:
-                self._backend.enter_configuration()
+                self.backend.enter_configuration()
                 for var, values in structural:
-                    self._backend.set(var.fmi_type, [var.vr], values)
-                self._backend.exit_configuration()
-            self._backend.setup(t0, self.stop_time, self.tolerance)
+                    self.backend.set(var.fmi_type, [var.vr], values)
+                self.backend.exit_configuration()
+            self.backend.setup(t0, self.stop_time, self.tolerance)
             for var, values in self._values:
                 if var.causality != "structuralParameter":
-                    self._backend.set(var.fmi_type, [var.vr], values)
-            self._backend.enter_initialization()
+                    self.backend.set(var.fmi_type, [var.vr], values)
+            self.backend.enter_initialization()
             self._phase = "initialization"
         except FmiError as exc:
             err = ComponentError(self.name, t0, f"{self.info.name}: " + self._explain(
@@ -362,7 +362,7 @@ class FMUComponent:
         """Leave initialisation mode (after the master set the connected inputs); a
         model-exchange FMU's group starts once all its members have left it."""
         try:
-            self._backend.exit_initialization()
+            self.backend.exit_initialization()
             self._phase = "step"
             if self.model_exchange:
                 if self.group is None:
@@ -372,7 +372,7 @@ class FMUComponent:
                 self.group.exited(self)
                 self._step = self._me_step
             else:
-                self._step = self._backend.step_function()
+                self._step = self.backend.step_function()
         except FmiError as exc:
             raise ComponentError(self.name, self.time, self._explain("initialisation", exc)) \
                 from None
@@ -387,7 +387,7 @@ class FMUComponent:
         (model exchange, retries, outputs that are not all 64-bit reals, an isolated FMU
         whose steps go through the pipe). An isolated FMU's job is a request through
         the shared region to its process (:meth:`.fmi.host.ProcessBackend.batch_job`)."""
-        b = self._backend
+        b = self.backend
         if self.model_exchange or self.retries:
             return None
         groups, positions = self._groups(self.outputs)
@@ -410,11 +410,11 @@ class FMUComponent:
             from wmr_cosim.hosting.fmi.fmi2 import Fmi2Backend as InProcess
         if not isinstance(b, InProcess):
             return None
-        dll = b._dll
+        dll = b.dll
         step_fn, get_fn = ("fmi2DoStep", "fmi2GetReal") if self.fmi_version == 2 else \
             ("fmi3DoStep", "fmi3GetFloat64")
         g = groups[0] if groups else None
-        return {"comp": b._comp, "do_step": ctypes.cast(getattr(dll, step_fn),
+        return {"comp": b.instance, "do_step": ctypes.cast(getattr(dll, step_fn),
                                                         ctypes.c_void_p).value,
                 "get": ctypes.cast(getattr(dll, get_fn), ctypes.c_void_p).value,
                 "vrs": list(g.vrs) if g else [], "n_values": g.n_values if g else 0,
@@ -427,8 +427,8 @@ class FMUComponent:
         where the job's would have)."""
         if job.fmi == 0:
             try:
-                if not self._backend.finish_batched(job.status, job.out):
-                    self._outcome(self._backend.last_outcome(), t, h)
+                if not self.backend.finish_batched(job.status, job.out):
+                    self.outcome(self.backend.last_outcome(), t, h)
             except FmiError as exc:
                 raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
             return
@@ -443,15 +443,15 @@ class FMUComponent:
                 reached = job.last if job.flags & 2 else t + h
                 status = "terminate" if job.flags & 1 else (
                     "discard" if job.status == 2 else "early")
-                self._outcome(StepOutcome(status, reached if status == "terminate"
+                self.outcome(StepOutcome(status, reached if status == "terminate"
                                           else job.last), t, h)
             else:
                 try:
-                    outcome = self._backend._outcome(job.status, t)
+                    outcome = self.backend.outcome(job.status, t)
                 except FmiError as exc:
                     raise ComponentError(self.name, t, self._explain("doStep", exc)) \
                         from None
-                self._outcome(outcome, t, h)
+                self.outcome(outcome, t, h)
 
     # -- values set during a run (scenario events) ---------------------------------------
     def settable_problem(self, name: str, value: Any, connected: set[str]) -> str | None:
@@ -482,7 +482,7 @@ class FMUComponent:
             var = self.info.variables[self.map.get(name, name)]
             flat = [_fmi_value(var, x) for x in _flatten(value, var.shape)]
             try:
-                self._backend.set(var.fmi_type, [var.vr], flat)
+                self.backend.set(var.fmi_type, [var.vr], flat)
             except FmiError as exc:
                 raise ComponentError(self.name, self.time, self._explain(
                     f"setting {name}", exc)) from None
@@ -498,7 +498,7 @@ class FMUComponent:
         out, self._deferred = self._deferred, []
         return out
 
-    def _write_now(self, name: str, value: Any) -> None:
+    def write_now(self, name: str, value: Any) -> None:
         self._make_setter([name], direct=True)([value])
 
     def _first_step(self, t: float, h: float) -> bool:
@@ -531,7 +531,7 @@ class FMUComponent:
 
     def _bind_outputs(self) -> None:
         groups, positions = self._groups(self.outputs)
-        _, read = self._backend.io([], groups)
+        _, read = self.backend.io([], groups)
         if positions == list(range(len(positions))):
             self._read = read
         else:
@@ -571,7 +571,7 @@ class FMUComponent:
         # Every element of each variable touched is written; untouched elements keep the
         # values they were last given (their start values at first).
         groups, positions = self._groups(names)
-        write, _ = self._backend.io(groups, [])
+        write, _ = self.backend.io(groups, [])
         total = sum(g.n_values for g in groups)
         current = self._start_values(groups)
         checks = [(p, n, self._element[n][0]) for p, n in zip(positions, names)
@@ -600,7 +600,7 @@ class FMUComponent:
         out: list[Any] = []
         for g in groups:
             try:
-                out.extend(self._backend.get(g.fmi_type, list(g.vrs), g.n_values))
+                out.extend(self.backend.get(g.fmi_type, list(g.vrs), g.n_values))
                 continue
             except FmiError:
                 pass
@@ -687,12 +687,12 @@ class FMUComponent:
         else:
             try:
                 if not self._step(t, h):
-                    self._outcome(self._backend.last_outcome(), t, h)
+                    self.outcome(self.backend.last_outcome(), t, h)
             except FmiError as exc:
                 raise ComponentError(self.name, t, self._explain("doStep", exc)) from None
         self.time = t + h
 
-    def _outcome(self, outcome: StepOutcome, t: float, h: float) -> None:
+    def outcome(self, outcome: StepOutcome, t: float, h: float) -> None:
         if outcome.status == "ok":
             return
         if outcome.status == "terminate":
@@ -709,12 +709,12 @@ class FMUComponent:
                                "the step was refused (Discard)")))
 
     def _step_with_retries(self, t: float, h: float) -> None:
-        b = self._backend
+        b = self.backend
         self._saved = b.get_state(self._saved)
         try:
             outcome = b.do_step(t, h, rollback=True)
             if outcome.status != "discard":
-                self._outcome(outcome, t, h)
+                self.outcome(outcome, t, h)
                 return
             first = f"doStep refused the step ({self.log[-1] if self.log else 'Discard'})"
         except FmiError as exc:
@@ -730,7 +730,7 @@ class FMUComponent:
                     t_i = t + h * i / n
                     outcome = b.do_step(t_i, t + h * (i + 1) / n - t_i, rollback=True)
                     if outcome.status == "terminate":
-                        self._outcome(outcome, t_i, h / n)
+                        self.outcome(outcome, t_i, h / n)
                     if outcome.status != "ok":
                         raise FmiError("doStep", 2, "refused")
             except FmiError:
@@ -748,16 +748,16 @@ class FMUComponent:
         exchange, whose solver state is the master's)."""
         if not self.can_save_state or self.model_exchange:
             return None
-        return self._backend.get_state()
+        return self.backend.get_state()
 
     def set_state(self, state, time: float) -> None:
         """Restore a state saved by :meth:`get_state` taken at ``time`` (s)."""
-        self._backend.set_state(state)
+        self.backend.set_state(state)
         self.time = time
 
     def free_state(self, state) -> None:
         """Release a saved FMU state."""
-        self._backend.free_state(state)
+        self.backend.free_state(state)
 
     # -- end -------------------------------------------------------------------------
     def terminate(self) -> None:
@@ -771,7 +771,7 @@ class FMUComponent:
         failed = None
         if self.group is not None:
             self.group.free()
-        b, self._backend = self._backend, None
+        b, self.backend = self.backend, None
         if b is not None:
             if self._saved is not None:
                 with contextlib.suppress(Exception):

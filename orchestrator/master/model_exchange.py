@@ -231,9 +231,9 @@ class MEGroup:
         for m, (a, b) in zip(self.members, self.x_slices):
             if b > a:
                 buf = (ctypes.c_double * (b - a))()
-                m._backend.get_continuous_states(buf, b - a)
+                m.backend.get_continuous_states(buf, b - a)
                 x0[a:b] = buf[:]
-                m._backend.get_nominals(buf, b - a)
+                m.backend.get_nominals(buf, b - a)
                 nominal[a:b] = [abs(v) if v else 1.0 for v in buf[:]]
         rtol = min((m.rtol for m in self.members if m.rtol), default=DEFAULT_RTOL)
         atol = np.empty(self.nx)
@@ -253,7 +253,7 @@ class MEGroup:
         self.x_slices, self.z_slices = [], []
         nx = nz = 0
         for m in self.members:
-            n_states, n_ind = m._backend.number_of_states()
+            n_states, n_ind = m.backend.number_of_states()
             self.x_slices.append((nx, nx + n_states))
             self.z_slices.append((nz, nz + n_ind))
             nx += n_states
@@ -273,9 +273,9 @@ class MEGroup:
     def _set_point(self, t: float, x_ptr) -> None:
         addr = ctypes.cast(x_ptr, ctypes.c_void_p).value
         for m, (a, b) in zip(self.members, self.x_slices):
-            m._backend.set_time(t)
+            m.backend.set_time(t)
             if b > a:
-                m._backend.set_continuous_states(
+                m.backend.set_continuous_states(
                     ctypes.cast(addr + 8 * a, ctypes.POINTER(ctypes.c_double)), b - a)
         self._propagate()
 
@@ -299,7 +299,7 @@ class MEGroup:
         addr = ctypes.cast(dx_ptr, ctypes.c_void_p).value
         for m, (a, b) in zip(self.members, self.x_slices):
             if b > a:
-                m._backend.get_derivatives(
+                m.backend.get_derivatives(
                     ctypes.cast(addr + 8 * a, ctypes.POINTER(ctypes.c_double)), b - a)
         if self.nx_real == 0:
             ctypes.cast(dx_ptr, ctypes.POINTER(ctypes.c_double))[0] = 0.0
@@ -309,7 +309,7 @@ class MEGroup:
         addr = ctypes.cast(z_ptr, ctypes.c_void_p).value
         for m, (a, b) in zip(self.members, self.z_slices):
             if b > a:
-                m._backend.get_event_indicators(
+                m.backend.get_event_indicators(
                     ctypes.cast(addr + 8 * a, ctypes.POINTER(ctypes.c_double)), b - a)
 
     # -- events --------------------------------------------------------------------------
@@ -318,16 +318,16 @@ class MEGroup:
         back to continuous-time mode; the next time event is noted."""
         if not first:
             for m in self.members:
-                m._backend.enter_event_mode()
+                m.backend.enter_event_mode()
         for m in self.members:
             for name, value in m.take_deferred():
-                m._write_now(name, value)
+                m.write_now(name, value)
         next_times = []
         for _ in range(MAX_EVENT_ITERATIONS):
             again = False
             next_times = []
             for m in self.members:
-                need, terminate, _, _, defined, nxt = m._backend.update_discrete_states()
+                need, terminate, _, _, defined, nxt = m.backend.update_discrete_states()
                 if terminate:
                     raise StopRequested(m.name, t, "the FMU asked to end the simulation in "
                                         f"event mode at t = {t:.9g} s")
@@ -341,7 +341,7 @@ class MEGroup:
             raise ComponentError(self.names[0], t, f"the event iteration at t = {t:.9g} s "
                                  f"did not settle in {MAX_EVENT_ITERATIONS} iterations")
         for m in self.members:
-            m._backend.enter_continuous_time_mode()
+            m.backend.enter_continuous_time_mode()
         self.next_event = min(next_times) if next_times else None
         self.events += 0 if first else 1
 
@@ -351,7 +351,7 @@ class MEGroup:
         for m, (a, b) in zip(self.members, self.x_slices):
             if b > a:
                 buf = (ctypes.c_double * (b - a))()
-                m._backend.get_continuous_states(buf, b - a)
+                m.backend.get_continuous_states(buf, b - a)
                 xv[a:b] = buf[:]
         self.solver.reset(t)
 
@@ -395,7 +395,7 @@ class MEGroup:
             step_event = False
             for m in self.members:
                 if m.needs_completed_step:
-                    enter, terminate = m._backend.completed_integrator_step()
+                    enter, terminate = m.backend.completed_integrator_step()
                     if terminate:
                         raise StopRequested(m.name, time, "the FMU asked to end the "
                                             f"simulation at t = {time:.9g} s")

@@ -72,7 +72,7 @@ class Fmi2Backend:
         self.log = logs.new_log()
         self.logging_on = bool(logging_on)
         cls = FMU2Slave if interface == "co-simulation" else FMU2Model
-        self._comp = None
+        self.instance = None
         self._env = None
         self._fmu = None
         try:
@@ -80,23 +80,23 @@ class Fmi2Backend:
                 cls, str(folder), info.model_identifier(interface), info.token, instance_name)
         except Exception as exc:  # FMPy raises bare Exceptions when loading fails
             raise FmiError("loading the shared library", ERROR, str(exc)) from None
-        self._dll = self._fmu.dll
+        self.dll = self._fmu.dll
         self._state_type = ctypes.c_void_p
 
     # -- helpers ---------------------------------------------------------------------
-    def _last(self) -> str:
+    def last_message(self) -> str:
         return self.log[-1] if self.log else ""
 
     def _check(self, name: str, status: int) -> None:
         if status > WARNING:
-            raise FmiError(name, status, self._last())
+            raise FmiError(name, status, self.last_message())
 
     def _call(self, name: str, *args) -> int:
-        if self._comp is None:
+        if self.instance is None:
             raise FmiError(name, ERROR, "the instance does not exist")
-        status = getattr(self._dll, name)(self._comp, *args)
+        status = getattr(self.dll, name)(self.instance, *args)
         if status > WARNING:
-            raise FmiError(name, status, self._last())
+            raise FmiError(name, status, self.last_message())
         return status
 
     # -- life cycle ------------------------------------------------------------------
@@ -107,8 +107,9 @@ class Fmi2Backend:
         try:
             self._fmu.instantiate(callbacks=cb, loggingOn=self.logging_on)
         except Exception:
-            raise FmiError("fmi2Instantiate", ERROR, self._last() or "returned NULL") from None
-        self._comp = self._fmu.component
+            raise FmiError("fmi2Instantiate", ERROR,
+                           self.last_message() or "returned NULL") from None
+        self.instance = self._fmu.component
 
     def enter_configuration(self) -> None:
         raise FmiError("configuration mode", ERROR, "FMI 2.0 has no configuration mode")
@@ -133,10 +134,10 @@ class Fmi2Backend:
     def free(self) -> None:
         """``fmi2FreeInstance`` and unload; never calls into an instance that does not
         exist. Safe to call twice."""
-        if self._comp is not None:
-            comp, self._comp = self._comp, None
+        if self.instance is not None:
+            comp, self.instance = self.instance, None
             try:
-                self._dll.fmi2FreeInstance(comp)
+                self.dll.fmi2FreeInstance(comp)
             finally:
                 self._fmu.component = None
         if self._env is not None:
@@ -147,28 +148,28 @@ class Fmi2Backend:
             unload_library(self._library)
 
     # -- values ----------------------------------------------------------------------
-    def _raw(self, direction: str, fmi_type: str):
+    def raw(self, direction: str, fmi_type: str):
         name = f"fmi2{'Set' if direction == 'set' else 'Get'}{_FUNC[fmi_type]}"
-        return getattr(self._dll, name), _CTYPE[fmi_type], False, name
+        return getattr(self.dll, name), _CTYPE[fmi_type], False, name
 
     def set(self, fmi_type: str, vrs: Sequence[int], values: Sequence[Any]) -> None:
         """Set variables of one type (``Real``, ``Integer``, ``Enumeration``, ``Boolean``,
         ``String``)."""
-        fn, ctype, _, name = self._raw("set", fmi_type)
+        fn, ctype, _, name = self.raw("set", fmi_type)
         n = len(vrs)
         if ctype is ctypes.c_char_p:
             values = [str(v).encode("utf-8") for v in values]
         elif fmi_type == "Boolean":
             values = [1 if v else 0 for v in values]
-        status = fn(self._comp, (ctypes.c_uint32 * n)(*vrs), n, (ctype * n)(*values))
+        status = fn(self.instance, (ctypes.c_uint32 * n)(*vrs), n, (ctype * n)(*values))
         self._check(name, status)
 
     def get(self, fmi_type: str, vrs: Sequence[int], n_values: int | None = None) -> list:
         """Get variables of one type, as Python values."""
-        fn, ctype, _, name = self._raw("get", fmi_type)
+        fn, ctype, _, name = self.raw("get", fmi_type)
         n = len(vrs)
         out = (ctype * n)()
-        self._check(name, fn(self._comp, (ctypes.c_uint32 * n)(*vrs), n, out))
+        self._check(name, fn(self.instance, (ctypes.c_uint32 * n)(*vrs), n, out))
         vals = out[:]
         if ctype is ctypes.c_char_p:
             return [b.decode("utf-8", "replace") if b is not None else "" for b in vals]
@@ -178,27 +179,27 @@ class Fmi2Backend:
 
     def io(self, inputs: Sequence[IoGroup], outputs: Sequence[IoGroup]):
         """Bound set/get over preallocated arrays; see :func:`.backend.bind_io`."""
-        return bind_io(inputs, outputs, self._raw, self._comp, self._check)
+        return bind_io(inputs, outputs, self.raw, self.instance, self._check)
 
     # -- co-simulation -----------------------------------------------------------------
     def do_step(self, t: float, h: float, rollback: bool = False) -> StepOutcome:
         """``fmi2DoStep``; ``rollback``: the master may restore an earlier state."""
-        status = self._dll.fmi2DoStep(self._comp, t, h, 0 if rollback else 1)
+        status = self.dll.fmi2DoStep(self.instance, t, h, 0 if rollback else 1)
         if status <= WARNING:
             return StepOutcome("ok", t + h)
-        return self._outcome(status, t)
+        return self.outcome(status, t)
 
-    def _outcome(self, status: int, t: float) -> StepOutcome:
+    def outcome(self, status: int, t: float) -> StepOutcome:
         """What a step that did not return OK came to: a Discard is a refused step or,
         with ``fmi2Terminated``, a request to stop; anything else raises."""
         if status != DISCARD:
-            raise FmiError("fmi2DoStep", status, self._last())
+            raise FmiError("fmi2DoStep", status, self.last_message())
         terminated = ctypes.c_int(0)
         last = ctypes.c_double(t)
-        if self._dll.fmi2GetBooleanStatus(self._comp, _TERMINATED,
+        if self.dll.fmi2GetBooleanStatus(self.instance, _TERMINATED,
                                           ctypes.byref(terminated)) > WARNING:
             terminated.value = 0
-        if self._dll.fmi2GetRealStatus(self._comp, _LAST_SUCCESSFUL_TIME,
+        if self.dll.fmi2GetRealStatus(self.instance, _LAST_SUCCESSFUL_TIME,
                                        ctypes.byref(last)) > WARNING:
             last.value = t
         return StepOutcome("terminate" if terminated.value else "discard", last.value)
@@ -206,13 +207,13 @@ class Fmi2Backend:
     def step_function(self):
         """``step(t, h)`` bound to the library call for the hot path: True when the step
         reached ``t + h``; otherwise :meth:`last_outcome` says what happened."""
-        raw, comp = self._dll.fmi2DoStep, self._comp
+        raw, comp = self.dll.fmi2DoStep, self.instance
 
         def step(t: float, h: float) -> bool:
             status = raw(comp, t, h, 1)
             if status <= WARNING:
                 return True
-            self._pending = self._outcome(status, t)
+            self._pending = self.outcome(status, t)
             return False
 
         return step
@@ -238,13 +239,14 @@ class Fmi2Backend:
         try:
             return bytes(self._fmu.serializeFMUstate(state))
         except Exception as exc:
-            raise FmiError("fmi2SerializeFMUstate", ERROR, self._last() or str(exc)) from None
+            raise FmiError("fmi2SerializeFMUstate", ERROR,
+                           self.last_message() or str(exc)) from None
 
     def deserialize_state(self, data: bytes) -> Any:
         try:
             return self._fmu.deSerializeFMUstate(bytes(data))
         except Exception as exc:
-            raise FmiError("fmi2DeSerializeFMUstate", ERROR, self._last() or str(exc)) \
+            raise FmiError("fmi2DeSerializeFMUstate", ERROR, self.last_message() or str(exc)) \
                 from None
 
     # -- model exchange ----------------------------------------------------------------

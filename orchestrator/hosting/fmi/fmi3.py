@@ -55,7 +55,7 @@ class Fmi3Backend:
         self.log = logs.new_log()
         self.logging_on = bool(logging_on)
         cls = FMU3Slave if interface == "co-simulation" else FMU3Model
-        self._comp = None
+        self.instance = None
         self._fmu = None
         self._experiment = (0.0, None, None)
         try:
@@ -63,21 +63,21 @@ class Fmi3Backend:
                 cls, str(folder), info.model_identifier(interface), info.token, instance_name)
         except Exception as exc:  # FMPy raises bare Exceptions when loading fails
             raise FmiError("loading the shared library", ERROR, str(exc)) from None
-        self._dll = self._fmu.dll
+        self.dll = self._fmu.dll
 
-    def _last(self) -> str:
+    def last_message(self) -> str:
         return self.log[-1] if self.log else ""
 
     def _check(self, name: str, status: int) -> None:
         if status > WARNING:
-            raise FmiError(name, status, self._last())
+            raise FmiError(name, status, self.last_message())
 
     def _call(self, name: str, *args) -> int:
-        if self._comp is None:
+        if self.instance is None:
             raise FmiError(name, ERROR, "the instance does not exist")
-        status = getattr(self._dll, name)(self._comp, *args)
+        status = getattr(self.dll, name)(self.instance, *args)
         if status > WARNING:
-            raise FmiError(name, status, self._last())
+            raise FmiError(name, status, self.last_message())
         return status
 
     def _log_message(self, env, status, category, message) -> None:
@@ -92,8 +92,8 @@ class Fmi3Backend:
         try:
             self._fmu.instantiate(loggingOn=self.logging_on, logMessage=self._log_message)
         except Exception:
-            raise FmiError(name, ERROR, self._last() or "returned NULL") from None
-        self._comp = self._fmu.component
+            raise FmiError(name, ERROR, self.last_message() or "returned NULL") from None
+        self.instance = self._fmu.component
 
     def enter_configuration(self) -> None:
         self._call("fmi3EnterConfigurationMode")
@@ -120,10 +120,10 @@ class Fmi3Backend:
     def free(self) -> None:
         """``fmi3FreeInstance`` and unload; never calls into an instance that does not
         exist. Safe to call twice."""
-        if self._comp is not None:
-            comp, self._comp = self._comp, None
+        if self.instance is not None:
+            comp, self.instance = self.instance, None
             try:
-                self._dll.fmi3FreeInstance(comp)
+                self.dll.fmi3FreeInstance(comp)
             finally:
                 self._fmu.component = None
         if self._fmu is not None:
@@ -131,12 +131,12 @@ class Fmi3Backend:
             unload_library(self._library)
 
     # -- values ----------------------------------------------------------------------
-    def _raw(self, direction: str, fmi_type: str):
+    def raw(self, direction: str, fmi_type: str):
         if fmi_type not in _CTYPE:
             raise FmiError(f"fmi3{direction.title()}{fmi_type}", ERROR,
                            f"values of type {fmi_type} are not exchanged by this master")
         name = f"fmi3{'Set' if direction == 'set' else 'Get'}{_FUNC[fmi_type]}"
-        return getattr(self._dll, name), _CTYPE[fmi_type], True, name
+        return getattr(self.dll, name), _CTYPE[fmi_type], True, name
 
     def set(self, fmi_type: str, vrs: Sequence[int], values: Sequence[Any]) -> None:
         """Set variables of one type; ``values`` are every element, flattened."""
@@ -144,13 +144,13 @@ class Fmi3Backend:
             try:
                 self._fmu.setBinary(list(vrs), [bytes(v) for v in values])
             except Exception:
-                raise FmiError("fmi3SetBinary", ERROR, self._last()) from None
+                raise FmiError("fmi3SetBinary", ERROR, self.last_message()) from None
             return
-        fn, ctype, _, name = self._raw("set", fmi_type)
+        fn, ctype, _, name = self.raw("set", fmi_type)
         n = len(values)
         if ctype is ctypes.c_char_p:
             values = [str(v).encode("utf-8") for v in values]
-        status = fn(self._comp, (ctypes.c_uint32 * len(vrs))(*vrs), len(vrs),
+        status = fn(self.instance, (ctypes.c_uint32 * len(vrs))(*vrs), len(vrs),
                     (ctype * n)(*values), n)
         self._check(name, status)
 
@@ -160,11 +160,11 @@ class Fmi3Backend:
             try:
                 return list(self._fmu.getBinary(list(vrs), n_values))
             except Exception:
-                raise FmiError("fmi3GetBinary", ERROR, self._last()) from None
-        fn, ctype, _, name = self._raw("get", fmi_type)
+                raise FmiError("fmi3GetBinary", ERROR, self.last_message()) from None
+        fn, ctype, _, name = self.raw("get", fmi_type)
         n = len(vrs) if n_values is None else int(n_values)
         out = (ctype * n)()
-        self._check(name, fn(self._comp, (ctypes.c_uint32 * len(vrs))(*vrs), len(vrs), out, n))
+        self._check(name, fn(self.instance, (ctypes.c_uint32 * len(vrs))(*vrs), len(vrs), out, n))
         vals = out[:]
         if ctype is ctypes.c_char_p:
             return [b.decode("utf-8", "replace") if b is not None else "" for b in vals]
@@ -172,7 +172,7 @@ class Fmi3Backend:
 
     def io(self, inputs: Sequence[IoGroup], outputs: Sequence[IoGroup]):
         """Bound set/get over preallocated arrays; see :func:`.backend.bind_io`."""
-        return bind_io(inputs, outputs, self._raw, self._comp, self._check)
+        return bind_io(inputs, outputs, self.raw, self.instance, self._check)
 
     # -- co-simulation -----------------------------------------------------------------
     def do_step(self, t: float, h: float, rollback: bool = False) -> StepOutcome:
@@ -181,11 +181,11 @@ class Fmi3Backend:
         terminate = ctypes.c_bool(False)
         early = ctypes.c_bool(False)
         last = ctypes.c_double(t + h)
-        status = self._dll.fmi3DoStep(self._comp, t, h, not rollback, ctypes.byref(event),
+        status = self.dll.fmi3DoStep(self.instance, t, h, not rollback, ctypes.byref(event),
                                       ctypes.byref(terminate), ctypes.byref(early),
                                       ctypes.byref(last))
         if status > DISCARD:
-            raise FmiError("fmi3DoStep", status, self._last())
+            raise FmiError("fmi3DoStep", status, self.last_message())
         reached = last.value if early.value else t + h
         if terminate.value:
             return StepOutcome("terminate", reached)
@@ -199,7 +199,7 @@ class Fmi3Backend:
         """``step(t, h)`` for the hot path: True when the step simply reached ``t + h``;
         otherwise the caller asks :meth:`do_step` what happened (the step is not
         redone: :meth:`last_outcome` reports it)."""
-        raw, comp = self._dll.fmi3DoStep, self._comp
+        raw, comp = self.dll.fmi3DoStep, self.instance
         event, terminate, early = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()
         last = ctypes.c_double()
         refs = (ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early),
@@ -210,7 +210,7 @@ class Fmi3Backend:
             if status <= WARNING and not (terminate.value or early.value):
                 return True
             if status > DISCARD:
-                raise FmiError("fmi3DoStep", status, self._last())
+                raise FmiError("fmi3DoStep", status, self.last_message())
             reached = last.value if early.value else t + h
             self._pending = StepOutcome(
                 "terminate" if terminate.value else ("discard" if status == DISCARD
@@ -241,13 +241,14 @@ class Fmi3Backend:
         try:
             return bytes(self._fmu.serializeFMUState(state))
         except Exception as exc:
-            raise FmiError("fmi3SerializeFMUState", ERROR, self._last() or str(exc)) from None
+            raise FmiError("fmi3SerializeFMUState", ERROR,
+                           self.last_message() or str(exc)) from None
 
     def deserialize_state(self, data: bytes) -> Any:
         try:
             return self._fmu.deserializeFMUState(bytes(data))
         except Exception as exc:
-            raise FmiError("fmi3DeserializeFMUState", ERROR, self._last() or str(exc)) \
+            raise FmiError("fmi3DeserializeFMUState", ERROR, self.last_message() or str(exc)) \
                 from None
 
     # -- model exchange ----------------------------------------------------------------

@@ -123,7 +123,7 @@ class _FastLoop:
         b = server.backend
         if not sys.platform.startswith("linux"):
             raise RuntimeError("the shared-memory channel needs Linux (futex)")
-        if b.interface != "co-simulation" or getattr(b, "_comp", None) is None:
+        if b.interface != "co-simulation" or getattr(b, "instance", None) is None:
             raise RuntimeError("not an instantiated co-simulation FMU")
         out_groups: list[IoGroup] = []
         types = p.OUT_TYPES.get(b.fmi_version, {})
@@ -139,19 +139,19 @@ class _FastLoop:
         if out_off + 8 * sum(g.n_values for g in out_groups) > self.size or \
                 in_off + 8 * self.in_cap > self.size:
             raise ValueError("the region is too small for its slots")
-        dll = b._dll
+        dll = b.dll
         names = ("fmi2DoStep", "fmi2SetReal") if b.fmi_version == 2 else \
             ("fmi3DoStep", "fmi3SetFloat64")
         self.set_name = names[1]
         c = self.ctx = p.ChildLoop()
-        c.comp = b._comp
+        c.comp = b.instance
         c.do_step, c.set = (_address(dll, n) for n in names)
         # The getters bind_io would call (the same functions; their names for messages).
         self.get_names: list[str] = []
         outs = (p.OutputGroup * max(1, len(out_groups)))()
         self._out_keep: list = [outs]
         for o, g in zip(outs, out_groups):
-            fn, ctype, _, name = b._raw("get", g.fmi_type)
+            fn, ctype, _, name = b.raw("get", g.fmi_type)
             vr = (ctypes.c_uint * len(g.vrs))(*g.vrs)
             buf = (ctype * g.n_values)()
             self._out_keep += [vr, buf]
@@ -412,9 +412,9 @@ class _Server:
         ``step_function`` would have said (raises FmiError for a failure)."""
         b = self.backend
         if b.fmi_version == 2:
-            return b._outcome(c.status, c.t)
+            return b.outcome(c.status, c.t)
         if c.status > DISCARD:
-            raise FmiError("fmi3DoStep", c.status, b._last())
+            raise FmiError("fmi3DoStep", c.status, b.last_message())
         reached = c.last if c.early else c.t + c.h
         return StepOutcome("terminate" if c.terminate else
                            ("discard" if c.status == DISCARD else "early"),
@@ -425,9 +425,9 @@ class _Server:
         c = fast.ctx
         try:
             if c.stage == p.STAGE_SET:
-                raise FmiError(fast.set_name, c.status, self.backend._last())
+                raise FmiError(fast.set_name, c.status, self.backend.last_message())
             if c.stage == p.STAGE_GET and 0 <= c.group < len(fast.get_names):
-                raise FmiError(fast.get_names[c.group], c.status, self.backend._last())
+                raise FmiError(fast.get_names[c.group], c.status, self.backend.last_message())
             if c.stage != p.STAGE_STEP or c.status <= WARNING and not (c.terminate or
                                                                         c.early):
                 raise ValueError(f"malformed shared-memory request (stage {c.stage})")
