@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from archive_text import machine_paths, members_naming
+from toml_writer import value as toml_value
 from wmr_cosim import Simulation
 from wmr_cosim.cli.main import main
 from wmr_cosim.errors import ScenarioError
@@ -318,14 +319,14 @@ def test_nmpc_fmu_validates_and_gives_the_same_voltages_at_0p02_and_0p1(tmp_path
         params = json.loads(zf.read(f"resources/{EXPORT_DIR}/export.json"))["parameters"]
     controllers = {
         "inproc": 'type = "components.nmpc:NMPCController"\nstep = 0.1\nparameters = '
-                  + _toml_value(params),
+                  + toml_value(params),
         0.02: f'fmu = "{fmu.as_posix()}"\nstep = 0.02',
         0.1: f'fmu = "{fmu.as_posix()}"\nstep = 0.1',
     }
     u = {}
     for key, text in controllers.items():
         s = _write(tmp_path / f"open_{key}.toml", OPEN_LOOP.format(
-            stop=stop, trace=_toml_value(trace), controller=text))
+            stop=stop, trace=toml_value(trace), controller=text))
         res = Simulation(load_scenario(s), plots=False).run(progress=False)
         assert res.ok, res.error
         u[key] = np.stack([res["controller.u_r"], res["controller.u_l"]], axis=1)
@@ -336,18 +337,6 @@ def test_nmpc_fmu_validates_and_gives_the_same_voltages_at_0p02_and_0p1(tmp_path
     np.testing.assert_array_equal(at_002, at_01)
     np.testing.assert_allclose(at_002, inproc, rtol=0, atol=1e-9)
     assert np.abs(inproc).max() > 1.0   # the controller really acted
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)
-    return repr(v)
 
 
 @pytest.mark.parametrize("version, module", [(2, "pythonfmu.builder"), (3, "pythonfmu3.builder")])
