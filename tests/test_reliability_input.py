@@ -528,3 +528,21 @@ def test_console_command_prints_one_line_and_no_traceback(tmp_path, case):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert proc.stderr.startswith(f"error: {path}")
+
+
+def test_version_and_debug_keep_the_conventions(tmp_path, capsys):
+    """``--version`` prints the installed version; ``--debug`` adds the traceback of a
+    bad input and keeps its exit status 2 (it turned it into 1 before)."""
+    from importlib import metadata
+
+    from wmr_cosim.cli.main import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"wmr-cosim {metadata.version('wmr-cosim')}"
+    missing = tmp_path / "missing.toml"
+    assert main(["--debug", "run", str(missing), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "ScenarioError" in err
+    assert err.strip().splitlines()[-1].startswith("error: ") and str(missing) in err

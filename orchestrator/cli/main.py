@@ -19,6 +19,7 @@ import os
 import signal
 import sys
 import threading
+import traceback
 from importlib import metadata
 from pathlib import Path
 
@@ -84,7 +85,9 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="wmr-cosim",
         description="FMI co-simulation: run scenarios, SSP systems and FMUs; the commands "
                     "of installed packages besides.")
-    p.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the Python traceback of an error (the exit status stays)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for register in _OWN.values():
         register(sub)
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.handler(args))
     except (ScenarioError, MissingExtra) as exc:
         if debug:
-            raise
+            traceback.print_exc()
         print(f"error: {one_line(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
@@ -132,9 +135,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as exc:  # a one-line message beats a traceback for users
         if debug:
-            raise
+            traceback.print_exc()
         print(f"error: {type(exc).__name__}: {one_line(exc)}", file=sys.stderr)
         return 1
+
+
+def _version() -> str:
+    """The installed distribution's version (``unknown`` when run from an uninstalled
+    tree)."""
+    try:
+        return metadata.version("wmr-cosim")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _raise_interrupt(signum, frame):
