@@ -128,8 +128,11 @@ def test_a_killed_run_leaves_no_process_and_a_free_lock(tmp_path, test_fmu, case
         else:
             mode, isolation = (9, "process") if case == "fmu-started" else \
                 (4, case.split("-")[1])
+            # mode 9 steps on after starting its process: a run long enough that it is
+            # still running when killed, however fast the machine steps it
+            stop = 1e6 if case == "fmu-started" else 3600.0
             proc, rows = command(faults(tmp_path, test_fmu("Faults2"), mode, isolation,
-                                        stop=3600.0), out), 6
+                                        stop=stop), out), 6
         try:
             wait_rows(proc, out, rows)
             time.sleep(0.5)  # stuck in the step at 0.5 s, or running on
