@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+from cli_runner import start_command
 
 SLOW_START = """\
 name = "slow_start"
@@ -36,9 +37,7 @@ def test_sigterm_during_initialisation_writes_an_interrupted_run(tmp_path, super
     scen.write_text(SLOW_START.format(marker=marker.as_posix()))
     out = tmp_path / "out"
     env = {**os.environ, "WMR_COSIM_SUPERVISE": supervise}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(scen),
-                             "--no-plots", "--out", str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_command("run", str(scen), "--no-plots", "--out", str(out), env=env)
     try:
         deadline = time.monotonic() + 120
         while not marker.exists():

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_runner import start_command
 from process_tree import Tracked, descendants
 from test_isolation import command, faults, finished
 from wmr_cosim import Simulation
@@ -167,9 +168,8 @@ def test_a_killed_sweep_leaves_no_process(tmp_path, test_fmu):
     study = tmp_path / "study.toml"
     study.write_text(f'scenario = "{scenario.name}"\nplots = false\nsamples = 4\nseed = 1\n'
                      '[vary]\n"components.f.parameters.fault_time" = { choice = [0.1, 0.2] }\n')
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "sweep", str(study),
-                             "--out", str(tmp_path / "out"), "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_command("sweep", str(study), "--out", str(tmp_path / "out"),
+                         "--workers", "2")
     with Tracked() as tracked:
         try:
             deadline = time.monotonic() + 120
