@@ -183,13 +183,16 @@ class Simulation:
         self.analyses: dict[str, Analysis] = make_analyses(sc.analyses, context_of(sc))
         obs: dict[str, object] = {f"analysis:{k}": a for k, a in self.analyses.items()}
         recorded = system.recorded_signals
+        #: The signals of ``signals.png`` (output.plots.signals_to_plot), when plotting.
+        self._generic_plot: list[str] = []
         if self.out_dir is not None:
             obs["csv"] = CsvWriter(self.out_dir / "signals.csv", recorded)
             if self.plots:
                 from wmr_cosim.output.plots import signals_to_plot
 
                 kinds = [system.kind_of(s) for s in recorded]
-                wanted = dict.fromkeys(signals_to_plot(recorded, kinds))
+                self._generic_plot = signals_to_plot(recorded, kinds)
+                wanted = dict.fromkeys(self._generic_plot)
                 for a in self.analyses.values():
                     wanted.update(dict.fromkeys(a.plot_signals))
                 obs["plots"] = PlotBuffer(list(wanted))
@@ -388,17 +391,16 @@ class Simulation:
         if len(time) < 2:
             return []
         title = self.scenario.name
-        recorded = self.system.recorded_signals
-        total: dict[str, int] = {}
-        for s in recorded:
+        total: dict[str, int] = {}  # numeric recorded signals per component
+        for s in self.system.recorded_signals:
             if self.system.kind_of(s) != "string":
-                total[s.split(".", 1)[0]] = total.get(s.split(".", 1)[0], 0) + 1
-        generic = {s: signals[s] for s in signals if s in set(recorded)}
-        makers = [(name, lambda a=a: a.plot(time, signals, out, title))
-                  for name, a in self.analyses.items()]
-        makers.append(("signals", lambda: plot_signals(time, generic, out, title, total)))
+                component = s.split(".", 1)[0]
+                total[component] = total.get(component, 0) + 1
+        generic = {s: signals[s] for s in self._generic_plot if s in signals}
+        makers = [lambda a=a: a.plot(time, signals, out, title) for a in self.analyses.values()]
+        makers.append(lambda: plot_signals(time, generic, out, title, total))
         files: list[Path] = []
-        for _name, make in makers:
+        for make in makers:
             try:
                 files += make()
             except Exception as exc:  # a plot is not worth the results already written

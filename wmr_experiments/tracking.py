@@ -261,9 +261,8 @@ class TrackingAnalysis:
     def result(self, facts: RunFacts | None) -> dict[str, Any]:
         """The tracking metrics, ``max_abs_u`` and the controller's step times (ms)."""
         out = self.metrics.result()
-        st = facts.step_times(self.roles["controller"]) if facts is not None \
-            else np.zeros(0)
         if facts is not None:
+            st = facts.step_times(self.roles["controller"])
             out["controller_step_ms_median"] = float(np.median(st) * 1e3) if st.size \
                 else None
             out["controller_step_ms_p99"] = float(np.percentile(st, 99) * 1e3) \
